@@ -1,0 +1,412 @@
+"""G-code reader: a 5-axis CAM program -> waypoints (tool tip P, tool axis O) and per-move data.
+
+The dialect is RS274/NGC with the tool-vector extensions of CAM posts (see README, "G-code").
+Lines are read as a stream; every error names the file, line and word. Units out: mm, s,
+unit tool vectors in the workpiece frame. The only I/O is reading the program file.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Iterator
+
+import numpy as np
+
+from fircnc.errors import FircncError
+from fircnc.kinematics import forward_kinematics
+from fircnc.machine import Machine
+
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)")
+_SIEMENS_VECTOR = re.compile(r"([ABC])3\s*=", re.IGNORECASE)
+INCH = 25.4
+
+# Modal groups of the G codes we accept (RS274/NGC numbering where it exists).
+_G_GROUPS = {
+    0.0: "motion", 1.0: "motion", 4.0: "non-modal",
+    17.0: "plane", 18.0: "plane", 19.0: "plane",
+    20.0: "units", 21.0: "units",
+    40.0: "cutter", 49.0: "tool-length", 43.4: "tool-length", 43.5: "tool-length",
+    54.0: "coordinate", 55.0: "coordinate", 56.0: "coordinate", 57.0: "coordinate",
+    58.0: "coordinate", 59.0: "coordinate",
+    61.0: "path", 64.0: "path",
+    80.0: "motion-cancel", 90.0: "distance", 91.0: "distance", 93.0: "feed", 94.0: "feed",
+}
+_G_UNSUPPORTED = {
+    2.0: "circular arcs (G2/G3) are not supported: post the arc as linear moves",
+    3.0: "circular arcs (G2/G3) are not supported: post the arc as linear moves",
+    28.0: "G28 (return to home) is not supported: program the moves explicitly",
+    92.0: "G92 (coordinate offset) is not supported",
+    41.0: "cutter radius compensation (G41/G42) is not supported",
+    42.0: "cutter radius compensation (G41/G42) is not supported",
+    95.0: "G95 (feed per revolution) is not supported: use G94 (mm/min) or G93",
+}
+_IGNORED_LETTERS = {"S", "T", "D", "H"}
+_AXIS_LETTERS = ("X", "Y", "Z")
+_VECTOR_LETTERS = ("I", "J", "K")
+_ROTARY_LETTERS = ("A", "B", "C")
+
+
+@dataclass(frozen=True)
+class Program:
+    """Waypoints and per-move data of a program.
+
+    ``tip`` (W,3) mm and ``axis`` (W,3) unit vectors are the W waypoints; ``lines`` (W) the
+    program line of each. Per move k (from waypoint k to k+1, W-1 moves): ``feed`` mm/s (nan for
+    rapids), ``duration`` s (G93, else nan), ``rapid``, ``position_tolerance`` mm and
+    ``orientation_tolerance`` rad at the corner ending the move (nan: the command-line value),
+    ``exact_stop`` at its end, ``dwell`` s after it. ``counts`` tallies what was ignored.
+    """
+
+    source: str
+    tip: np.ndarray
+    axis: np.ndarray
+    lines: np.ndarray
+    feed: np.ndarray
+    duration: np.ndarray
+    rapid: np.ndarray
+    position_tolerance: np.ndarray
+    orientation_tolerance: np.ndarray
+    exact_stop: np.ndarray
+    dwell: np.ndarray
+    counts: dict = field(default_factory=dict)
+
+    @property
+    def move_count(self) -> int:
+        return len(self.tip) - 1
+
+    @property
+    def move_lines(self) -> np.ndarray:
+        """Program line of each move (that of its end point)."""
+        return self.lines[1:]
+
+
+@dataclass
+class _State:
+    motion: float | None = None
+    incremental: bool = False
+    scale: float = 1.0  # mm per program unit
+    inverse_time: bool = False
+    feed: float | None = None  # mm/s
+    exact: bool = False
+    pos_tol: float = math.nan
+    ori_tol: float = math.nan
+    tip: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    axis: np.ndarray | None = None
+    rotary: dict = field(default_factory=dict)
+    started: bool = False
+
+
+def tokenize(text: str, where: str, line: int) -> list[tuple[str, float, str]]:
+    """Words of one block as (letter, value, original text); comments already removed.
+
+    Siemens tool-vector words ``A3=``, ``B3=``, ``C3=`` come back as I, J, K.
+    """
+    words = []
+    pos, n = 0, len(text)
+    while pos < n:
+        ch = text[pos]
+        if ch.isspace():
+            pos += 1
+            continue
+        if not ch.isalpha():
+            raise FircncError(f"unexpected {text[pos:].split()[0]!r}: a word is a letter and a number", where, line)
+        siemens = _SIEMENS_VECTOR.match(text, pos)
+        if siemens:
+            letter = "IJK"["ABC".index(siemens.group(1).upper())]
+            start, pos = pos, siemens.end()
+        else:
+            letter, start, pos = ch.upper(), pos, pos + 1
+        while pos < n and text[pos] == " ":
+            pos += 1
+        number = _NUMBER.match(text, pos)
+        end = number.end() if number else pos
+        while end < n and not text[end].isspace() and not text[end].isalpha():
+            end += 1
+        original = text[start:end].strip()
+        if number is None or number.end() != end:
+            raise FircncError(f"{original!r}: {letter} needs a number", where, line)
+        words.append((letter, float(number.group()), original))
+        pos = end
+    return words
+
+
+def _strip_comments(raw: str, where: str, line: int) -> str:
+    out, depth = [], 0
+    for ch in raw:
+        if depth:
+            depth += ch == "("
+            depth -= ch == ")"
+        elif ch == "(":
+            depth = 1
+        elif ch == ";":
+            break
+        else:
+            out.append(ch)
+    if depth:
+        raise FircncError("comment '(' is not closed on this line", where, line)
+    return "".join(out).strip()
+
+
+def read_lines(path: Path) -> Iterator[tuple[int, str]]:
+    """Stream (line number, text) of a program; names the file when it is missing or not text."""
+    where = str(path)
+    try:
+        handle = open(path, "rb")
+    except FileNotFoundError:
+        raise FircncError("no such file", where) from None
+    except IsADirectoryError:
+        raise FircncError("is a directory, not a program", where) from None
+    except OSError as exc:
+        raise FircncError(f"cannot read: {exc.strerror}", where) from None
+    with handle:
+        for number, raw in enumerate(handle, start=1):
+            if b"\0" in raw:
+                raise FircncError("not a text file (NUL byte)", where, number)
+            try:
+                text = raw.decode("utf-8")
+            except UnicodeDecodeError:
+                try:
+                    text = raw.decode("latin-1")
+                except UnicodeDecodeError:  # pragma: no cover - latin-1 decodes any byte
+                    raise FircncError("not a text file", where, number) from None
+            yield number, text.rstrip("\r\n")
+
+
+class _Builder:
+    """Collects waypoints and per-move data as blocks are read."""
+
+    def __init__(self) -> None:
+        self.tip: list[np.ndarray] = []
+        self.axis: list[np.ndarray] = []
+        self.lines: list[int] = []
+        self.move: dict[str, list] = {k: [] for k in
+                                      ("feed", "duration", "rapid", "pos_tol", "ori_tol", "exact", "dwell")}
+
+    def stop_here(self, dwell: float = 0.0) -> None:
+        if self.move["exact"]:
+            self.move["exact"][-1] = True
+            self.move["dwell"][-1] += dwell
+
+    def add(self, tip: np.ndarray, axis: np.ndarray, line: int, feed: float, duration: float,
+            rapid: bool, state: _State) -> bool:
+        if self.tip:
+            same_tip = np.allclose(tip, self.tip[-1], rtol=0, atol=1e-9)
+            if same_tip and float(np.dot(axis, self.axis[-1])) > 1.0 - 1e-15:
+                return False
+        if self.tip:
+            self.move["feed"].append(feed)
+            self.move["duration"].append(duration)
+            self.move["rapid"].append(rapid)
+            self.move["pos_tol"].append(0.0 if state.exact else state.pos_tol)
+            self.move["ori_tol"].append(0.0 if state.exact else state.ori_tol)
+            self.move["exact"].append(state.exact)
+            self.move["dwell"].append(0.0)
+        self.tip.append(tip.copy())
+        self.axis.append(axis.copy())
+        self.lines.append(line)
+        return True
+
+
+def parse_program(path: str | Path, machine: Machine, lines: Iterable[tuple[int, str]] | None = None) -> Program:
+    """Read a program into a :class:`Program`; ``lines`` overrides reading ``path``.
+
+    A/B/C words are joint positions (deg) of the machine's rotary axes of those names, turned
+    into a tool vector by forward kinematics; I/J/K (or A3=/B3=/C3=) are tool vectors.
+    """
+    where = str(path)
+    state = _State()
+    home_tip, home_axis = forward_kinematics(machine, np.zeros((1, len(machine.joints))))
+    state.axis = home_axis[0]
+    rotary_names = {j.name.upper(): i for i, j in enumerate(machine.joints) if j.is_rotary}
+    state.rotary = {name: 0.0 for name in rotary_names}
+    counts: Counter = Counter()
+    out = _Builder()
+    source = read_lines(Path(path)) if lines is None else lines
+    ended = False
+    for number, raw in source:
+        text = raw.strip()
+        if not text or text.startswith("%"):
+            continue
+        if text.startswith("/"):
+            counts["block-delete lines skipped"] += 1
+            continue
+        block = _strip_comments(text, where, number)
+        if not block:
+            continue
+        words = tokenize(block, where, number)
+        ended = _apply_block(words, state, out, machine, rotary_names, counts, where, number)
+        if ended:
+            break
+    if len(out.tip) < 2:
+        raise FircncError("no motion: the program needs at least two distinct positions", where,
+                          out.lines[0] if out.lines else None)
+    m = {k: np.array(v) for k, v in out.move.items()}
+    return Program(
+        source=where, tip=np.array(out.tip), axis=np.array(out.axis), lines=np.array(out.lines),
+        feed=m["feed"].astype(float), duration=m["duration"].astype(float), rapid=m["rapid"].astype(bool),
+        position_tolerance=m["pos_tol"].astype(float), orientation_tolerance=m["ori_tol"].astype(float),
+        exact_stop=m["exact"].astype(bool), dwell=m["dwell"].astype(float), counts=dict(counts),
+    )
+
+
+def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Builder, machine: Machine,
+                 rotary_names: dict[str, int], counts: Counter, where: str, line: int) -> bool:
+    """Apply one block to the modal state; add a waypoint for a motion. True at program end."""
+    def fail(message: str) -> FircncError:
+        return FircncError(message, where, line)
+
+    groups: dict[str, str] = {}
+    values: dict[str, tuple[float, str]] = {}
+    g_codes: list[float] = []
+    m_codes: list[float] = []
+    for letter, value, original in words:
+        if letter == "N":
+            continue
+        if letter == "G":
+            code = round(value, 1)
+            if code in _G_UNSUPPORTED:
+                raise fail(f"{original}: {_G_UNSUPPORTED[code]}")
+            if code not in _G_GROUPS:
+                raise fail(f"{original}: unknown or unsupported G code")
+            group = _G_GROUPS[code]
+            if group in groups:
+                raise fail(f"{original}: {groups[group]} and {original} are in the same modal group")
+            groups[group] = original
+            g_codes.append(code)
+        elif letter == "M":
+            m_codes.append(value)
+        elif letter in _IGNORED_LETTERS:
+            counts[f"{letter} words ignored"] += 1
+        elif letter in "XYZIJKABCFPQ":
+            if letter in values:
+                raise fail(f"{original}: {letter} appears twice in the block")
+            if letter in _ROTARY_LETTERS and letter not in rotary_names:
+                names = ", ".join(sorted(rotary_names))
+                raise fail(f"{original}: the machine has no rotary axis {letter} (its rotary axes: {names})")
+            values[letter] = (value, original)
+        elif letter in ("O",):
+            raise fail(f"{original}: O-word subroutines are not supported")
+        else:
+            raise fail(f"{original}: unknown word {letter}")
+    if "#" in "".join(o for _, _, o in words):  # pragma: no cover - '#' never tokenizes
+        raise fail("parameters (#) are not supported")
+
+    for code in g_codes:
+        if code in (0.0, 1.0):
+            state.motion = code
+        elif code == 80.0:
+            state.motion = None
+        elif code in (20.0, 21.0):
+            state.scale = INCH if code == 20.0 else 1.0
+        elif code in (90.0, 91.0):
+            state.incremental = code == 91.0
+        elif code in (93.0, 94.0):
+            state.inverse_time = code == 93.0
+            state.feed = None
+        elif code == 61.0:
+            state.exact = True
+        elif code == 64.0:
+            state.exact = False
+            state.pos_tol = math.nan
+            state.ori_tol = math.nan
+            if "P" in values:
+                tol = values.pop("P")
+                if tol[0] < 0:
+                    raise fail(f"{tol[1]}: the position tolerance must not be negative")
+                state.pos_tol = tol[0] * state.scale
+            if "Q" in values:
+                tol = values.pop("Q")
+                if tol[0] < 0:
+                    raise fail(f"{tol[1]}: the orientation tolerance (rad) must not be negative")
+                state.ori_tol = tol[0]
+    for code in m_codes:
+        if code in (0.0, 1.0):
+            out.stop_here()
+            counts["program stops (M0/M1)"] += 1
+        elif code in (2.0, 30.0):
+            return True
+        else:
+            counts["M codes ignored"] += 1
+
+    if "F" in values:
+        f_value, f_text = values.pop("F")
+        if f_value <= 0:
+            raise fail(f"{f_text}: the feed must be positive")
+        state.feed = f_value if state.inverse_time else f_value * state.scale / 60.0
+    if 4.0 in g_codes:
+        if "P" not in values:
+            raise fail("G4: a dwell needs P (seconds)")
+        p_value, p_text = values.pop("P")
+        if p_value < 0:
+            raise fail(f"{p_text}: the dwell must not be negative")
+        out.stop_here(p_value)
+        counts["dwells (G4)"] += 1
+    for letter in ("P", "Q"):
+        if letter in values:
+            raise fail(f"{values[letter][1]}: {letter} belongs with G4 or G64")
+
+    moved = [k for k in values if k in _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS]
+    if not moved:
+        return False
+    if state.motion is None:
+        raise fail(f"{values[moved[0]][1]}: coordinates without a motion mode (G0/G1)")
+    if 4.0 in g_codes:
+        raise fail("G4: a dwell block must not also move")
+
+    tip = state.tip.copy()
+    for i, letter in enumerate(_AXIS_LETTERS):
+        if letter in values:
+            v = values[letter][0] * state.scale
+            tip[i] = tip[i] + v if state.incremental else v
+    axis = state.axis
+    has_vector = any(k in values for k in _VECTOR_LETTERS)
+    has_rotary = any(k in values for k in _ROTARY_LETTERS)
+    if has_vector and has_rotary:
+        raise fail("a block must give the tool axis either as I J K or as rotary angles, not both")
+    if has_vector:
+        vec = np.array([values[k][0] if k in values else 0.0 for k in _VECTOR_LETTERS])
+        norm = float(np.linalg.norm(vec))
+        if norm < 1e-12:
+            texts = " ".join(values[k][1] for k in _VECTOR_LETTERS if k in values)
+            raise fail(f"{texts}: the tool vector is zero")
+        axis = vec / norm
+    elif has_rotary:
+        q = np.zeros(len(machine.joints))
+        low, high = machine.ranges()
+        for name, col in rotary_names.items():
+            if name in values:
+                deg, text = values[name]
+                new = deg + (state.rotary[name] if state.incremental else 0.0)
+                rad = math.radians(new)
+                if not low[col] - 1e-12 <= rad <= high[col] + 1e-12:
+                    raise fail(f"{text}: {name} is outside its range "
+                               f"{math.degrees(low[col]):g}..{math.degrees(high[col]):g} deg")
+                state.rotary[name] = new
+            q[col] = math.radians(state.rotary[name])
+        axis = forward_kinematics(machine, q[None, :])[1][0]
+
+    rapid = state.motion == 0.0
+    feed, duration = math.nan, math.nan
+    if not rapid:
+        if state.feed is None:
+            word = values[moved[0]][1]
+            if state.inverse_time:
+                raise fail(f"{word}: G93 inverse time needs F on every feed move")
+            raise fail(f"{word}: no feed: give F (mm/min) before or on the first feed move")
+        if state.inverse_time:
+            duration = 60.0 / state.feed
+        else:
+            feed = state.feed
+    if out.add(tip, axis, line, feed, duration, rapid, state):
+        counts["blocks with motion"] += 1
+    else:
+        counts["zero-length moves dropped"] += 1
+    if state.inverse_time:
+        state.feed = None
+    state.tip = tip
+    state.axis = axis
+    return False

@@ -1,0 +1,121 @@
+"""Measurements on a sampled trajectory: joint derivatives, limit ratios, path and axis errors.
+
+Joint velocity, acceleration and jerk are backward finite differences at the servo period
+(what a drive sees and what users compute from a log). Path errors are distances of each
+sample to the programmed polyline. Units: mm, rad, s. No I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fircnc.machine import Machine
+
+
+def joint_derivatives(joints: np.ndarray, rate: float) -> list[np.ndarray]:
+    """[velocity (N-1), acceleration (N-2), jerk (N-3)] by finite differences, per joint."""
+    out = []
+    d = joints
+    for order in (1, 2, 3):
+        d = np.diff(d, axis=0)
+        out.append(d * rate**order)
+    return out
+
+
+def limit_ratio_series(machine: Machine, joints: np.ndarray, rate: float) -> np.ndarray:
+    """(N, 3, n_joints): |v|/V, |a|/A, |j|/J at each sample (0 where undefined).
+
+    A difference is assigned to the middle of the samples it spans (rounded up), so a
+    violation is attributed to the time where it happens.
+    """
+    n = len(joints)
+    limits = machine.limit_table()
+    out = np.zeros((n, 3, joints.shape[1]))
+    for order, deriv in enumerate(joint_derivatives(joints, rate)):
+        if len(deriv) == 0:
+            continue
+        lo = (order + 2) // 2
+        out[lo:lo + len(deriv), order] = np.abs(deriv) / limits[:, order]
+    return out
+
+
+@dataclass(frozen=True)
+class LimitPeak:
+    """Peak of one quantity of one joint: value (internal units), ratio to the limit, sample."""
+
+    joint: str
+    quantity: str
+    value: float
+    ratio: float
+    index: int
+
+
+QUANTITIES = ("velocity", "acceleration", "jerk")
+
+
+def limit_peaks(machine: Machine, joints: np.ndarray, rate: float) -> list[LimitPeak]:
+    """Peak |velocity|, |acceleration|, |jerk| of every joint with its ratio to the limit."""
+    series = limit_ratio_series(machine, joints, rate)
+    limits = machine.limit_table()
+    peaks = []
+    for j, name in enumerate(machine.joint_names):
+        for q, quantity in enumerate(QUANTITIES):
+            idx = int(np.argmax(series[:, q, j]))
+            ratio = float(series[idx, q, j])
+            peaks.append(LimitPeak(name, quantity, ratio * limits[j, q], ratio, idx))
+    return peaks
+
+
+def _candidate_pairs(first: np.ndarray, stop: np.ndarray, move_count: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(sample, segment) pairs: the moves under way at each sample and the last completed one."""
+    lo = np.clip(first - 1, 0, move_count - 1)
+    hi = np.clip(np.maximum(stop, lo + 1), 1, move_count)
+    counts = hi - lo
+    sample = np.repeat(np.arange(len(first)), counts)
+    segment = np.repeat(lo, counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    return sample, segment, np.cumsum(counts) - counts
+
+
+def segment_projection(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Parameter s in [0, 1] of the nearest point of segments a-b (N,3) to ``points``, and distance."""
+    d = b - a
+    length2 = np.einsum("ni,ni->n", d, d)
+    s = np.where(length2 > 0, np.einsum("ni,ni->n", points - a, d) / np.where(length2 > 0, length2, 1.0), 0.0)
+    s = np.clip(s, 0.0, 1.0)
+    return s, np.linalg.norm(points - (a + s[:, None] * d), axis=1)
+
+
+def angle_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Angle (rad) between rows of u and v, accurate for small angles."""
+    u = u / np.linalg.norm(u, axis=1, keepdims=True)
+    v = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ni,ni->n", u, v))
+
+
+def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis: np.ndarray,
+                first: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Tool-tip deviation (mm) from the programmed polyline and tool-axis deviation (rad).
+
+    Candidates for each sample are the moves ``[first - 1, stop)`` (see
+    :func:`fircnc.trajectory.active_range`). The axis is compared with the programmed axis
+    interpolated along the nearest move at the nearest point, ``(1 - s) O_k + s O_k+1``
+    (orientation-only moves: ``s`` from the Q path). Returns both errors and the segment.
+    """
+    moves = len(way_tip) - 1
+    sample, seg, group = _candidate_pairs(first, stop, moves)
+    s, dist = segment_projection(tip[sample], way_tip[seg], way_tip[seg + 1])
+    tip_len = np.linalg.norm(way_tip[seg + 1] - way_tip[seg], axis=1)
+    q = tip[sample] + axis[sample]
+    s_q, _ = segment_projection(q, way_tip[seg] + way_axis[seg], way_tip[seg + 1] + way_axis[seg + 1])
+    s = np.where(tip_len > 1e-9, s, s_q)
+    programmed = (1.0 - s)[:, None] * way_axis[seg] + s[:, None] * way_axis[seg + 1]
+    ang = angle_between(axis[sample], programmed)
+    # nearest segment by tip distance; the angle there
+    key = dist + 1e-12 * ang
+    tip_err = np.minimum.reduceat(key, group)
+    best = np.full(len(first), -1)
+    is_best = key <= tip_err[sample]
+    best[sample[is_best][::-1]] = np.arange(len(sample))[is_best][::-1]
+    return dist[best], ang[best], seg[best]

@@ -1,0 +1,294 @@
+"""The FIR corner-smoothing planner: pulse timing (Eqs. 9, 12-13) and feed scaling (Eqs. 14-15).
+
+Data flow: :class:`~fircnc.gcode.Program` -> waypoints on P and Q -> pulse durations scaled to
+the joint limits -> overlapping times at the corners -> :class:`~fircnc.trajectory.Plan`,
+then measured on its servo-rate samples and repaired locally until every sample is within the
+tolerances and the joint limits. Units: mm, s, rad. No I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fircnc.errors import FircncError
+from fircnc.fir import FirChain
+from fircnc.gcode import Program
+from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
+from fircnc.machine import Machine
+from fircnc.measure import limit_ratio_series, path_errors
+from fircnc.trajectory import Plan, Trajectory, active_range, layout, sample, sample_times
+
+_TINY = 1e-9
+LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """What the user asks of the planner.
+
+    ``position_tolerance`` mm and ``orientation_tolerance`` rad at each corner (where the
+    program gives none); ``tolerance_mode`` is ``"corner"`` (the paper: distance from the corner
+    point to the blend) or ``"contour"`` (deviation from the programmed path). ``fir_delays``
+    in s, ``servo_rate`` Hz, ``tool_offset`` H mm. ``repair`` runs the measured guarantee.
+    """
+
+    position_tolerance: float = 0.3
+    orientation_tolerance: float = 0.03
+    tolerance_mode: str = "corner"
+    fir_delays: tuple[float, ...] = (0.100, 0.060)
+    servo_rate: float = 1000.0
+    tool_offset: float = 1.0
+    repair: bool = True
+    max_passes: int = 40
+
+    @classmethod
+    def for_machine(cls, machine: Machine, **overrides) -> "PlanOptions":
+        c = machine.controller
+        base = dict(position_tolerance=c.position_tolerance, orientation_tolerance=c.orientation_tolerance,
+                    fir_delays=c.fir_delays, servo_rate=c.servo_rate, tool_offset=c.tool_offset)
+        base.update({k: v for k, v in overrides.items() if v is not None})
+        return cls(**base)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A plan, its samples, and what it took: ``feed_scale`` is alpha per move (>= 1)."""
+
+    plan: Plan
+    trajectory: Trajectory
+    feed_scale: np.ndarray
+    position_tolerance: np.ndarray
+    orientation_tolerance: np.ndarray
+    passes: int
+    exact_stop_duration: float
+    tip_error: np.ndarray = field(repr=False)
+    axis_error: np.ndarray = field(repr=False)
+
+
+def tool_tip_overlap(dv_p: np.ndarray, tolerance: np.ndarray, fir: FirChain) -> np.ndarray:
+    """T_k for the tool-tip error, Eq. (9): the blend midpoint is e(T_k) |F2 t2 - F1 t1| from the corner.
+
+    ``dv_p`` (K,3) is F_p2 t_p2 - F_p1 t_p1 in mm/s, ``tolerance`` (K) mm.
+    """
+    speed = np.linalg.norm(dv_p, axis=1)
+    factor = np.where(speed > _TINY, tolerance / np.maximum(speed, _TINY), np.inf)
+    return np.where(np.isinf(factor), fir.total_delay, fir.overlap_for_deviation_factor(np.where(np.isinf(factor), 0, factor)))
+
+
+def orientation_overlap(dv_p: np.ndarray, dv_q: np.ndarray, corner_axis: np.ndarray, tolerance: np.ndarray,
+                        tool_offset: float, fir: FirChain) -> np.ndarray:
+    """T_k for the tool-axis error, Eqs. (10)-(13).
+
+    At the blend midpoint Q - P = H O_2 + (dv_q - dv_p) e(T_k) (Eq. 11), so with
+    M = (dv_q - dv_p) / H the angle to O_2 reaches ``tolerance`` (rad) where
+    (|M|^2 cos^2 - (O_2.M)^2) e^2 + 2 (cos^2 - 1)(O_2.M) e + cos^2 - 1 = 0:
+    Eq. (12) with e = T_k^3 / (48 T1 T2) and Eq. (13) with e = (3 (T_k - T2)^2 + T2^2) / (24 T1)
+    are this quadratic written in T_k. The smallest admissible root e gives T_k.
+    """
+    m = (dv_q - dv_p) / tool_offset
+    cos2 = np.cos(tolerance) ** 2
+    o_m = np.einsum("ni,ni->n", corner_axis, m)
+    a = cos2 * np.einsum("ni,ni->n", m, m) - o_m**2
+    b = 2.0 * (cos2 - 1.0) * o_m
+    c = cos2 - 1.0
+    disc = b * b - 4.0 * a * c
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    q = -0.5 * (b + np.where(b >= 0, sq, -sq))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        roots = np.stack([np.where(np.abs(a) > 1e-300, q / a, np.inf), np.where(q != 0, c / q, np.inf)], axis=1)
+    ok = (disc >= 0)[:, None] & np.isfinite(roots) & (roots > 0)
+    ok &= (1.0 + roots * o_m[:, None]) > 0  # same side as O_2 (squaring lost the sign)
+    e = np.where(ok, roots, np.inf).min(axis=1)
+    return np.where(np.isfinite(e), fir.overlap_for_deviation_factor(np.where(np.isfinite(e), e, 0)), fir.total_delay)
+
+
+def corner_overlaps(plan_waypoints: np.ndarray, pulse: np.ndarray, corner_axis: np.ndarray,
+                    position_tolerance: np.ndarray, orientation_tolerance: np.ndarray,
+                    tool_offset: float, fir: FirChain) -> np.ndarray:
+    """Overlapping time T_k (K-1) of each corner: the smaller of Eq. (9) and Eqs. (12)-(13).
+
+    Zero tolerance gives T_k = 0 (exact stop). T_k is capped so that the analysis holds: at
+    most Td, T_k / 2 within both pulses, and the two corners of a move share its pulse plus Td.
+    """
+    vel = np.diff(plan_waypoints, axis=0) / pulse[:, None]
+    dv = vel[1:] - vel[:-1]
+    t_p = tool_tip_overlap(dv[:, :3], position_tolerance, fir)
+    t_o = orientation_overlap(dv[:, :3], dv[:, 3:], corner_axis, orientation_tolerance, tool_offset, fir)
+    overlap = np.minimum(t_p, t_o)
+    overlap = np.where((position_tolerance <= 0) | (orientation_tolerance <= 0), 0.0, overlap)
+    return cap_overlaps(overlap, pulse, fir.total_delay)
+
+
+def cap_overlaps(overlap: np.ndarray, pulse: np.ndarray, total_delay: float) -> np.ndarray:
+    """Keep each corner a two-pulse blend (method notes): T_k <= Td, T_k <= 2 Tv of both
+    moves, and T_(k-1) + T_k <= Tv_k + Td for the move between two corners (shared pro rata)."""
+    overlap = np.minimum(overlap, np.minimum(total_delay, 2.0 * np.minimum(pulse[:-1], pulse[1:])))
+    if len(overlap) > 1:
+        budget = pulse[1:-1] + total_delay
+        need = overlap[:-1] + overlap[1:]
+        share = np.where(need > budget, budget / np.maximum(need, _TINY), 1.0)
+        factor = np.ones_like(overlap)
+        factor[:-1] = np.minimum(factor[:-1], share)
+        factor[1:] = np.minimum(factor[1:], share)
+        overlap = overlap * factor
+    return overlap
+
+
+def _first_unreachable(machine: Machine, program: Program) -> int | None:
+    """Index of the first waypoint whose tool axis no in-range rotary setting reaches."""
+    angles, _, unreachable = rotary_solutions(machine, program.axis)
+    low, high = machine.ranges()
+    rot = np.where(machine.rotary_mask)[0]
+    lo, hi = low[rot], high[rot]
+    two_pi = 2 * np.pi
+    # an angle fits if some whole-turn shift puts it in range
+    fits = (np.ceil((lo - angles) / two_pi) * two_pi + angles <= hi + 1e-9) | ~np.isfinite(lo)
+    ok = fits.all(axis=2).any(axis=1) & ~unreachable
+    bad = np.where(~ok)[0]
+    return int(bad[0]) if len(bad) else None
+
+
+def waypoints_pq(program: Program, tool_offset: float) -> np.ndarray:
+    """(W, 6) waypoints: tool tip P and Q = P + H O, Eq. (8)."""
+    return np.hstack([program.tip, program.tip + tool_offset * program.axis])
+
+
+def programmed_pulses(program: Program, machine: Machine, waypoints: np.ndarray) -> np.ndarray:
+    """Pulse duration Tv = L / F of each move at the programmed feed (s).
+
+    L is the tool-tip length, or the Q-path length for a move that only turns the tool axis;
+    G93 moves take their programmed time; rapids start at 10x the fastest linear joint and are
+    brought down by the joint limits.
+    """
+    disp = np.diff(waypoints, axis=0)
+    lp = np.linalg.norm(disp[:, :3], axis=1)
+    lq = np.linalg.norm(disp[:, 3:], axis=1)
+    length = np.where(lp > _TINY, lp, lq)
+    rapid_feed = 10.0 * max(lim.velocity for j, lim in zip(machine.joints, machine.limits) if not j.is_rotary)
+    feed = np.where(program.rapid, rapid_feed, program.feed)
+    pulse = np.where(np.isfinite(program.duration), program.duration, length / feed)
+    return np.maximum(pulse, _TINY)
+
+
+def _limit_scale(ratios: np.ndarray, owner_first: np.ndarray, owner_stop: np.ndarray, moves: int) -> np.ndarray:
+    """Per-move alpha from per-sample limit ratios: the worst ratio while the move is under way.
+
+    Eq. (14) gives max(v, sqrt(a), cbrt(j)) for a time-scaled profile and Eq. (15) the plain
+    ratios during the ramps; with fixed filter delays the acceleration and jerk of the ramps
+    scale linearly with the feed, so the plain ratio is the one that restores the limit.
+    """
+    worst = ratios.max(axis=(1, 2))
+    bad = np.where(worst > 1.0 - LIMIT_MARGIN)[0]
+    alpha = np.ones(moves)
+    if len(bad) == 0:
+        return alpha
+    sample, move, _ = _ranges_to_pairs(owner_first[bad], owner_stop[bad])
+    np.maximum.at(alpha, move, worst[bad][sample] / (1.0 - 2 * LIMIT_MARGIN))
+    return alpha
+
+
+def plan_program(program: Program, machine: Machine, options: PlanOptions) -> PlanResult:
+    """Plan a program on a machine (see the module docstring); raises FircncError for bad input."""
+    if options.tolerance_mode not in ("corner", "contour"):
+        raise ValueError(f"unknown tolerance mode {options.tolerance_mode!r}")
+    bad = _first_unreachable(machine, program)
+    if bad is not None:
+        raise FircncError(f"tool axis {np.round(program.axis[bad], 4).tolist()} is outside the reach "
+                          f"of the rotary axes within their ranges", program.source, int(program.lines[bad]))
+    fir = FirChain(options.fir_delays)
+    td = fir.total_delay
+    way = waypoints_pq(program, options.tool_offset)
+    moves = program.move_count
+    pos_tol = np.where(np.isnan(program.position_tolerance), options.position_tolerance, program.position_tolerance)
+    ori_tol = np.where(np.isnan(program.orientation_tolerance), options.orientation_tolerance, program.orientation_tolerance)
+    stop_at = program.exact_stop.copy()
+    stop_at[-1] = True
+    corner_pos = np.where(stop_at[:-1], 0.0, pos_tol[:-1])
+    corner_ori = np.where(stop_at[:-1], 0.0, ori_tol[:-1])
+    base_pulse = programmed_pulses(program, machine, way)
+    scale = np.ones(moves)
+
+    def make_plan(pulse: np.ndarray, overlap: np.ndarray) -> Plan:
+        return Plan(way, layout(pulse, overlap, program.dwell, td), pulse, overlap, fir,
+                    options.tool_offset, program.move_lines, program.feed)
+
+    def run(plan: Plan) -> Trajectory:
+        try:
+            return sample(plan, machine, options.servo_rate)
+        except UnreachableError as exc:
+            first, _ = active_range(plan, sample_times(plan.duration, options.servo_rate)[exc.index:exc.index + 1])
+            line = int(plan.lines[min(int(first[0]), moves - 1)])
+            raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source, line) from None
+
+    # Feed scaling on each move's own rest-to-rest profile (Eqs. 14-15), iterated to the limits.
+    zero = np.zeros(moves - 1)
+    for _ in range(20):
+        plan = make_plan(base_pulse * scale, zero)
+        traj = run(plan)
+        first, stop = active_range(plan, traj.t)
+        alpha = _limit_scale(limit_ratio_series(machine, traj.joints, options.servo_rate), first,
+                             np.maximum(stop, first + 1).clip(max=moves), moves)
+        if (alpha <= 1.0).all():
+            break
+        scale *= alpha
+    exact_stop_duration = plan.duration
+
+    # Corners timed on the scaled feeds, then measured and repaired locally.
+    shrink = np.ones(moves - 1)
+    passes = 0
+    axis_unit = program.axis
+    for passes in range(1, options.max_passes + 1):
+        pulse = base_pulse * scale
+        overlap = corner_overlaps(way, pulse, axis_unit[1:-1], corner_pos, corner_ori, options.tool_offset, fir) * shrink
+        plan = make_plan(pulse, overlap)
+        traj = run(plan)
+        first, stop = active_range(plan, traj.t)
+        tip_err, axis_err, seg = path_errors(traj.tip, traj.axis, program.tip, program.axis, first, stop)
+        if not options.repair:
+            break
+        ratios = limit_ratio_series(machine, traj.joints, options.servo_rate)
+        alpha = _limit_scale(ratios, first, np.maximum(stop, first + 1).clip(max=moves), moves)
+        corner_shrink = _tolerance_shrink(tip_err, axis_err, first, stop, corner_pos, corner_ori, moves)
+        if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all():
+            break
+        scale *= alpha
+        shrink *= corner_shrink
+    else:
+        raise FircncError(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
+                          program.source)
+    return PlanResult(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_duration, tip_err, axis_err)
+
+
+def _ranges_to_pairs(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flatten index ranges [lo, hi) per sample into (sample, index) pairs and group starts."""
+    counts = hi - lo
+    sample = np.repeat(np.arange(len(lo)), counts)
+    index = np.repeat(lo, counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    return sample, index, np.cumsum(counts) - counts
+
+
+def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarray, stop: np.ndarray,
+                      corner_pos: np.ndarray, corner_ori: np.ndarray, moves: int) -> np.ndarray:
+    """Factor (<= 1) for the overlap of every corner blended at a sample out of tolerance.
+
+    A sample may belong to the corners between the moves ``[first - 1, stop)``; its tolerance
+    is the tightest of theirs. A sample on a single move has nothing to blend.
+    """
+    factor = np.ones(max(moves - 1, 0))
+    if moves < 2:
+        return factor
+    c_lo = np.clip(first - 1, 0, moves - 2)
+    c_hi = np.clip(stop - 1, c_lo, moves - 1)
+    blended = c_hi > c_lo
+    c_lo, c_hi = c_lo[blended], c_hi[blended]
+    if len(c_lo) == 0:
+        return factor
+    sample, corner, group = _ranges_to_pairs(c_lo, c_hi)
+    tp = np.maximum(np.minimum.reduceat(corner_pos[corner], group), _TINY)
+    to = np.maximum(np.minimum.reduceat(corner_ori[corner], group), _TINY)
+    over = np.maximum(tip_err[blended] / tp, axis_err[blended] / to)
+    worst = over[sample]
+    np.minimum.at(factor, corner, np.where(worst > 1.0, 0.98 / np.sqrt(np.maximum(worst, 1.0)), 1.0))
+    return factor

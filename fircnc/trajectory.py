@@ -1,0 +1,149 @@
+"""The planned motion in closed form, and its samples at the servo rate.
+
+A :class:`Plan` is a train of velocity pulses, one per move, on the 6-D path (P, Q) passed
+through a FIR chain. Its pose at any time is the waypoint of the last completed prefix of
+moves plus the fractions of the moves still under way (method notes, "Closed form"): exact,
+no drift, and the last sample is exactly on the last waypoint. No I/O.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fircnc.fir import FirChain
+from fircnc.kinematics import inverse_kinematics
+from fircnc.machine import Machine
+
+BLOCK = 16384  # samples evaluated at once: bounds the memory of the (sample, move) pairs
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Timing of the velocity pulses.
+
+    ``waypoints`` (K+1, 6): P and Q = P + H O in mm. Per move (K): pulse ``start`` and
+    duration ``pulse`` in s. ``overlap`` (K-1): the overlapping time T_k of each corner, s.
+    ``lines`` (K): program line of each move. ``programmed_feed`` (K) mm/s (nan: rapid or G93).
+    """
+
+    waypoints: np.ndarray
+    start: np.ndarray
+    pulse: np.ndarray
+    overlap: np.ndarray
+    fir: FirChain
+    tool_offset: float
+    lines: np.ndarray
+    programmed_feed: np.ndarray
+
+    @property
+    def displacement(self) -> np.ndarray:
+        """(K, 6) displacement of each move on P and Q, mm."""
+        return np.diff(self.waypoints, axis=0)
+
+    @property
+    def tip_length(self) -> np.ndarray:
+        return np.linalg.norm(self.displacement[:, :3], axis=1)
+
+    @property
+    def feed(self) -> np.ndarray:
+        """Planned P-path feed of each move (pulse height), mm/s: Fp = Lp / Tv."""
+        return self.tip_length / self.pulse
+
+    @property
+    def axis_feed(self) -> np.ndarray:
+        """Planned Q-path feed, synchronised with P: Fq = Lq / Tv (= Fp Lq / Lp), mm/s."""
+        return np.linalg.norm(self.displacement[:, 3:], axis=1) / self.pulse
+
+    @property
+    def end(self) -> np.ndarray:
+        """Time each move's filtered motion is complete: start + Tv + Td, s."""
+        return self.start + self.pulse + self.fir.total_delay
+
+    @property
+    def duration(self) -> float:
+        """Cycle time, s."""
+        return float(self.end.max()) if len(self.end) else 0.0
+
+    def blend_midpoints(self) -> np.ndarray:
+        """Time of the middle of each corner blend, s: next pulse start + T_k / 2."""
+        return self.start[1:] + 0.5 * self.overlap
+
+
+def layout(pulse: np.ndarray, overlap: np.ndarray, dwell: np.ndarray, total_delay: float) -> np.ndarray:
+    """Pulse start times: s_{k+1} = s_k + Tv_k + Td - T_k + dwell_k (T_k = Td - T_dwell)."""
+    gaps = pulse[:-1] + total_delay - overlap + dwell[:-1]
+    return np.concatenate([[0.0], np.cumsum(gaps)])
+
+
+def evaluate(plan: Plan, t: np.ndarray, derivative: int = 0) -> np.ndarray:
+    """Pose (N, 6: P then Q, mm) or its time derivative (mm/s^d) at times ``t`` (s)."""
+    t = np.asarray(t, dtype=float)
+    out = np.empty((len(t), plan.waypoints.shape[1]))
+    for lo in range(0, len(t), BLOCK):
+        out[lo:lo + BLOCK] = _evaluate_block(plan, t[lo:lo + BLOCK], derivative)
+    return out
+
+
+def active_range(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each time, moves [first, stop) may be under way; all before ``first`` are complete."""
+    prefix_end = np.maximum.accumulate(plan.end)
+    first = np.searchsorted(prefix_end, t, side="right")
+    stop = np.searchsorted(plan.start, t, side="right")
+    return first, np.maximum(stop, first)
+
+
+def _evaluate_block(plan: Plan, t: np.ndarray, derivative: int) -> np.ndarray:
+    first, stop = active_range(plan, t)
+    counts = stop - first
+    sample = np.repeat(np.arange(len(t)), counts)
+    offset = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+    move = np.repeat(first, counts) + offset
+    frac = plan.fir.pulse_fraction(t[sample] - plan.start[move], plan.pulse[move], derivative)
+    disp = plan.displacement
+    if derivative == 0:
+        out = plan.waypoints[np.minimum(first, len(plan.waypoints) - 1)].copy()
+    else:
+        out = np.zeros((len(t), disp.shape[1]))
+    for c in range(disp.shape[1]):
+        out[:, c] += np.bincount(sample, weights=disp[move, c] * frac, minlength=len(t))
+    return out
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Samples of a plan at the servo rate.
+
+    ``t`` (N) s; ``tip`` (N,3) mm and ``axis`` (N,3) unit, workpiece frame; ``joints`` (N,5) in
+    internal units (mm, rad), columns in ``joint_names`` order.
+    """
+
+    t: np.ndarray
+    tip: np.ndarray
+    axis: np.ndarray
+    joints: np.ndarray
+    joint_names: tuple[str, ...]
+    rate: float
+
+
+def sample_times(duration: float, rate: float) -> np.ndarray:
+    """Servo ticks i / rate from 0 through the first tick at or after ``duration``."""
+    count = int(np.ceil(duration * rate - 1e-9)) + 1
+    return np.arange(count) / rate
+
+
+def poses(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tool tip (N,3) and unit tool axis (N,3) at times ``t``: O = (Q - P) / |Q - P|, Eq. (8)."""
+    pq = evaluate(plan, t)
+    tip = pq[:, :3]
+    axis = pq[:, 3:] - tip
+    return tip, axis / np.linalg.norm(axis, axis=1, keepdims=True)
+
+
+def sample(plan: Plan, machine: Machine, rate: float, start_joints: np.ndarray | None = None) -> Trajectory:
+    """Sample a plan at ``rate`` Hz and solve the inverse kinematics of every sample."""
+    t = sample_times(plan.duration, rate)
+    tip, axis = poses(plan, t)
+    joints = inverse_kinematics(machine, tip, axis, start=start_joints)
+    return Trajectory(t, tip, axis, joints, machine.joint_names, rate)
