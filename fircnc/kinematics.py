@@ -89,21 +89,25 @@ def _rotary_factor(machine: Machine) -> _RotaryFactor:
     return _RotaryFactor(u1, u2, s1, s2, c1, c2)
 
 
-def _rotation_angle(u: np.ndarray, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Paden-Kahan subproblem 1: angle (N) rotating x onto y about u; and where it is free."""
+def _rotation_angle(u: np.ndarray, x: np.ndarray, y: np.ndarray,
+                    cone: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Paden-Kahan subproblem 1: angle (N) rotating x onto y about u (the nearest one when y is
+    off x's cone); and where it is free: x within ``cone`` rad of the axis u."""
     xp = x - np.outer(x @ u, u)
     yp = y - np.outer(y @ u, u)
-    free = np.linalg.norm(xp, axis=1) < _SINGULAR
+    free = np.linalg.norm(xp, axis=1) < max(_SINGULAR, np.sin(cone))
     angle = np.arctan2(np.cross(xp, yp) @ u, np.einsum("ni,ni->n", xp, yp))
     return angle, free
 
 
-def rotary_solutions(machine: Machine, axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def rotary_solutions(machine: Machine, axis: np.ndarray,
+                     singular_cone: float = 0.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Both rotary solutions for tool axes ``axis`` (N,3, workpiece frame).
 
     Paden-Kahan subproblem 2 (any pair of non-parallel axes, so non-orthogonal heads work).
     Returns angles (N, 2 branches, 2 rotary joints) in (-pi, pi], a mask (N, 2 branches,
-    2 joints) of angles that are free (singularity), and a mask (N) of unreachable axes.
+    2 joints) of angles that are free: at a singularity, or within ``singular_cone`` rad of
+    one (there the angle is ill-conditioned), and a mask (N) of unreachable axes.
     """
     f = _rotary_factor(machine)
     p = np.array(machine.tool_axis)
@@ -122,13 +126,22 @@ def rotary_solutions(machine: Machine, axis: np.ndarray) -> tuple[np.ndarray, np
     order = np.argsort(cols)  # output columns in joint order
     for b, sign in enumerate((1.0, -1.0)):
         c = np.outer(alpha, f.u1) + np.outer(beta, f.u2) + np.outer(sign * gamma, cross)
-        phi2, free2 = _rotation_angle(f.u2, np.broadcast_to(p, c.shape), c)
-        phi1, free1 = _rotation_angle(f.u1, c, q)
+        phi2, free2 = _rotation_angle(f.u2, np.broadcast_to(p, c.shape), c, singular_cone)
+        phi1, free1 = _rotation_angle(f.u1, c, q, singular_cone)
         theta = np.stack([f.sign1 * phi1, f.sign2 * phi2], axis=1)
         frees = np.stack([free1, free2], axis=1)
         angles[:, b] = theta[:, order]
         free[:, b] = frees[:, order]
     return angles, free, unreachable
+
+
+def _free_in_factor_order(machine: Machine, free: np.ndarray) -> np.ndarray:
+    """Free mask (N, 2) of one branch reordered from joint order to (phi1, phi2) order."""
+    f = _rotary_factor(machine)
+    order = np.argsort((f.col1, f.col2))
+    out = np.empty_like(free)
+    out[:, order] = free
+    return out
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
@@ -205,19 +218,101 @@ def _linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarra
     return out
 
 
+def _bridge(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Replace each run of masked samples by the quintic that continues value, first and second
+    difference of the samples on both sides (C2 across the run). A run at the start of the data
+    starts at rest, one at the end comes to rest, each moving half as far as its neighbour's
+    velocity would carry it over the run."""
+    out = values.copy()
+    n = len(values)
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    for start, stop in zip(np.where(edges == 1)[0], np.where(edges == -1)[0]):
+        left, right = start - 1, stop
+        if left < 0 and right >= n:
+            continue
+        h = float(right - left)
+
+        v0 = a0 = v1 = a1 = 0.0
+        if 2 <= left < n and not mask[left - 1] and not mask[left - 2]:
+            v0 = values[left] - values[left - 1]
+            a0 = values[left] - 2 * values[left - 1] + values[left - 2]
+        if 0 <= right and right + 2 < n and not mask[right + 1] and not mask[right + 2]:
+            v1 = values[right + 1] - values[right]
+            a1 = values[right + 2] - 2 * values[right + 1] + values[right]
+        if left < 0:  # run at the start: begin at rest, reaching the motion after the run
+            left, y1 = start - 1, values[right]
+            h = float(right - left)
+            y0 = y1 - 0.5 * v1 * h
+        elif right >= n:  # run at the end: come to rest
+            right, y0 = stop, values[left]
+            h = float(right - left)
+            y1 = y0 + 0.5 * v0 * h
+        else:
+            y0, y1 = values[left], values[right]
+        d0, d1, c0, c1 = v0 * h, v1 * h, a0 * h * h, a1 * h * h
+        s = (np.arange(start, stop) - left) / h
+        # quintic Hermite basis
+        h0 = 1 - 10 * s**3 + 15 * s**4 - 6 * s**5
+        h1 = s - 6 * s**3 + 8 * s**4 - 3 * s**5
+        h2 = 0.5 * (s**2 - 3 * s**3 + 3 * s**4 - s**5)
+        h3 = 10 * s**3 - 15 * s**4 + 6 * s**5
+        h4 = -4 * s**3 + 7 * s**4 - 3 * s**5
+        h5 = 0.5 * (s**3 - 2 * s**4 + s**5)
+        out[start:stop] = y0 * h0 + d0 * h1 + c0 * h2 + y1 * h3 + d1 * h4 + c1 * h5
+    return out
+
+
+def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, free: np.ndarray) -> np.ndarray:
+    """Across each run of samples near a singularity, move the free rotary axis smoothly from
+    its motion before the run to its motion after it (:func:`_bridge`), and set the other
+    rotary axis to the angle that then comes nearest the wanted tool axis (subproblem 1 on
+    the projection).
+
+    The tool axis error this leaves is at most about twice the cone angle.
+    """
+    f = _rotary_factor(machine)
+    out = q.copy()
+    n = len(q)
+    idx = np.arange(n)
+    for free_col, other_col, u_free, sign_free, u_other, sign_other, first in (
+            (f.col1, f.col2, f.u1, f.sign1, f.u2, f.sign2, True),
+            (f.col2, f.col1, f.u2, f.sign2, f.u1, f.sign1, False)):
+        k = 0 if first else 1
+        mask = free[:, k]
+        if not mask.any() or mask.all():
+            continue
+        out[:, free_col] = _bridge(q[:, free_col], mask)
+        rows = np.where(mask)[0]
+        target = axis[rows] / np.linalg.norm(axis[rows], axis=1, keepdims=True)
+        p = np.broadcast_to(np.array(machine.tool_axis), target.shape)
+        phi_free = sign_free * out[rows, free_col]
+        if first:  # q = R(u1, phi1) R(u2, phi2) p: rotate the target back by phi1, then solve phi2
+            back = np.einsum("nij,nj->ni", rotation_matrices(u_free, -phi_free), target)
+            phi, _ = _rotation_angle(u_other, p, back)
+        else:  # q = R(u1, phi1) c with c = R(u2, phi2) p fixed: solve phi1
+            c = np.einsum("nij,nj->ni", rotation_matrices(u_free, phi_free), p)
+            phi, _ = _rotation_angle(u_other, c, target)
+        new = sign_other * phi
+        old = q[rows, other_col]
+        out[rows, other_col] = new + TWO_PI * np.round((old - new) / TWO_PI)
+    return out
+
+
 def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
-                       start: np.ndarray | None = None) -> np.ndarray:
+                       start: np.ndarray | None = None, singular_cone: float = 0.0) -> np.ndarray:
     """Joint values (N,5, mm and rad) for tool tips ``tip`` and tool axes ``axis`` (N,3 each).
 
     The samples are taken as one continuous motion: of the two solutions, the one that stays
     inside the joint ranges and starts nearest ``start`` (or home) is followed; it may cross to
     the other solution at a singularity, where the free rotary axis is held where it was.
     Endless rotary axes wind freely; limited ones are shifted by whole turns into range.
+    Within ``singular_cone`` rad of a singularity the free axis is bridged linearly (see
+    :func:`_bridge_singular_runs`): the tool axis may then deviate by up to about twice the cone.
     Raises :class:`UnreachableError` for a tool axis no rotary setting gives.
     """
     tip = np.atleast_2d(np.asarray(tip, dtype=float))
     axis = np.atleast_2d(np.asarray(axis, dtype=float))
-    angles, free, unreachable = rotary_solutions(machine, axis)
+    angles, free, unreachable = rotary_solutions(machine, axis, singular_cone)
     if unreachable.any():
         i = int(np.argmax(unreachable))
         raise UnreachableError(f"tool axis {np.round(axis[i], 6).tolist()} is outside the reach of the rotary axes", i)
@@ -229,6 +324,8 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         q = np.zeros((len(tip), len(machine.joints)))
         ref = None if start is None else np.asarray(start)[rot]
         q[:, rot] = _shift_into_range(branches[:, b], low[rot], high[rot], ref)
+        if singular_cone > 0 and free.any():
+            q = _bridge_singular_runs(machine, q, axis, _free_in_factor_order(machine, free[:, 0]))
         q = _linear_solve(machine, q, tip)
         excess = (np.maximum(low - q, 0) + np.maximum(q - high, 0)).max()
         home = np.zeros(len(machine.joints)) if start is None else np.asarray(start)

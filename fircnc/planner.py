@@ -22,6 +22,8 @@ from fircnc.trajectory import Plan, Trajectory, active_range, layout, sample, sa
 
 _TINY = 1e-9
 LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
+EXACT_STOP_TARGET = 1.0  # rest-to-rest profiles are scaled to this ratio: finite differences
+# at the servo rate depend on where the ticks fall on the pulses, which shifts once corners blend
 
 
 @dataclass(frozen=True)
@@ -41,7 +43,16 @@ class PlanOptions:
     servo_rate: float = 1000.0
     tool_offset: float = 1.0
     repair: bool = True
-    max_passes: int = 40
+    max_passes: int = 60
+    singular_cone: float | None = None
+
+    def cone(self, orientation_tolerances: np.ndarray) -> float:
+        """Cone (rad) around a singularity where the free rotary axis is bridged: a quarter of
+        the tightest positive orientation tolerance, so the axis error it adds stays below half."""
+        if self.singular_cone is not None:
+            return self.singular_cone
+        positive = orientation_tolerances[orientation_tolerances > 0]
+        return 0.25 * float(positive.min()) if len(positive) else 1e-4
 
     @classmethod
     def for_machine(cls, machine: Machine, **overrides) -> "PlanOptions":
@@ -99,7 +110,8 @@ def orientation_overlap(dv_p: np.ndarray, dv_q: np.ndarray, corner_axis: np.ndar
     with np.errstate(divide="ignore", invalid="ignore"):
         roots = np.stack([np.where(np.abs(a) > 1e-300, q / a, np.inf), np.where(q != 0, c / q, np.inf)], axis=1)
     ok = (disc >= 0)[:, None] & np.isfinite(roots) & (roots > 0)
-    ok &= (1.0 + roots * o_m[:, None]) > 0  # same side as O_2 (squaring lost the sign)
+    with np.errstate(invalid="ignore"):
+        ok &= (1.0 + np.where(ok, roots, 0.0) * o_m[:, None]) > 0  # same side as O_2 (squaring lost the sign)
     e = np.where(ok, roots, np.inf).min(axis=1)
     return np.where(np.isfinite(e), fir.overlap_for_deviation_factor(np.where(np.isfinite(e), e, 0)), fir.total_delay)
 
@@ -117,8 +129,7 @@ def corner_overlaps(plan_waypoints: np.ndarray, pulse: np.ndarray, corner_axis: 
     t_p = tool_tip_overlap(dv[:, :3], position_tolerance, fir)
     t_o = orientation_overlap(dv[:, :3], dv[:, 3:], corner_axis, orientation_tolerance, tool_offset, fir)
     overlap = np.minimum(t_p, t_o)
-    overlap = np.where((position_tolerance <= 0) | (orientation_tolerance <= 0), 0.0, overlap)
-    return cap_overlaps(overlap, pulse, fir.total_delay)
+    return np.where((position_tolerance <= 0) | (orientation_tolerance <= 0), 0.0, overlap)
 
 
 def cap_overlaps(overlap: np.ndarray, pulse: np.ndarray, total_delay: float) -> np.ndarray:
@@ -172,21 +183,40 @@ def programmed_pulses(program: Program, machine: Machine, waypoints: np.ndarray)
     return np.maximum(pulse, _TINY)
 
 
-def _limit_scale(ratios: np.ndarray, owner_first: np.ndarray, owner_stop: np.ndarray, moves: int) -> np.ndarray:
-    """Per-move alpha from per-sample limit ratios: the worst ratio while the move is under way.
+def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, moves: int) -> np.ndarray:
+    """(K, 3): worst velocity, acceleration and jerk ratio of any joint while each move is under way."""
+    worst = ratios.max(axis=2)
+    out = np.zeros((moves, 3))
+    sample, move, _ = _ranges_to_pairs(first, np.maximum(stop, first + 1).clip(max=moves))
+    for q in range(3):
+        np.maximum.at(out[:, q], move, worst[sample, q])
+    return out
 
-    Eq. (14) gives max(v, sqrt(a), cbrt(j)) for a time-scaled profile and Eq. (15) the plain
-    ratios during the ramps; with fixed filter delays the acceleration and jerk of the ramps
-    scale linearly with the feed, so the plain ratio is the one that restores the limit.
+
+TIME_SCALING_ORDER = np.array([1.0, 2.0, 3.0])
+
+
+def feed_scale_step(ratio: np.ndarray, order: np.ndarray, target: float = 1.0, min_step: float = 1.0) -> np.ndarray:
+    """alpha per move from its worst ratios (K, 3), Eqs. (14)-(15).
+
+    A ratio r of a quantity that grows as feed^e needs the feed divided by r^(1/e): Eq. (14)
+    takes e = 1, 2, 3 for velocity, acceleration and jerk (pure time scaling), Eq. (15) e = 1
+    for the ramps, where fixed filter delays make acceleration and jerk linear in the feed.
+    ``order`` (K, 3) holds the exponent observed on each move (between 1 and 3); ``target``
+    is the ratio aimed at; a move over it is slowed by at least the factor ``min_step``.
     """
-    worst = ratios.max(axis=(1, 2))
-    bad = np.where(worst > 1.0 - LIMIT_MARGIN)[0]
-    alpha = np.ones(moves)
-    if len(bad) == 0:
-        return alpha
-    sample, move, _ = _ranges_to_pairs(owner_first[bad], owner_stop[bad])
-    np.maximum.at(alpha, move, worst[bad][sample] / (1.0 - 2 * LIMIT_MARGIN))
-    return alpha
+    goal = target * (1.0 - 2 * LIMIT_MARGIN)
+    over = ratio > target * (1.0 - LIMIT_MARGIN)
+    alpha = np.where(over, np.maximum((np.maximum(ratio, goal) / goal) ** (1.0 / order), min_step), 1.0)
+    return alpha.max(axis=1)
+
+
+def observed_order(ratio_before: np.ndarray, ratio_after: np.ndarray, alpha: np.ndarray) -> np.ndarray:
+    """How fast each ratio fell with the feed, log(r0 / r1) / log(alpha), clipped to [1, 3]."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        order = np.log(ratio_before / ratio_after) / np.log(alpha)[:, None]
+    valid = np.isfinite(order) & (alpha[:, None] > 1.0 + 1e-6) & (ratio_before > 1e-9) & (ratio_after > 1e-9)
+    return np.where(valid, np.clip(order, 1.0, 3.0), TIME_SCALING_ORDER)
 
 
 def plan_program(program: Program, machine: Machine, options: PlanOptions) -> PlanResult:
@@ -214,9 +244,16 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions) -> Pl
         return Plan(way, layout(pulse, overlap, program.dwell, td), pulse, overlap, fir,
                     options.tool_offset, program.move_lines, program.feed)
 
+    cone = options.cone(np.append(ori_tol, options.orientation_tolerance))
+
     def run(plan: Plan) -> Trajectory:
+        if plan.duration * options.servo_rate > 2e8:
+            slow = int(np.argmax(scale))
+            raise FircncError(f"the joint limits would need the feed cut to {100 / scale[slow]:.2g} % of programmed "
+                              f"(a singularity or a move the machine cannot follow)", program.source,
+                              int(plan.lines[slow]))
         try:
-            return sample(plan, machine, options.servo_rate)
+            return sample(plan, machine, options.servo_rate, singular_cone=cone)
         except UnreachableError as exc:
             first, _ = active_range(plan, sample_times(plan.duration, options.servo_rate)[exc.index:exc.index + 1])
             line = int(plan.lines[min(int(first[0]), moves - 1)])
@@ -224,37 +261,50 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions) -> Pl
 
     # Feed scaling on each move's own rest-to-rest profile (Eqs. 14-15), iterated to the limits.
     zero = np.zeros(moves - 1)
-    for _ in range(20):
+    order = np.tile(TIME_SCALING_ORDER, (moves, 1))
+    previous = None
+    for _ in range(40):
         plan = make_plan(base_pulse * scale, zero)
         traj = run(plan)
         first, stop = active_range(plan, traj.t)
-        alpha = _limit_scale(limit_ratio_series(machine, traj.joints, options.servo_rate), first,
-                             np.maximum(stop, first + 1).clip(max=moves), moves)
+        ratio = move_limit_ratios(limit_ratio_series(machine, traj.joints, options.servo_rate), first, stop, moves)
+        if previous is not None:
+            order = np.where((previous[1] > 1.0)[:, None], observed_order(previous[0], ratio, previous[1]), order)
+        alpha = feed_scale_step(ratio, order, EXACT_STOP_TARGET)
         if (alpha <= 1.0).all():
             break
+        previous = (ratio, alpha)
         scale *= alpha
+    else:
+        raise FircncError("feed scaling to the joint limits did not converge", program.source)
     exact_stop_duration = plan.duration
 
-    # Corners timed on the scaled feeds, then measured and repaired locally.
+    # Corners timed on the scaled feeds, then measured and repaired locally: a sample out of
+    # tolerance or over a limit while a corner is blended shortens that corner's overlap (towards
+    # the exact stop, which the feed scaling made feasible); one over a limit on a lone move slows it.
     shrink = np.ones(moves - 1)
     passes = 0
-    axis_unit = program.axis
     for passes in range(1, options.max_passes + 1):
         pulse = base_pulse * scale
-        overlap = corner_overlaps(way, pulse, axis_unit[1:-1], corner_pos, corner_ori, options.tool_offset, fir) * shrink
+        overlap = corner_overlaps(way, pulse, program.axis[1:-1], corner_pos, corner_ori, options.tool_offset, fir) * shrink
         plan = make_plan(pulse, overlap)
         traj = run(plan)
         first, stop = active_range(plan, traj.t)
-        tip_err, axis_err, seg = path_errors(traj.tip, traj.axis, program.tip, program.axis, first, stop)
+        tip_err, axis_err, _ = path_errors(traj.tip, traj.axis, program.tip, program.axis, first, stop)
         if not options.repair:
             break
         ratios = limit_ratio_series(machine, traj.joints, options.servo_rate)
-        alpha = _limit_scale(ratios, first, np.maximum(stop, first + 1).clip(max=moves), moves)
         corner_shrink = _tolerance_shrink(tip_err, axis_err, first, stop, corner_pos, corner_ori, moves)
-        if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all():
+        limit_shrink, stuck = _limit_shrink(ratios, first, stop, moves, shrink)
+        alpha = feed_scale_step(move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves),
+                                np.tile(TIME_SCALING_ORDER, (moves, 1)), min_step=1.02)
+        if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all() and (limit_shrink >= 1.0).all():
             break
         scale *= alpha
-        shrink *= corner_shrink
+        factor = np.minimum(corner_shrink, limit_shrink)
+        if passes > options.max_passes // 2:
+            factor = np.where(factor < 1.0, 0.0, 1.0)  # late passes: exact stop where still out of bounds
+        shrink *= factor
     else:
         raise FircncError(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
                           program.source)
@@ -269,6 +319,31 @@ def _ranges_to_pairs(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.nda
     return sample, index, np.cumsum(counts) - counts
 
 
+def _near_corners(first: np.ndarray, stop: np.ndarray, moves: int) -> tuple[np.ndarray, np.ndarray]:
+    """Corners [lo, hi) that may shape a sample: between the moves [first - 1, stop)."""
+    lo = np.clip(first - 1, 0, max(moves - 2, 0))
+    hi = np.clip(stop, lo, max(moves - 1, 0))
+    return lo, hi
+
+
+def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, moves: int,
+                  shrink: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Overlap factor (<= 1) for the corners near a sample over a joint limit, and the mask of
+    over-limit samples whose corners are already close to an exact stop (``shrink`` < 0.05) or
+    that have none: those need a lower feed instead."""
+    worst = ratios.max(axis=(1, 2))
+    over = worst > 1.0 - LIMIT_MARGIN
+    lo, hi = _near_corners(first, stop, moves)
+    factor = np.ones(max(moves - 1, 0))
+    stuck = over & (hi <= lo)
+    near = np.where(over & (hi > lo))[0]
+    if len(near):
+        sample, corner, group = _ranges_to_pairs(lo[near], hi[near])
+        np.minimum.at(factor, corner, 0.7)
+        stuck[near] = np.maximum.reduceat(shrink[corner], group) < 0.05
+    return factor, stuck
+
+
 def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarray, stop: np.ndarray,
                       corner_pos: np.ndarray, corner_ori: np.ndarray, moves: int) -> np.ndarray:
     """Factor (<= 1) for the overlap of every corner blended at a sample out of tolerance.
@@ -279,8 +354,7 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     factor = np.ones(max(moves - 1, 0))
     if moves < 2:
         return factor
-    c_lo = np.clip(first - 1, 0, moves - 2)
-    c_hi = np.clip(stop - 1, c_lo, moves - 1)
+    c_lo, c_hi = _near_corners(first, stop, moves)
     blended = c_hi > c_lo
     c_lo, c_hi = c_lo[blended], c_hi[blended]
     if len(c_lo) == 0:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fircnc.fir import FirChain
-from fircnc.kinematics import inverse_kinematics
+from fircnc.kinematics import forward_kinematics, inverse_kinematics
 from fircnc.machine import Machine
 
 BLOCK = 16384  # samples evaluated at once: bounds the memory of the (sample, move) pairs
@@ -115,8 +115,9 @@ def _evaluate_block(plan: Plan, t: np.ndarray, derivative: int) -> np.ndarray:
 class Trajectory:
     """Samples of a plan at the servo rate.
 
-    ``t`` (N) s; ``tip`` (N,3) mm and ``axis`` (N,3) unit, workpiece frame; ``joints`` (N,5) in
-    internal units (mm, rad), columns in ``joint_names`` order.
+    ``t`` (N) s; ``tip`` (N,3) mm and ``axis`` (N,3) unit, workpiece frame, as the machine moves
+    them (forward kinematics of ``joints``); ``joints`` (N,5) in internal units (mm, rad),
+    columns in ``joint_names`` order.
     """
 
     t: np.ndarray
@@ -141,9 +142,16 @@ def poses(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return tip, axis / np.linalg.norm(axis, axis=1, keepdims=True)
 
 
-def sample(plan: Plan, machine: Machine, rate: float, start_joints: np.ndarray | None = None) -> Trajectory:
-    """Sample a plan at ``rate`` Hz and solve the inverse kinematics of every sample."""
+def sample(plan: Plan, machine: Machine, rate: float, start_joints: np.ndarray | None = None,
+           singular_cone: float = 0.0) -> Trajectory:
+    """Sample a plan at ``rate`` Hz and solve the inverse kinematics of every sample.
+
+    The tool pose recorded is the machine's (forward kinematics of the joints): it differs from
+    the planned pose only within ``singular_cone`` rad of a singularity.
+    """
     t = sample_times(plan.duration, rate)
     tip, axis = poses(plan, t)
-    joints = inverse_kinematics(machine, tip, axis, start=start_joints)
+    joints = inverse_kinematics(machine, tip, axis, start=start_joints, singular_cone=singular_cone)
+    if singular_cone > 0:
+        tip, axis = forward_kinematics(machine, joints)
     return Trajectory(t, tip, axis, joints, machine.joint_names, rate)

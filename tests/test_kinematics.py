@@ -1,0 +1,103 @@
+"""Forward/inverse kinematics on every bundled machine: round trips, continuity, singularity."""
+
+import numpy as np
+import pytest
+
+from conftest import MACHINE_FILES
+from fircnc.kinematics import UnreachableError, forward_kinematics, inverse_kinematics, rotation_matrices
+from fircnc.machine import load_machine
+
+
+def random_joints(machine, rng, count):
+    low, high = machine.ranges()
+    low = np.where(np.isfinite(low), low, -2 * np.pi)
+    high = np.where(np.isfinite(high), high, 2 * np.pi)
+    return rng.uniform(low * 0.5, high * 0.5, size=(count, len(machine.joints)))
+
+
+@pytest.mark.parametrize("path", MACHINE_FILES, ids=lambda p: p.stem)
+def test_fk_ik_round_trip_on_random_poses(path):
+    machine = load_machine(path)
+    rng = np.random.default_rng(7)
+    q = random_joints(machine, rng, 300)
+    tip, axis = forward_kinematics(machine, q)
+    for i in range(len(q)):  # each pose alone: IK must give a pose-equal solution in range
+        sol = inverse_kinematics(machine, tip[i:i + 1], axis[i:i + 1])
+        t2, a2 = forward_kinematics(machine, sol)
+        np.testing.assert_allclose(t2, tip[i:i + 1], atol=1e-9)
+        np.testing.assert_allclose(a2, axis[i:i + 1], atol=1e-12)
+        low, high = machine.ranges()
+        assert np.all(sol >= low - 1e-9) and np.all(sol <= high + 1e-9)
+
+
+@pytest.mark.parametrize("path", MACHINE_FILES, ids=lambda p: p.stem)
+def test_ik_follows_a_continuous_joint_motion(path):
+    machine = load_machine(path)
+    rng = np.random.default_rng(11)
+    a, b = random_joints(machine, rng, 2)
+    s = np.linspace(0, 1, 2000)[:, None]
+    q = a + s * (b - a)
+    tip, axis = forward_kinematics(machine, q)
+    sol = inverse_kinematics(machine, tip, axis)
+    t2, a2 = forward_kinematics(machine, sol)
+    np.testing.assert_allclose(t2, tip, atol=1e-8)
+    np.testing.assert_allclose(a2, axis, atol=1e-11)
+    step = np.abs(np.diff(sol, axis=0)).max(axis=0)
+    assert step.max() < 5 * np.abs(np.diff(q, axis=0)).max() + 1e-9  # no jump between samples
+
+
+def test_rotation_matrices_are_right_handed():
+    r = rotation_matrices(np.array([0.0, 0.0, 1.0]), np.array([np.pi / 2]))
+    np.testing.assert_allclose(r[0] @ [1, 0, 0], [0, 1, 0], atol=1e-15)
+
+
+def test_table_rotation_moves_the_tip_in_machine_coordinates():
+    m = load_machine("trunnion-ac")
+    # C = 90 deg turns the workpiece: a tip at workpiece (10, 0, 0) must sit at machine (0, 10, 0)
+    q = np.array([[0.0, 10.0, 0.0, 0.0, np.pi / 2]])
+    tip, axis = forward_kinematics(m, q)
+    np.testing.assert_allclose(tip[0], [10.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(axis[0], [0.0, 0.0, 1.0], atol=1e-15)
+
+
+def test_singularity_holds_the_free_axis():
+    m = load_machine("trunnion-ac")
+    # tool axis swept through the vertical in the Y-Z plane: A goes through 0, C must not spin
+    angle = np.linspace(-0.3, 0.3, 601)
+    axis = np.column_stack([np.zeros_like(angle), np.sin(angle), np.cos(angle)])
+    tip = np.zeros_like(axis)
+    q = inverse_kinematics(m, tip, axis)
+    c = q[:, m.index("C")]
+    assert np.ptp(c) < 1e-9
+    a = q[:, m.index("A")]
+    assert np.all(np.abs(np.diff(a)) < 2e-3)
+    # and a tool that stays vertical keeps C where it starts
+    q = inverse_kinematics(m, np.zeros((50, 3)), np.tile([0, 0, 1.0], (50, 1)))
+    assert np.all(q[:, m.index("C")] == 0.0)
+
+
+def test_endless_axis_winds_without_jumps():
+    m = load_machine("trunnion-ac")
+    turn = np.linspace(0, 6 * np.pi, 3000)  # three full turns of the tool azimuth
+    tilt = 0.3
+    axis = np.column_stack([np.sin(tilt) * np.cos(turn), np.sin(tilt) * np.sin(turn), np.full_like(turn, np.cos(tilt))])
+    q = inverse_kinematics(m, np.zeros_like(axis), axis)
+    c = q[:, m.index("C")]
+    assert np.abs(np.diff(c)).max() < 0.01
+    assert np.ptp(c) == pytest.approx(6 * np.pi, rel=1e-6)
+
+
+def test_limited_axis_stays_in_range():
+    m = load_machine("head-bc")  # C limited to +-360 deg
+    turn = np.linspace(0, 1.8 * np.pi, 500)
+    axis = np.column_stack([0.3 * np.cos(turn), 0.3 * np.sin(turn), np.full_like(turn, np.sqrt(1 - 0.09))])
+    q = inverse_kinematics(m, np.zeros_like(axis), axis)
+    low, high = m.ranges()
+    assert np.all(q >= low - 1e-9) and np.all(q <= high + 1e-9)
+
+
+def test_unreachable_axis_is_an_error():
+    m = load_machine("nutating-45")  # tilts 0..90 deg only
+    with pytest.raises(UnreachableError) as info:
+        inverse_kinematics(m, np.zeros((3, 3)), np.array([[0, 0, 1.0], [0, 0.5, 0.8], [0, 0, -1.0]]))
+    assert info.value.index == 2

@@ -1,0 +1,100 @@
+"""The paper's worked example (Table 1) reproduced, and its machine's limits respected."""
+
+import numpy as np
+import pytest
+
+from conftest import SAMPLES, fd_ratios, unlimited, write_program
+from fircnc.fir import FirChain
+from fircnc.gcode import parse_program
+from fircnc.pipeline import corner_errors, interpolate
+from fircnc.planner import orientation_overlap
+from fircnc.writers.csv import read_csv, write_csv
+
+TABLE1_REDUCED = """G21 G90 G94
+G1 X0 Y0 Z0 I-0.108 J-0.365 K0.925 F1692
+X12 Y3 Z4.5 I0.518 J-0.155 K0.841
+F1572 X6 Y12 Z6 I0.142 J0.381 K0.914
+"""
+
+
+@pytest.fixture(scope="module")
+def reduced(tmp_path_factory):
+    path = write_program(tmp_path_factory.mktemp("paper"), TABLE1_REDUCED)
+    return interpolate(path, unlimited())
+
+
+def test_feeds_are_the_reported_ones_when_limits_do_not_bind(reduced):
+    plan = reduced.result.plan
+    np.testing.assert_allclose(plan.feed, [28.2, 26.2], rtol=1e-12)
+    assert reduced.result.feed_scale.tolist() == [1.0, 1.0]
+    # synchronised Q path: Fq = Fp Lq / Lp, the paper's 29.4 and 27.8 mm/s
+    np.testing.assert_allclose(plan.axis_feed, [29.47, 27.78], atol=0.006)
+
+
+def test_overlap_time_is_125_9_ms(reduced):
+    assert reduced.result.plan.overlap[0] == pytest.approx(0.1259, abs=5e-5)
+
+
+def test_corner_errors_at_blend_midpoint(reduced):
+    dist, angle = corner_errors(reduced)
+    assert dist[0] == pytest.approx(0.300, abs=5e-4)  # exactly the tolerance, Eq. (9)
+    assert angle[0] == pytest.approx(0.0154, abs=5e-5)  # 15.4 mrad, Eqs. (10)-(11)
+
+
+def test_cycle_time_and_contour_deviation(reduced):
+    r = reduced.result
+    assert r.plan.duration == pytest.approx(1.0777, abs=5e-4)
+    assert r.exact_stop_duration == pytest.approx(1.2036, abs=5e-4)
+    # the true path deviation is smaller than the corner distance (method notes: 0.18 mm)
+    assert r.tip_error.max() == pytest.approx(0.18, abs=0.01)
+
+
+def test_orientation_quadratic_is_eqs_12_13_literally():
+    """Solve Eq. (12) (in x = T_k^3) and the quartic Eq. (13) with numpy and compare."""
+    t1, t2 = 0.1, 0.06
+    fir = FirChain((t1, t2))
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        o2 = rng.normal(size=3)
+        o2 /= np.linalg.norm(o2)
+        dv_p, dv_q = rng.normal(size=3) * 20, rng.normal(size=3) * 20
+        eps = rng.uniform(0.005, 0.05)
+        ours = orientation_overlap(dv_p[None], dv_q[None], o2[None], np.array([eps]), 1.0, fir)[0]
+        cos2 = np.cos(eps) ** 2
+
+        def admissible(tk):
+            e = fir.corner_deviation_factor(tk)
+            om = o2 + (dv_q - dv_p) * e
+            return np.arccos(np.clip(om @ o2 / np.linalg.norm(om), -1, 1))
+
+        m12 = (dv_q - dv_p) / (48 * t1 * t2)
+        a, b, c = cos2 * m12 @ m12 - (o2 @ m12) ** 2, 2 * (cos2 - 1) * (o2 @ m12), cos2 - 1
+        cands = [np.cbrt(r.real) for r in np.roots([a, b, c]) if abs(r.imag) < 1e-12 and r.real > 0]
+        cands = [tk for tk in cands if tk <= 2 * t2 and abs(admissible(tk) - eps) < 1e-6]
+        m13 = (dv_q - dv_p) / (24 * t1)
+        f, g, h = cos2 * m13 @ m13 - (o2 @ m13) ** 2, (cos2 - 1) * (o2 @ m13), cos2 - 1
+        quartic = [9 * f, -36 * t2 * f, 60 * t2**2 * f + 6 * g, -48 * t2**3 * f - 12 * t2 * g,
+                   16 * t2**4 * f + 8 * t2**2 * g + h]
+        cands += [r.real for r in np.roots(quartic) if abs(r.imag) < 1e-9 and 2 * t2 < r.real <= t1 + t2
+                  and abs(admissible(r.real) - eps) < 1e-6]
+        expected = min(cands) if cands else t1 + t2
+        assert ours == pytest.approx(expected, abs=1e-9)
+
+
+def test_paper_program_on_trunnion_ac_respects_limits(tmp_path, ac_machine):
+    interp = interpolate(SAMPLES / "paper-table1.nc", ac_machine)
+    out = tmp_path / "paper.csv"
+    write_csv(interp.trajectory, ac_machine, out)
+    header, data = read_csv(out)
+    assert header == ["t", "X", "Y", "Z", "A", "C", "tcp_x", "tcp_y", "tcp_z", "tool_i", "tool_j", "tool_k"]
+    ratios = fd_ratios(data[:, 1:6], 1000.0, ac_machine)
+    assert ratios.max() <= 1.0 + 1e-9
+    # the feeds come down from 30 mm/s to about the paper's 28.2 / 26.2, with X and Z on their velocity limit
+    feed = interp.result.plan.feed
+    np.testing.assert_allclose(feed, [28.2, 26.2], rtol=0.015)
+    assert ratios[0, [0, 2]].min() > 0.995
+    # the CSV starts and ends at rest exactly on the programmed points
+    program = parse_program(SAMPLES / "paper-table1.nc", ac_machine)
+    np.testing.assert_array_equal(data[0, 6:9], program.tip[0])
+    np.testing.assert_array_equal(data[-1, 6:9], program.tip[-1])
+    np.testing.assert_allclose(data[-1, 9:12], program.axis[-1], atol=1e-15)
