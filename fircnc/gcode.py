@@ -112,6 +112,8 @@ def tokenize(text: str, where: str, line: int) -> list[tuple[str, float, str]]:
         if ch.isspace():
             pos += 1
             continue
+        if ch == "#":
+            raise FircncError(f"{text[pos:].split()[0]!r}: parameters (#) are not supported", where, line)
         if not ch.isalpha():
             raise FircncError(f"unexpected {text[pos:].split()[0]!r}: a word is a letter and a number", where, line)
         siemens = _SIEMENS_VECTOR.match(text, pos)
@@ -292,8 +294,6 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             raise fail(f"{original}: O-word subroutines are not supported")
         else:
             raise fail(f"{original}: unknown word {letter}")
-    if "#" in "".join(o for _, _, o in words):  # pragma: no cover - '#' never tokenizes
-        raise fail("parameters (#) are not supported")
 
     for code in g_codes:
         if code in (0.0, 1.0):

@@ -308,7 +308,24 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions) -> Pl
     else:
         raise FircncError(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
                           program.source)
+    _check_ranges(machine, traj, plan, program)
     return PlanResult(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_duration, tip_err, axis_err)
+
+
+def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Program) -> None:
+    """Refuse a trajectory on which a joint leaves its range, naming the move's program line."""
+    low, high = machine.ranges()
+    out = (traj.joints < low - 1e-9) | (traj.joints > high + 1e-9)
+    if not out.any():
+        return
+    i, j = np.argwhere(out)[0]
+    first, stop = active_range(plan, traj.t[i:i + 1])
+    move = int(min(max(stop[0] - 1, 0), len(plan.lines) - 1))
+    joint = machine.joints[j]
+    value = traj.joints[i, j] * joint.user_scale
+    bound = (low[j] if traj.joints[i, j] < low[j] else high[j]) * joint.user_scale
+    raise FircncError(f"joint {joint.name} leaves its range at t = {traj.t[i]:.3f} s: {value:.4f} {joint.unit} "
+                      f"beyond {bound:g} {joint.unit}", program.source, int(plan.lines[move]))
 
 
 def _ranges_to_pairs(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -360,8 +377,11 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     if len(c_lo) == 0:
         return factor
     sample, corner, group = _ranges_to_pairs(c_lo, c_hi)
-    tp = np.maximum(np.minimum.reduceat(corner_pos[corner], group), _TINY)
-    to = np.maximum(np.minimum.reduceat(corner_ori[corner], group), _TINY)
+    # an exact-stop corner (tolerance 0) bounds nothing: the path passes through it
+    tp = np.minimum.reduceat(np.where(corner_pos[corner] > 0, corner_pos[corner], np.inf), group)
+    to = np.minimum.reduceat(np.where(corner_ori[corner] > 0, corner_ori[corner], np.inf), group)
+    tp = np.where(np.isfinite(tp), tp, 1e-6)
+    to = np.where(np.isfinite(to), to, 1e-6)
     over = np.maximum(tip_err[blended] / tp, axis_err[blended] / to)
     worst = over[sample]
     np.minimum.at(factor, corner, np.where(worst > 1.0, 0.98 / np.sqrt(np.maximum(worst, 1.0)), 1.0))

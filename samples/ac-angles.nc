@@ -1,0 +1,19 @@
+( A/C angle form: X Y Z tool tip in workpiece coordinates (TCP mode, G43.4), A and C in degrees. )
+( fircnc: machines trunnion-ac )
+%
+N10 G21 G90 G94 G17 G40 G80 G54
+N20 T1 M6
+N30 S12000 M3
+N40 G43.4 H1
+N50 G0 X0 Y0 Z10 A0 C0
+N60 G1 Z0 F600
+N70 G1 X10 A5 C0 F1500
+N80 X20 Y5 A10 C20
+N90 X25 Y15 A12 C45
+N100 X20 Y25 A10 C90
+N110 X10 Y28 A8 C120
+N120 X0 Y25 A5 C150
+N130 G0 Z20 A0
+N140 G49 M5
+N150 M30
+%

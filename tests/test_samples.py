@@ -1,0 +1,101 @@
+"""Every bundled machine x every bundled sample, checked by an independent brute-force checker."""
+
+import re
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from conftest import GOOD_SAMPLES, MACHINE_FILES, SAMPLES, brute_force_tip_deviation, fd_ratios
+from fircnc.cli import main
+from fircnc.gcode import parse_program
+from fircnc.kinematics import forward_kinematics
+from fircnc.machine import load_machine
+from fircnc.writers.csv import read_csv
+
+
+def sample_machines(path):
+    """Machines a sample is written for (``( fircnc: machines a b )``), or None for all."""
+    found = re.search(r"fircnc: machines ([\w\- ]+)\)", path.read_text())
+    return None if found is None else found.group(1).split()
+
+
+def brute_force_axis_deviation(tip, axis, way_tip, way_axis, band):
+    """Angle of each sample's tool axis to the programmed axis at the nearest point of the path.
+
+    Where the path crosses or runs over itself the nearest point is ambiguous: every point of
+    the path within ``band`` mm (the position tolerance) counts, the best one is taken.
+    """
+    dists, angles = [], []
+    for k in range(len(way_tip) - 1):
+        a, b = way_tip[k], way_tip[k + 1]
+        d = b - a
+        l2 = d @ d
+        if l2 > 0:
+            s = np.clip(((tip - a) @ d) / l2, 0, 1)
+        else:  # orientation-only move: parameter from the Q path
+            qa, qb = a + way_axis[k], b + way_axis[k + 1]
+            s = np.clip(((tip + axis - qa) @ (qb - qa)) / ((qb - qa) @ (qb - qa)), 0, 1)
+        dist = np.linalg.norm(tip - (a + s[:, None] * d), axis=1)
+        prog = (1 - s)[:, None] * way_axis[k] + s[:, None] * way_axis[k + 1]
+        prog /= np.linalg.norm(prog, axis=1, keepdims=True)
+        ang = np.arccos(np.clip(np.einsum("ij,ij->i", axis, prog), -1, 1))
+        dists.append(dist)
+        angles.append(ang)
+    dists, angles = np.array(dists), np.array(angles)
+    near = dists <= np.maximum(dists.min(axis=0) + 1e-3, band)
+    return np.where(near, angles, np.inf).min(axis=0)
+
+
+@pytest.mark.parametrize("machine_path", MACHINE_FILES, ids=lambda p: p.stem)
+@pytest.mark.parametrize("sample", GOOD_SAMPLES, ids=lambda p: p.stem)
+def test_machine_x_sample(machine_path, sample, tmp_path):
+    machine = load_machine(machine_path)
+    out = tmp_path / "out.csv"
+    result = CliRunner().invoke(main, ["interpolate", str(sample), "-m", str(machine_path), "-o", str(out)])
+    wanted = sample_machines(sample)
+    if wanted is not None and machine.name not in wanted:
+        assert result.exit_code == 2, result.output
+        assert "has no rotary axis" in result.output
+        assert not out.exists()
+        return
+    assert result.exit_code == 0, result.output
+    header, data = read_csv(out)
+    assert header[1:6] == list(machine.joint_names)
+    program = parse_program(sample, machine)
+    rate = machine.controller.servo_rate
+    # joint limits by finite differences of the written joints
+    assert fd_ratios(data[:, 1:6], rate, machine).max() <= 1.0 + 1e-6
+    # joint ranges
+    q = data[:, 1:6] / machine.user_scale
+    low, high = machine.ranges()
+    assert np.all(q >= low - 1e-9) and np.all(q <= high + 1e-9)
+    # the written pose is the forward kinematics of the written joints
+    tip, axis = forward_kinematics(machine, q)
+    np.testing.assert_allclose(tip, data[:, 6:9], atol=1e-7)
+    np.testing.assert_allclose(axis, data[:, 9:12], atol=1e-9)
+    # tolerances, on every sample, against the whole programmed path
+    tol_p = np.nanmax(np.append(program.position_tolerance, machine.controller.position_tolerance))
+    tol_o = np.nanmax(np.append(program.orientation_tolerance, machine.controller.orientation_tolerance))
+    assert brute_force_tip_deviation(data[:, 6:9], program.tip).max() <= tol_p + 1e-9
+    assert brute_force_axis_deviation(data[:, 6:9], data[:, 9:12], program.tip, program.axis, tol_p).max() <= tol_o + 1e-9
+    # at rest on the first and last programmed point
+    np.testing.assert_allclose(data[0, 6:9], program.tip[0], atol=1e-9)
+    np.testing.assert_allclose(data[-1, 6:9], program.tip[-1], atol=1e-9)
+    assert data[0, 0] == 0.0 and np.allclose(np.diff(data[:, 0]), 1 / rate)
+
+
+FAILING = sorted(SAMPLES.glob("*_fails.nc"))
+
+
+@pytest.mark.parametrize("sample", FAILING, ids=lambda p: p.stem)
+def test_failing_samples_fail_with_their_message(sample, tmp_path):
+    line, fragment = re.search(r"expect: (\d+): ([^)]*?)\s*\)", sample.read_text()).groups()
+    out = tmp_path / "out.csv"
+    result = CliRunner().invoke(main, ["interpolate", str(sample), "-o", str(out)])
+    assert result.exit_code == 2
+    message = result.output.strip()
+    assert "\n" not in message and "Traceback" not in message
+    assert message.startswith(f"{sample}:{line}: ")
+    assert fragment in message
+    assert not out.exists()
