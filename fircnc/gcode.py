@@ -114,6 +114,8 @@ def tokenize(text: str, where: str, line: int) -> list[tuple[str, float, str]]:
             continue
         if ch == "#":
             raise FircncError(f"{text[pos:].split()[0]!r}: parameters (#) are not supported", where, line)
+        if ch in "oO":
+            raise FircncError(f"{text[pos:].split()[0]!r}: O-word subroutines are not supported", where, line)
         if not ch.isalpha():
             raise FircncError(f"unexpected {text[pos:].split()[0]!r}: a word is a letter and a number", where, line)
         siemens = _SIEMENS_VECTOR.match(text, pos)
@@ -290,8 +292,6 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
                 names = ", ".join(sorted(rotary_names))
                 raise fail(f"{original}: the machine has no rotary axis {letter} (its rotary axes: {names})")
             values[letter] = (value, original)
-        elif letter in ("O",):
-            raise fail(f"{original}: O-word subroutines are not supported")
         else:
             raise fail(f"{original}: unknown word {letter}")
 

@@ -1,0 +1,123 @@
+"""G-code dialect and bad input: every case exits 2 with one line FILE:LINE: message and no output."""
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from conftest import write_program
+from fircnc.cli import main
+from fircnc.gcode import parse_program
+from fircnc.machine import load_machine
+
+GOOD_START = "G21 G90 G94\nG1 X0 Y0 Z0 I0 J0 K1 F1200\n"
+
+BAD_PROGRAMS = [
+    # (name, program text, line, message fragment)
+    ("unknown word", GOOD_START + "X10 E5\n", 3, "E5: unknown word E"),
+    ("unknown G code", GOOD_START + "G12 X10\n", 3, "G12: unknown or unsupported G code"),
+    ("bad number", GOOD_START + "X1.2.3\n", 3, "'X1.2.3': X needs a number"),
+    ("letter without number", GOOD_START + "X10 F\n", 3, "'F': F needs a number"),
+    ("no feed", "G21 G90\nG1 X0 Y0 Z0\nX10\n", 2, "no feed"),
+    ("zero feed", GOOD_START + "X10 F0\n", 3, "F0: the feed must be positive"),
+    ("zero tool vector", GOOD_START + "X10 I0 J0 K0\n", 3, "the tool vector is zero"),
+    ("unreachable tool vector", GOOD_START + "X10 I0 J0 K-1\n", 3, "outside the reach"),
+    ("rotary angle out of range", GOOD_START + "X10 A-45\n", 3, "A-45: A is outside its range -30..120 deg"),
+    ("rotary axis the machine lacks", GOOD_START + "X10 B10\n", 3, "the machine has no rotary axis B"),
+    ("no motion", "G21 G90\nG1 X0 Y0 Z0 F100\n", 2, "no motion"),
+    ("arc", GOOD_START + "G3 X10 Y10 I5 J5\n", 3, "G3: circular arcs"),
+    ("subroutine", GOOD_START + "O100 SUB\n", 3, "O-word subroutines are not supported"),
+    ("parameter", GOOD_START + "#1=5\n", 3, "parameters (#) are not supported"),
+    ("G92", GOOD_START + "G92 X0\n", 3, "G92"),
+    ("same modal group", GOOD_START + "G0 G1 X10\n", 3, "same modal group"),
+    ("inverse time without F", "G21 G93\nG1 X0 Y0 Z0 F60\nX10\n", 3, "G93 inverse time needs F"),
+    ("unclosed comment", GOOD_START + "X10 (oops\n", 3, "not closed"),
+    ("joint leaves its range", "G21 G90\nG1 X0 Y0 Z0 F1200\nX390\nX420\n", 4, "joint X leaves its range"),
+    ("word twice", GOOD_START + "X10 X20\n", 3, "X20: X appears twice"),
+]
+
+
+@pytest.mark.parametrize("name,text,line,fragment", BAD_PROGRAMS, ids=[c[0] for c in BAD_PROGRAMS])
+def test_bad_program(tmp_path, name, text, line, fragment):
+    program = write_program(tmp_path, text)
+    out = tmp_path / "out.csv"
+    out.write_text("keep me")  # an existing output must survive a failed run untouched
+    result = CliRunner().invoke(main, ["interpolate", str(program), "-o", str(out)])
+    assert result.exit_code == 2, result.output
+    message = result.output.strip()
+    assert "\n" not in message and "Traceback" not in message
+    assert message.startswith(f"{program}:{line}: "), message
+    assert fragment in message
+    assert out.read_text() == "keep me"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.csv", "part.nc"]  # no temporary left
+
+
+def test_missing_and_non_text_files(tmp_path):
+    runner = CliRunner()
+    missing = tmp_path / "nope.nc"
+    result = runner.invoke(main, ["interpolate", str(missing)])
+    assert result.exit_code == 2 and result.output.strip() == f"{missing}: no such file"
+    binary = tmp_path / "blob.nc"
+    binary.write_bytes(b"G0 X0\n\x00\x01\x02")
+    result = runner.invoke(main, ["interpolate", str(binary)])
+    assert result.exit_code == 2 and result.output.strip() == f"{binary}:2: not a text file (NUL byte)"
+    assert not (tmp_path / "blob.csv").exists()
+
+
+@pytest.fixture(scope="module")
+def ac():
+    return load_machine("trunnion-ac")
+
+
+def test_dialect_spacing_case_comments_and_line_ends(tmp_path, ac):
+    text = ("%\r\n(header comment)\r\nn10 g21g90g94\r\n/ G1 X99 (block delete)\r\n"
+            "N20 G1X1.5Y-2.Z.5 F600 ; trailing comment\r\n   \r\nN30 x3 (mid) y0 m8\r\nM30\r\nG1 X50\r\n%\r\n")
+    prog = parse_program(write_program(tmp_path, text), ac)
+    np.testing.assert_allclose(prog.tip, [[1.5, -2.0, 0.5], [3.0, 0.0, 0.5]])
+    assert prog.lines.tolist() == [5, 7]
+    np.testing.assert_allclose(prog.feed, [10.0])  # F600 mm/min = 10 mm/s
+    assert prog.counts["block-delete lines skipped"] == 1
+    assert prog.counts["M codes ignored"] == 1
+
+
+def test_tool_vector_rules_and_siemens_aliases(tmp_path, ac):
+    text = GOOD_START + "X1 I3 K4\nX2\nX3 A3=0 B3=1 C3=0\n"
+    prog = parse_program(write_program(tmp_path, text), ac)
+    np.testing.assert_allclose(prog.axis[1], [0.6, 0, 0.8])  # missing J is 0, normalised
+    np.testing.assert_allclose(prog.axis[2], [0.6, 0, 0.8])  # no I J K: kept
+    np.testing.assert_allclose(prog.axis[3], [0, 1, 0])
+
+
+def test_rotary_words_are_joint_positions(tmp_path, ac):
+    prog = parse_program(write_program(tmp_path, GOOD_START + "X1 A30 C90\n"), ac)
+    a, c = np.radians(30), np.radians(90)
+    np.testing.assert_allclose(prog.axis[1], [np.sin(a) * np.sin(c), np.sin(a) * np.cos(c), np.cos(a)], atol=1e-15)
+
+
+def test_incremental_inch_and_zero_length_moves(tmp_path, ac):
+    text = "G20 G91 G94\nG1 X0 Y0 Z0 F10\nX1\nX0\nG21 X1\n"
+    prog = parse_program(write_program(tmp_path, text), ac)
+    np.testing.assert_allclose(prog.tip[:, 0], [0, 25.4, 26.4])
+    np.testing.assert_allclose(prog.feed, [10 * 25.4 / 60, 10 * 25.4 / 60])
+    assert prog.counts["zero-length moves dropped"] == 1
+
+
+def test_inverse_time_and_blend_modes(tmp_path, ac):
+    text = ("G21 G90 G94\nG1 X0 Y0 Z0 F600\nG93 X10 F30\nX20 F60\nG94 G64 P0.05 Q0.01 X30 F600\n"
+            "G61 X40\nG64 X50\nG4 P0.25\nX60\nM0\nX70\n")
+    prog = parse_program(write_program(tmp_path, text), ac)
+    np.testing.assert_allclose(prog.duration[:2], [2.0, 1.0])
+    assert np.isnan(prog.feed[0]) and prog.feed[2] == 10.0
+    np.testing.assert_allclose(prog.position_tolerance[2], 0.05)
+    np.testing.assert_allclose(prog.orientation_tolerance[2], 0.01)
+    assert prog.exact_stop.tolist() == [False, False, False, True, True, True, False]
+    assert prog.dwell.tolist() == [0, 0, 0, 0, 0.25, 0, 0]
+    assert np.isnan(prog.position_tolerance[4])  # G64 without P: back to the command line
+
+
+def test_rapid_moves_are_blended_and_fast(tmp_path):
+    from fircnc.pipeline import interpolate
+
+    text = "G21 G90 G94\nG0 X0 Y0 Z0\nG0 X100 Y0 Z0\nG0 X100 Y100\n"
+    r = interpolate(write_program(tmp_path, text), "trunnion-ac").result
+    assert r.plan.overlap[0] > 0  # blended, not an exact stop
+    assert r.plan.feed.max() > 0.9 * 30.0  # near the 30 mm/s axis limit

@@ -1,0 +1,97 @@
+"""Machine files: every bad key named; CLI: defaults, stdout, summary, atomic output."""
+
+import copy
+
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+
+from conftest import SAMPLES, machine_dict, write_program
+from fircnc.cli import main
+
+
+def bad_machine(mutate):
+    data = copy.deepcopy(machine_dict("trunnion-ac"))
+    mutate(data)
+    return data
+
+
+MACHINE_CASES = [
+    ("missing key", lambda d: d["joints"]["X"].pop("jerk"), "joints.X.jerk: missing key"),
+    ("wrong type", lambda d: d["joints"]["Y"].__setitem__("velocity", "fast"), "joints.Y.velocity: must be a number"),
+    ("negative limit", lambda d: d["joints"]["A"].__setitem__("acceleration", -5), "joints.A.acceleration: must be positive"),
+    ("unknown joint", lambda d: d["joints"].__setitem__("W", {"velocity": 1, "acceleration": 1, "jerk": 1}),
+     "joints.W: unknown key"),
+    ("unknown top key", lambda d: d.__setitem__("colour", "red"), "colour: unknown key"),
+    ("bad joint type", lambda d: d["chains"]["tool"][0].__setitem__("type", "prismatic"), "chains.tool[0].type"),
+    ("zero axis", lambda d: d["chains"]["workpiece"][0].__setitem__("axis", [0, 0, 0]), "chains.workpiece[0].axis"),
+    ("bad fir", lambda d: d["controller"].__setitem__("fir", [0.1, -0.02]), "controller.fir[1]: must be positive"),
+    ("min above max", lambda d: d["joints"]["A"].update({"min": 10, "max": -10}), "joints.A.min: must be below max"),
+]
+
+
+@pytest.mark.parametrize("name,mutate,fragment", MACHINE_CASES, ids=[c[0] for c in MACHINE_CASES])
+def test_bad_machine_file(tmp_path, name, mutate, fragment):
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(bad_machine(mutate)))
+    result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-m", str(path),
+                                       "-o", str(tmp_path / "o.csv")])
+    assert result.exit_code == 2
+    assert result.output.strip() == result.output.strip().splitlines()[0]
+    assert result.output.startswith(f"{path}: {fragment}"), result.output
+
+
+def test_unknown_machine_name():
+    result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-m", "no-such-mill"])
+    assert result.exit_code == 2 and "bundled: head-bc" in result.output
+
+
+def test_default_output_beside_program_and_summary(tmp_path):
+    program = write_program(tmp_path, (SAMPLES / "paper-table1.nc").read_text(), "paper.nc")
+    result = CliRunner().invoke(main, ["interpolate", str(program)])
+    assert result.exit_code == 0, result.output
+    out = tmp_path / "paper.csv"
+    assert out.exists()
+    assert "2 moves" in result.output and "cycle" in result.output and str(out) in result.output
+    rows = out.read_text().splitlines()
+    assert rows[0] == "t,X,Y,Z,A,C,tcp_x,tcp_y,tcp_z,tool_i,tool_j,tool_k"
+    # round-trip precision: the text parses back to exactly the doubles of the trajectory
+    from fircnc.pipeline import interpolate
+    from fircnc.writers.csv import csv_columns, read_csv
+
+    interp = interpolate(program)
+    _, data = read_csv(out)
+    np.testing.assert_array_equal(data, csv_columns(interp.trajectory, interp.machine))
+
+
+def test_csv_to_stdout_keeps_summary_off_stdout(tmp_path):
+    result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-o", "-"])
+    assert result.exit_code == 0
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("t,X,Y,Z") and len(lines) == 1083
+    assert "cycle" in result.stderr
+
+
+def test_unknown_suffix_is_an_error(tmp_path):
+    out = tmp_path / "o.xyz"
+    result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-o", str(out)])
+    assert result.exit_code == 2 and "unknown output format '.xyz'" in result.output and not out.exists()
+
+
+def test_zero_tolerance_is_exact_stop_through_every_waypoint(tmp_path):
+    from fircnc.pipeline import interpolate
+    from fircnc.trajectory import evaluate
+
+    interp = interpolate(SAMPLES / "zigzag-reversals.nc", tmp_path and "trunnion-ac", position_tolerance=0.0)
+    plan = interp.result.plan
+    assert np.all(plan.overlap == 0)
+    at_ends = evaluate(plan, plan.end)[:, :3]
+    np.testing.assert_allclose(at_ends, interp.program.tip[1:], atol=1e-12)
+    assert interp.result.tip_error.max() < 1e-9
+
+
+def test_help_states_units_and_defaults():
+    result = CliRunner().invoke(main, ["interpolate", "--help"])
+    assert "mm" in result.output and "rad" in result.output and "Hz" in result.output
+    assert "trunnion-ac" in result.output
