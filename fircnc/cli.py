@@ -61,5 +61,118 @@ def interpolate(program: Path, machine: str, output: str | None, tolerance: floa
         click.echo(f"output    {out}", err=echo_err)
 
 
+PROGRAM_SUFFIXES = (".nc", ".ngc", ".gcode", ".tap")
+
+
+def expand_programs(paths: tuple[str, ...]) -> list[Path]:
+    """Files as given; directories and globs expand to their G-code files, sorted."""
+    import glob
+
+    out: list[Path] = []
+    for p in paths:
+        matches = sorted(glob.glob(p)) if any(ch in p for ch in "*?[") else [p]
+        for m in matches:
+            path = Path(m)
+            if path.is_dir():
+                out += sorted(f for f in path.iterdir() if f.suffix.lower() in PROGRAM_SUFFIXES)
+            else:
+                out.append(path)
+    return out
+
+
+def _report_one(args: tuple) -> tuple[str, object, str | None]:
+    """Plan (or read the log) and measure one program; errors come back as text."""
+    from fircnc.pipeline import interpolate as run, report_for, report_log
+
+    path, machine, log, tolerance, angle_tolerance, mode = args
+    try:
+        if log is not None:
+            return str(path), report_log(path, log, machine, tolerance, angle_tolerance), None
+        interp = run(path, machine, position_tolerance=tolerance, orientation_tolerance=angle_tolerance,
+                     tolerance_mode=mode)
+        return str(path), report_for(interp), None
+    except FircncError as exc:
+        return str(path), None, str(exc)
+
+
+@main.command()
+@click.argument("programs", nargs=-1, required=True)
+@click.option("-m", "--machine", default=DEFAULT_MACHINE, show_default=True,
+              help="Machine file (YAML) or name of a bundled machine.")
+@click.option("--log", "log", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Measure this joint log (fircnc CSV columns, mm/deg) against the one PROGRAM instead of planning.")
+@click.option("--tolerance", type=click.FloatRange(min=0), default=None,
+              help="Tool-tip tolerance in mm. [default: the machine's]")
+@click.option("--angle-tolerance", type=click.FloatRange(min=0), default=None,
+              help="Tool-axis tolerance in rad. [default: the machine's]")
+@click.option("--tolerance-mode", type=click.Choice(["corner", "contour"]), default="corner", show_default=True,
+              help="How corners are timed when planning.")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON document instead of tables.")
+@click.option("--junit", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Also write JUnit XML, one test case per program.")
+@click.option("--jobs", type=click.IntRange(min=1), default=None,
+              help="Programs planned in parallel processes. [default: the number of cores]")
+@click.option("--exclude", multiple=True, metavar="GLOB",
+              help="Leave out programs whose file name matches (repeatable), e.g. '*_fails.nc'.")
+def report(programs: tuple[str, ...], machine: str, log: Path | None, tolerance: float | None,
+           angle_tolerance: float | None, tolerance_mode: str, as_json: bool, junit: Path | None,
+           jobs: int | None, exclude: tuple[str, ...]) -> None:
+    """Check programs (files, directories, globs) against tolerances and joint limits.
+
+    Every servo sample is measured. Exit code 0: all within tolerances and limits; 1: some
+    are not; 2: bad input (bad files are reported and the batch goes on).
+    """
+    import json
+    import os
+
+    from fircnc.report import format_report, junit_xml
+    from fircnc.writers.atomic import atomic_path
+
+    import fnmatch
+
+    paths = [p for p in expand_programs(programs) if not any(fnmatch.fnmatch(p.name, g) for g in exclude)]
+    if not paths:
+        click.echo(f"{' '.join(programs)}: no G-code files ({', '.join(PROGRAM_SUFFIXES)})", err=True)
+        sys.exit(2)
+    if log is not None and len(paths) != 1:
+        click.echo(f"{log}: --log goes with exactly one program", err=True)
+        sys.exit(2)
+    work = [(p, machine, log, tolerance, angle_tolerance, tolerance_mode) for p in paths]
+    jobs = min(jobs or os.cpu_count() or 1, len(work))
+    results: list = []
+    show = sys.stderr.isatty()
+    with click.progressbar(length=len(work), label="planning", file=sys.stderr if show else open(os.devnull, "w")) as bar:
+        if jobs > 1:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(jobs) as pool:
+                for item in pool.map(_report_one, work):
+                    results.append(item)
+                    bar.update(1)
+        else:
+            for args in work:
+                results.append(_report_one(args))
+                bar.update(1)
+    bad_input = any(r is None for _, r, _ in results)
+    failed = any(r is not None and not r.ok for _, r, _ in results)
+    if as_json:
+        doc = {"programs": [{"program": name, "error": err} if r is None else r.to_dict() for name, r, err in results],
+               "ok": not (bad_input or failed)}
+        click.echo(json.dumps(doc, indent=2))
+    else:
+        for name, r, err in results:
+            lines = [f"{err}"] if r is None else format_report(r)
+            for line in lines:
+                click.echo(line, err=r is None)
+        ok = sum(1 for _, r, _ in results if r is not None and r.ok)
+        click.echo(f"{len(results)} programs: {ok} within tolerances and limits, "
+                   f"{sum(1 for _, r, _ in results if r is not None and not r.ok)} not, "
+                   f"{sum(1 for _, r, _ in results if r is None)} bad input")
+    if junit is not None:
+        with atomic_path(junit) as tmp:
+            tmp.write_text(junit_xml(results), encoding="utf-8")
+    sys.exit(2 if bad_input else 1 if failed else 0)
+
+
 if __name__ == "__main__":  # pragma: no cover
     main()

@@ -75,3 +75,46 @@ def corner_errors(interp: Interpolation) -> tuple[np.ndarray, np.ndarray]:
     tip, axis = poses(plan, plan.blend_midpoints())
     corner = interp.program
     return (np.linalg.norm(tip - corner.tip[1:-1], axis=1), angle_between(axis, corner.axis[1:-1]))
+
+
+def report_for(interp: Interpolation):
+    """Measure an interpolation's own output (see :mod:`fircnc.report`)."""
+    from fircnc.measure import path_errors
+    from fircnc.report import measure
+    from fircnc.trajectory import active_range
+
+    r = interp.result
+    traj = r.trajectory
+    first, stop = active_range(r.plan, traj.t)
+    tip_err, axis_err, seg = path_errors(traj.tip, traj.axis, interp.program.tip, interp.program.axis, first, stop)
+    dist, angle = corner_errors(interp)
+    return measure(interp.machine, interp.program, traj.t, traj.joints,
+                   float(np.max(r.position_tolerance)), float(np.max(r.orientation_tolerance)),
+                   tip_err, axis_err, seg,
+                   (float(dist.max()) if len(dist) else 0.0, float(angle.max()) if len(angle) else 0.0),
+                   blended=int((r.plan.overlap > 0).sum()))
+
+
+def report_log(program_path: str | Path, log_path: str | Path, machine: str | Path | Machine | None = None,
+               position_tolerance: float | None = None, orientation_tolerance: float | None = None):
+    """Measure a joint log in fircnc's CSV format (whoever wrote it) against a program and machine."""
+    from fircnc.errors import FircncError
+    from fircnc.report import measure
+    from fircnc.writers.csv import csv_header, read_csv
+
+    mach = machine if isinstance(machine, Machine) else load_machine(machine)
+    program = parse_program(program_path, mach)
+    try:
+        header, data = read_csv(log_path)
+    except (OSError, ValueError) as exc:
+        raise FircncError(f"cannot read the log: {exc}", str(log_path)) from None
+    want = csv_header(mach)[:1 + len(mach.joints)]
+    if header[:len(want)] != want:
+        raise FircncError(f"the log's columns {','.join(header[:len(want)])} are not {','.join(want)}", str(log_path), 1)
+    joints = data[:, 1:1 + len(mach.joints)] / mach.user_scale
+    c = mach.controller
+    pos = c.position_tolerance if position_tolerance is None else position_tolerance
+    ori = c.orientation_tolerance if orientation_tolerance is None else orientation_tolerance
+    tol_p = np.where(np.isnan(program.position_tolerance), pos, program.position_tolerance)
+    tol_o = np.where(np.isnan(program.orientation_tolerance), ori, program.orientation_tolerance)
+    return measure(mach, program, data[:, 0], joints, float(tol_p.max()), float(tol_o.max()))

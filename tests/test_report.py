@@ -1,0 +1,90 @@
+"""fircnc report: measurements against brute force, logs that violate, batch JSON and JUnit."""
+
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from conftest import SAMPLES, brute_force_tip_deviation, fd_ratios
+from fircnc.cli import main
+from fircnc.pipeline import interpolate, report_for, report_log
+from fircnc.writers.csv import read_csv, write_csv
+
+
+@pytest.fixture(scope="module")
+def paper(tmp_path_factory):
+    interp = interpolate(SAMPLES / "paper-table1.nc")
+    log = tmp_path_factory.mktemp("log") / "paper.csv"
+    write_csv(interp.trajectory, interp.machine, log)
+    return interp, log
+
+
+def test_measurements_agree_with_brute_force(paper):
+    interp, log = paper
+    rep = report_for(interp)
+    _, data = read_csv(log)
+    assert rep.tip_deviation == pytest.approx(brute_force_tip_deviation(data[:, 6:9], interp.program.tip).max(), abs=1e-9)
+    ratios = fd_ratios(data[:, 1:6], 1000.0, interp.machine)
+    for j, jr in enumerate(rep.joints):
+        for q, quantity in enumerate(("velocity", "acceleration", "jerk")):
+            assert jr.peaks[quantity]["ratio"] == pytest.approx(ratios[q, j], rel=1e-6)  # deg in the CSV
+    # the log read back measures the same as the plan
+    again = report_log(SAMPLES / "paper-table1.nc", log)
+    assert again.tip_deviation == pytest.approx(rep.tip_deviation, abs=1e-9)
+    assert again.ok and rep.ok
+    assert rep.cycle_time == pytest.approx(interp.result.plan.duration, abs=1e-3)
+
+
+def test_log_with_a_joint_too_fast_fails_naming_it(paper, tmp_path):
+    _, log = paper
+    header, data = read_csv(log)
+    data[:, 0] /= 1.5  # same path 1.5 times faster: X and Z go over their 30 mm/s
+    fast = tmp_path / "fast.csv"
+    np.savetxt(fast, data, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
+    result = CliRunner().invoke(main, ["report", str(SAMPLES / "paper-table1.nc"), "--log", str(fast)])
+    assert result.exit_code == 1
+    assert "joint X velocity" in result.output and "VIOLATION" in result.output
+
+
+def test_log_with_a_corner_cut_too_deep_fails_naming_the_line(paper, tmp_path):
+    _, log = paper
+    header, data = read_csv(log)
+    n = len(data)
+    a, b = n // 4, 3 * n // 4
+    s = np.linspace(0, 1, b - a)[:, None]
+    data[a:b, 1:6] = (1 - s) * data[a, 1:6] + s * data[b, 1:6]  # straight across the corner
+    cut = tmp_path / "cut.csv"
+    np.savetxt(cut, data, delimiter=",", header=",".join(header), comments="", fmt="%.17g")
+    result = CliRunner().invoke(main, ["report", str(SAMPLES / "paper-table1.nc"), "--log", str(cut), "--json"])
+    assert result.exit_code == 1
+    doc = json.loads(result.output)
+    rep = doc["programs"][0]
+    assert not doc["ok"] and rep["tip_deviation"] > 0.3
+    assert any(v.startswith("line 5: tool tip") or v.startswith("line 6: tool tip") for v in rep["violations"])
+
+
+def test_batch_over_samples_json_and_junit(tmp_path):
+    junit = tmp_path / "report.xml"
+    result = CliRunner().invoke(main, ["report", str(SAMPLES), "--json", "--junit", str(junit), "--jobs", "2"])
+    assert result.exit_code == 2  # the *_fails samples are bad input; the batch goes on
+    doc = json.loads(result.stdout)
+    names = [p["program"] for p in doc["programs"]]
+    assert names == sorted(names) and len(names) == len(list(SAMPLES.glob("*.nc")))
+    for p in doc["programs"]:
+        if p["program"].endswith("_fails.nc"):
+            assert p["error"].startswith(p["program"] + ":")
+        else:
+            assert p["ok"] and set(p) >= {"tip_deviation", "axis_deviation", "joints", "cycle_time", "violations"}
+    suite = ET.parse(junit).getroot()
+    assert suite.tag == "testsuite" and int(suite.get("tests")) == len(names)
+    errors = [c for c in suite if c.find("error") is not None]
+    assert int(suite.get("errors")) == len(errors) == len(list(SAMPLES.glob("*_fails.nc")))
+
+
+def test_project_samples_are_within_tolerance():
+    """The batch CI of this project: every bundled sample within tolerances and limits."""
+    result = CliRunner().invoke(main, ["report", str(SAMPLES), "--exclude", "*_fails.nc", "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    assert " 0 not, 0 bad input" in result.output
