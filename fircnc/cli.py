@@ -30,7 +30,7 @@ def main() -> None:
 @click.option("-m", "--machine", default=DEFAULT_MACHINE, show_default=True,
               help="Machine file (YAML) or name of a bundled machine.")
 @click.option("-o", "--output", default=None,
-              help="Output file; format from the suffix (.csv). '-' writes CSV to stdout. "
+              help="Output file; format from the suffix (.csv, .mcap, .rrd). '-' writes CSV to stdout. "
                    "[default: PROGRAM with suffix .csv, beside the program]")
 @click.option("--tolerance", type=click.FloatRange(min=0), default=None,
               help="Tool-tip corner tolerance in mm (0: exact stop). [default: the machine's]")
@@ -41,8 +41,12 @@ def main() -> None:
                    "contour: deviation from the programmed path.")
 @click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Servo rate in Hz. [default: the machine's]")
+@click.option("--rerun", "rerun_spawn", is_flag=True, help="Also stream to a Rerun viewer spawned here (needs a display).")
+@click.option("--rerun-connect", metavar="URL", default=None,
+              help="Also stream to a running Rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
 def interpolate(program: Path, machine: str, output: str | None, tolerance: float | None,
-                angle_tolerance: float | None, tolerance_mode: str, rate: float | None) -> None:
+                angle_tolerance: float | None, tolerance_mode: str, rate: float | None,
+                rerun_spawn: bool, rerun_connect: str | None) -> None:
     """Smooth PROGRAM (G-code) into a joint trajectory at the servo rate."""
     from fircnc.pipeline import interpolate as run
     from fircnc.writers import write_trajectory
@@ -51,7 +55,16 @@ def interpolate(program: Path, machine: str, output: str | None, tolerance: floa
     try:
         result = run(program, machine, position_tolerance=tolerance, orientation_tolerance=angle_tolerance,
                      tolerance_mode=tolerance_mode, servo_rate=rate)
-        write_trajectory(result.trajectory, result.machine, out)
+        extra = dict(programmed_tip=result.program.tip, tip_error=result.result.tip_error,
+                     axis_error=result.result.axis_error)
+        meta = {"program": str(program), "position_tolerance_mm": result.options.position_tolerance,
+                "orientation_tolerance_rad": result.options.orientation_tolerance,
+                "tolerance_mode": result.options.tolerance_mode}
+        if rerun_spawn or rerun_connect:
+            from fircnc.writers.rerun import write_rerun
+
+            write_rerun(result.trajectory, result.machine, spawn=rerun_spawn, connect=rerun_connect, **extra)
+        write_trajectory(result.trajectory, result.machine, out, metadata=meta, **extra)
     except FircncError as exc:
         _fail(exc)
     echo_err = out == "-"

@@ -20,6 +20,9 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     folder = target.parent if str(target.parent) else Path(".")
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=folder)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; an output file is an ordinary file
     tmp_path = Path(tmp)
     try:
         yield tmp_path

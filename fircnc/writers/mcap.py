@@ -1,0 +1,115 @@
+"""MCAP writer for Foxglove: JSON messages with JSON schemas, chunked and zstd-compressed.
+
+Topics: ``/joint_states`` (per servo sample: names, positions, velocities, accelerations in
+SI units, metres and radians, as Foxglove's joint-state panels expect), ``/tool_pose``
+(``foxglove.PoseInFrame`` in the workpiece frame, metres), ``/programmed_path`` (one
+``foxglove.SceneUpdate`` line list, metres), and a ``fircnc`` metadata record. Log time is the
+trajectory time in ns from 0.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from fircnc.machine import Machine
+from fircnc.trajectory import Trajectory
+from fircnc.writers.atomic import atomic_path
+
+JOINT_STATE_SCHEMA = {
+    "title": "fircnc.JointState",
+    "description": "Joint state at one servo tick. SI units: linear joints in m, m/s, m/s^2; rotary joints in "
+                   "rad, rad/s, rad/s^2 (fircnc's CSV uses mm and deg).",
+    "type": "object",
+    "properties": {
+        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+        "name": {"type": "array", "items": {"type": "string"}},
+        "position": {"type": "array", "items": {"type": "number"}},
+        "velocity": {"type": "array", "items": {"type": "number"}},
+        "acceleration": {"type": "array", "items": {"type": "number"}},
+    },
+}
+POSE_SCHEMA = {
+    "title": "foxglove.PoseInFrame",
+    "description": "Tool pose in the workpiece frame, m; the tool axis is the pose's z axis.",
+    "type": "object",
+    "properties": {
+        "timestamp": {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}},
+        "frame_id": {"type": "string"},
+        "pose": {"type": "object", "properties": {
+            "position": {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}},
+            "orientation": {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}}},
+    },
+}
+SCENE_SCHEMA = {"title": "foxglove.SceneUpdate", "description": "Programmed tool-tip path, m", "type": "object"}
+
+
+def quaternions_from_z_to(axis: np.ndarray) -> np.ndarray:
+    """(N,4) x y z w quaternions of the shortest rotation taking +z onto each unit ``axis``."""
+    z = np.array([0.0, 0.0, 1.0])
+    w = 1.0 + axis @ z
+    xyz = np.cross(np.broadcast_to(z, axis.shape), axis)
+    flip = w < 1e-12  # axis = -z: any half turn
+    q = np.column_stack([xyz, w])
+    q[flip] = [1.0, 0.0, 0.0, 0.0]
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+def si_joint_values(trajectory: Trajectory, machine: Machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Positions, velocities, accelerations in m and rad (central differences at the servo rate)."""
+    si = np.where(machine.rotary_mask, 1.0, 1e-3)
+    pos = trajectory.joints * si
+    dt = 1.0 / trajectory.rate
+    vel = np.gradient(pos, dt, axis=0) if len(pos) > 1 else np.zeros_like(pos)
+    acc = np.gradient(vel, dt, axis=0) if len(pos) > 1 else np.zeros_like(pos)
+    return pos, vel, acc
+
+
+def write_mcap(trajectory: Trajectory, machine: Machine, path: str | Path, metadata: dict | None = None,
+               programmed_tip: np.ndarray | None = None) -> None:
+    """Write the trajectory to an MCAP file atomically."""
+    from mcap.writer import CompressionType, Writer
+
+    from fircnc import __version__
+
+    pos, vel, acc = si_joint_values(trajectory, machine)
+    quat = quaternions_from_z_to(trajectory.axis)
+    tip_m = trajectory.tip * 1e-3
+    names = list(machine.joint_names)
+    ns = np.round(trajectory.t * 1e9).astype(np.int64)
+    with atomic_path(path) as tmp, open(tmp, "wb") as stream:
+        writer = Writer(stream, compression=CompressionType.ZSTD)
+        writer.start(profile="", library=f"fircnc {__version__}")
+        joint_schema = writer.register_schema("fircnc.JointState", "jsonschema", json.dumps(JOINT_STATE_SCHEMA).encode())
+        pose_schema = writer.register_schema("foxglove.PoseInFrame", "jsonschema", json.dumps(POSE_SCHEMA).encode())
+        scene_schema = writer.register_schema("foxglove.SceneUpdate", "jsonschema", json.dumps(SCENE_SCHEMA).encode())
+        joint_ch = writer.register_channel("/joint_states", "json", joint_schema)
+        pose_ch = writer.register_channel("/tool_pose", "json", pose_schema)
+        scene_ch = writer.register_channel("/programmed_path", "json", scene_schema)
+        meta = {"machine": machine.name, "fircnc_version": __version__, "servo_rate_hz": repr(trajectory.rate)}
+        meta.update({k: str(v) for k, v in (metadata or {}).items()})
+        writer.add_metadata("fircnc", meta)
+        if programmed_tip is not None:
+            points = [{"x": p[0] * 1e-3, "y": p[1] * 1e-3, "z": p[2] * 1e-3} for p in programmed_tip.tolist()]
+            scene = {"deletions": [], "entities": [{
+                "timestamp": {"sec": 0, "nsec": 0}, "frame_id": "workpiece", "id": "programmed_path",
+                "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False, "metadata": [],
+                "lines": [{"type": 0, "pose": {"position": {"x": 0, "y": 0, "z": 0},
+                                                "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}},
+                           "thickness": 2, "scale_invariant": True, "points": points,
+                           "color": {"r": 0.2, "g": 0.4, "b": 1.0, "a": 1.0}, "colors": [], "indices": []}]}]}
+            writer.add_message(scene_ch, 0, json.dumps(scene).encode(), 0)
+        for i, t_ns in enumerate(ns.tolist()):
+            stamp = {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+            joint_msg = {"timestamp": stamp, "name": names, "position": pos[i].tolist(),
+                         "velocity": vel[i].tolist(), "acceleration": acc[i].tolist()}
+            writer.add_message(joint_ch, t_ns, json.dumps(joint_msg).encode(), t_ns)
+            x, y, z = tip_m[i].tolist()
+            qx, qy, qz, qw = quat[i].tolist()
+            pose_msg = {"timestamp": stamp, "frame_id": "workpiece",
+                        "pose": {"position": {"x": x, "y": y, "z": z},
+                                 "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}}
+            writer.add_message(pose_ch, t_ns, json.dumps(pose_msg).encode(), t_ns)
+        writer.finish()
