@@ -36,9 +36,9 @@ def main() -> None:
               help="Tool-tip corner tolerance in mm (0: exact stop). [default: the machine's]")
 @click.option("--angle-tolerance", type=click.FloatRange(min=0), default=None,
               help="Tool-axis corner tolerance in rad (0: exact stop). [default: the machine's]")
-@click.option("--tolerance-mode", type=click.Choice(["corner", "contour"]), default="corner", show_default=True,
-              help="corner: distance from the corner point to the blend (the paper); "
-                   "contour: deviation from the programmed path.")
+@click.option("--tolerance-mode", type=click.Choice(["corner", "contour"]), default="contour", show_default=True,
+              help="contour: deviation from the programmed path (what a machinist measures, LinuxCNC G64 P); "
+                   "corner: distance from the corner point to the blend (the paper, Eq. 9).")
 @click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Servo rate in Hz. [default: the machine's]")
 @click.option("--rerun", "rerun_spawn", is_flag=True, help="Also stream to a Rerun viewer spawned here (needs a display).")
@@ -118,7 +118,7 @@ def _report_one(args: tuple) -> tuple[str, object, str | None]:
               help="Tool-tip tolerance in mm. [default: the machine's]")
 @click.option("--angle-tolerance", type=click.FloatRange(min=0), default=None,
               help="Tool-axis tolerance in rad. [default: the machine's]")
-@click.option("--tolerance-mode", type=click.Choice(["corner", "contour"]), default="corner", show_default=True,
+@click.option("--tolerance-mode", type=click.Choice(["corner", "contour"]), default="contour", show_default=True,
               help="How corners are timed when planning.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON document instead of tables.")
 @click.option("--junit", type=click.Path(dir_okay=False, path_type=Path), default=None,

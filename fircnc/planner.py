@@ -22,6 +22,7 @@ from fircnc.trajectory import Plan, Trajectory, active_range, layout, sample, sa
 
 _TINY = 1e-9
 LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
+SLIGHT_EXCESS = 1.1  # limit ratios up to this are repaired by feed, above by shorter overlaps
 EXACT_STOP_TARGET = 1.0  # rest-to-rest profiles are scaled to this ratio: finite differences
 # at the servo rate depend on where the ticks fall on the pulses, which shifts once corners blend
 
@@ -34,11 +35,12 @@ class PlanOptions:
     program gives none); ``tolerance_mode`` is ``"corner"`` (the paper: distance from the corner
     point to the blend) or ``"contour"`` (deviation from the programmed path). ``fir_delays``
     in s, ``servo_rate`` Hz, ``tool_offset`` H mm. ``repair`` runs the measured guarantee.
+    The default is contour: what a machinist measures and what LinuxCNC's G64 P bounds.
     """
 
     position_tolerance: float = 0.3
     orientation_tolerance: float = 0.03
-    tolerance_mode: str = "corner"
+    tolerance_mode: str = "contour"
     fir_delays: tuple[float, ...] = (0.100, 0.060)
     servo_rate: float = 1000.0
     tool_offset: float = 1.0
@@ -116,20 +118,110 @@ def orientation_overlap(dv_p: np.ndarray, dv_q: np.ndarray, corner_axis: np.ndar
     return np.where(np.isfinite(e), fir.overlap_for_deviation_factor(np.where(np.isfinite(e), e, 0)), fir.total_delay)
 
 
+def contour_overlap(tip_disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarray, fir: FirChain,
+                    points: int = 64, iterations: int = 30) -> np.ndarray:
+    """T_k (K-1) at which the blend of two moves deviates from the programmed path by ``tolerance``.
+
+    The local two-pulse blend around corner k, in the closed form, is
+    P(t) = corner - D_k (1 - f_k(t)) + D_k+1 f_k+1(t); its largest distance to the two segments
+    over the blend window grows with T_k, and a bisection finds where it reaches the tolerance
+    (a 1-D root find per corner, all corners at once). ``tip_disp`` (K,3) mm, ``pulse`` (K) s.
+    """
+    td = fir.total_delay
+    d1, d2 = tip_disp[:-1], tip_disp[1:]
+    tv1, tv2 = pulse[:-1], pulse[1:]
+    u = np.linspace(0.0, 1.0, points)
+
+    def distance(tk: np.ndarray, uu: np.ndarray) -> np.ndarray:
+        start2 = tv1 + td - tk
+        t = start2[:, None] + tk[:, None] * uu  # the window where both moves are under way
+        f1 = fir.pulse_fraction(t, tv1[:, None])
+        f2 = fir.pulse_fraction(t - start2[:, None], tv2[:, None])
+        p = -d1[:, None, :] * (1 - f1)[..., None] + d2[:, None, :] * f2[..., None]  # corner at the origin
+        dist = []
+        for seg_start, seg in ((-d1, d1), (np.zeros_like(d2), d2)):
+            l2 = np.maximum(np.einsum("ki,ki->k", seg, seg), 1e-300)[:, None]
+            rel = p - seg_start[:, None, :]
+            s = np.clip(np.einsum("kmi,ki->km", rel, seg) / l2, 0, 1)
+            dist.append(np.linalg.norm(rel - s[..., None] * seg[:, None, :], axis=2))
+        return np.minimum(*dist)
+
+    def deviation(tk: np.ndarray) -> np.ndarray:
+        # the distance to a polyline has a cusp where the nearest segment changes: bracket the
+        # maximum on a grid, then close in on it by ternary search
+        coarse = distance(tk, np.broadcast_to(u, (len(tk), points)))
+        i = np.argmax(coarse, axis=1)
+        a = u[np.maximum(i - 1, 0)]
+        b = u[np.minimum(i + 1, points - 1)]
+        for _ in range(30):
+            m1, m2 = a + (b - a) / 3, b - (b - a) / 3
+            d = distance(tk, np.stack([m1, m2], axis=1))
+            left = d[:, 0] < d[:, 1]
+            a = np.where(left, m1, a)
+            b = np.where(left, b, m2)
+        return np.maximum(coarse.max(axis=1), distance(tk, (0.5 * (a + b))[:, None])[:, 0])
+
+    lo = np.zeros(len(d1))
+    hi = np.full(len(d1), td)
+    fits = deviation(hi) <= tolerance
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        ok = deviation(mid) <= tolerance
+        lo = np.where(ok, mid, lo)
+        hi = np.where(ok, hi, mid)
+    return np.where(fits, td, lo)
+
+
 def corner_overlaps(plan_waypoints: np.ndarray, pulse: np.ndarray, corner_axis: np.ndarray,
                     position_tolerance: np.ndarray, orientation_tolerance: np.ndarray,
-                    tool_offset: float, fir: FirChain) -> np.ndarray:
-    """Overlapping time T_k (K-1) of each corner: the smaller of Eq. (9) and Eqs. (12)-(13).
+                    tool_offset: float, fir: FirChain, mode: str = "corner") -> np.ndarray:
+    """Overlapping time T_k (K-1) of each corner: the smaller of the tool-tip and the tool-axis one.
 
-    Zero tolerance gives T_k = 0 (exact stop). T_k is capped so that the analysis holds: at
-    most Td, T_k / 2 within both pulses, and the two corners of a move share its pulse plus Td.
+    Tool tip: Eq. (9) (``mode="corner"``: distance from the corner point) or the contour
+    deviation (:func:`contour_overlap`); tool axis: Eqs. (12)-(13). Zero tolerance gives
+    T_k = 0 (exact stop). Where more than two pulses overlap the analysis no longer bounds the
+    error; the planner measures and repairs it.
     """
-    vel = np.diff(plan_waypoints, axis=0) / pulse[:, None]
+    disp = np.diff(plan_waypoints, axis=0)
+    vel = disp / pulse[:, None]
     dv = vel[1:] - vel[:-1]
-    t_p = tool_tip_overlap(dv[:, :3], position_tolerance, fir)
+    if mode == "contour":
+        t_p = contour_overlap(disp[:, :3], pulse, position_tolerance, fir)
+    else:
+        t_p = tool_tip_overlap(dv[:, :3], position_tolerance, fir)
     t_o = orientation_overlap(dv[:, :3], dv[:, 3:], corner_axis, orientation_tolerance, tool_offset, fir)
     overlap = np.minimum(t_p, t_o)
     return np.where((position_tolerance <= 0) | (orientation_tolerance <= 0), 0.0, overlap)
+
+
+def _corner_overlaps_at(way: np.ndarray, pulse: np.ndarray, axis: np.ndarray, corner_pos: np.ndarray,
+                        corner_ori: np.ndarray, options: PlanOptions, fir: FirChain, corners: np.ndarray) -> np.ndarray:
+    """:func:`corner_overlaps` of the listed corners only (corner k joins moves k and k+1)."""
+    out = np.empty(len(corners))
+    for lo in range(0, len(corners), 4096):
+        c = corners[lo:lo + 4096]
+        # each corner alone: its two moves, three waypoints
+        w = np.stack([way[c], way[c + 1], way[c + 2]], axis=1)  # (n, 3, 6)
+        disp = np.diff(w, axis=1)
+        p = pulse[np.stack([c, c + 1], axis=1)]
+        vel = disp / p[..., None]
+        dv = vel[:, 1] - vel[:, 0]
+        if options.tolerance_mode == "contour":
+            t_p = _contour_pairs(disp[:, :, :3], p, corner_pos[c], fir)
+        else:
+            t_p = tool_tip_overlap(dv[:, :3], corner_pos[c], fir)
+        t_o = orientation_overlap(dv[:, :3], dv[:, 3:], axis[c + 1], corner_ori[c], options.tool_offset, fir)
+        out[lo:lo + 4096] = np.where((corner_pos[c] <= 0) | (corner_ori[c] <= 0), 0.0, np.minimum(t_p, t_o))
+    return out
+
+
+def _contour_pairs(disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarray, fir: FirChain) -> np.ndarray:
+    """:func:`contour_overlap` for independent corners given as (n, 2, 3) move pairs."""
+    n = len(disp)
+    tips = disp.reshape(2 * n, 3)
+    pulses = pulse.reshape(2 * n)
+    # corners 0, 2, 4, ... of the interleaved list are the wanted ones (odd ones are fillers)
+    return contour_overlap(tips, pulses, np.repeat(tolerance, 2)[:-1], fir)[::2]
 
 
 def cap_overlaps(overlap: np.ndarray, pulse: np.ndarray, total_delay: float) -> np.ndarray:
@@ -284,9 +376,16 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions) -> Pl
     # the exact stop, which the feed scaling made feasible); one over a limit on a lone move slows it.
     shrink = np.ones(moves - 1)
     passes = 0
+    timed_pulse, timed = np.full(moves, np.nan), np.zeros(moves - 1)
     for passes in range(1, options.max_passes + 1):
         pulse = base_pulse * scale
-        overlap = corner_overlaps(way, pulse, program.axis[1:-1], corner_pos, corner_ori, options.tool_offset, fir) * shrink
+        # re-time only the corners whose moves changed feed since the last pass
+        changed = pulse != timed_pulse
+        redo = np.where(changed[:-1] | changed[1:])[0]
+        if len(redo):
+            timed[redo] = _corner_overlaps_at(way, pulse, program.axis, corner_pos, corner_ori, options, fir, redo)
+            timed_pulse = pulse.copy()
+        overlap = timed * shrink
         plan = make_plan(pulse, overlap)
         traj = run(plan)
         first, stop = active_range(plan, traj.t)
@@ -297,7 +396,7 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions) -> Pl
         corner_shrink = _tolerance_shrink(tip_err, axis_err, first, stop, corner_pos, corner_ori, moves)
         limit_shrink, stuck = _limit_shrink(ratios, first, stop, moves, shrink)
         alpha = feed_scale_step(move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves),
-                                np.tile(TIME_SCALING_ORDER, (moves, 1)), min_step=1.02)
+                                np.tile(TIME_SCALING_ORDER, (moves, 1)), min_step=1.003)
         if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all() and (limit_shrink >= 1.0).all():
             break
         scale *= alpha
@@ -346,14 +445,16 @@ def _near_corners(first: np.ndarray, stop: np.ndarray, moves: int) -> tuple[np.n
 def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, moves: int,
                   shrink: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Overlap factor (<= 1) for the corners near a sample over a joint limit, and the mask of
-    over-limit samples whose corners are already close to an exact stop (``shrink`` < 0.05) or
-    that have none: those need a lower feed instead."""
+    over-limit samples that need a lower feed instead: slightly over (below ``SLIGHT_EXCESS``,
+    where a small feed cut costs less than a shorter blend), with no corner near, or with their
+    corners already close to an exact stop (``shrink`` < 0.05)."""
     worst = ratios.max(axis=(1, 2))
     over = worst > 1.0 - LIMIT_MARGIN
     lo, hi = _near_corners(first, stop, moves)
     factor = np.ones(max(moves - 1, 0))
-    stuck = over & (hi <= lo)
-    near = np.where(over & (hi > lo))[0]
+    slight = over & (worst < SLIGHT_EXCESS)
+    stuck = (over & (hi <= lo)) | slight
+    near = np.where(over & (hi > lo) & ~slight)[0]
     if len(near):
         sample, corner, group = _ranges_to_pairs(lo[near], hi[near])
         np.minimum.at(factor, corner, 0.7)

@@ -69,7 +69,7 @@ def test_csv_to_stdout_keeps_summary_off_stdout(tmp_path):
     result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-o", "-"])
     assert result.exit_code == 0
     lines = result.stdout.splitlines()
-    assert lines[0].startswith("t,X,Y,Z") and len(lines) == 1083
+    assert lines[0].startswith("t,X,Y,Z") and len(lines) > 1000 and lines[-1].count(",") == 11
     assert "cycle" in result.stderr
 
 

@@ -20,7 +20,7 @@ F1572 X6 Y12 Z6 I0.142 J0.381 K0.914
 @pytest.fixture(scope="module")
 def reduced(tmp_path_factory):
     path = write_program(tmp_path_factory.mktemp("paper"), TABLE1_REDUCED)
-    return interpolate(path, unlimited())
+    return interpolate(path, unlimited(), tolerance_mode="corner")
 
 
 def test_feeds_are_the_reported_ones_when_limits_do_not_bind(reduced):
@@ -82,7 +82,7 @@ def test_orientation_quadratic_is_eqs_12_13_literally():
 
 
 def test_paper_program_on_trunnion_ac_respects_limits(tmp_path, ac_machine):
-    interp = interpolate(SAMPLES / "paper-table1.nc", ac_machine)
+    interp = interpolate(SAMPLES / "paper-table1.nc", ac_machine, tolerance_mode="corner")
     out = tmp_path / "paper.csv"
     write_csv(interp.trajectory, ac_machine, out)
     header, data = read_csv(out)
@@ -98,3 +98,23 @@ def test_paper_program_on_trunnion_ac_respects_limits(tmp_path, ac_machine):
     np.testing.assert_array_equal(data[0, 6:9], program.tip[0])
     np.testing.assert_array_equal(data[-1, 6:9], program.tip[-1])
     np.testing.assert_allclose(data[-1, 9:12], program.axis[-1], atol=1e-15)
+
+
+def test_contour_mode_times_the_corner_on_the_true_deviation(tmp_path):
+    path = write_program(tmp_path, TABLE1_REDUCED)
+    contour = interpolate(path, unlimited(), tolerance_mode="contour").result
+    corner = interpolate(path, unlimited(), tolerance_mode="corner").result
+    # the path deviation reaches the tolerance (less the orientation limit, if it binds), faster cycle
+    assert contour.tip_error.max() <= 0.3 + 1e-9
+    assert contour.plan.overlap[0] > corner.plan.overlap[0]
+    assert contour.plan.duration < corner.plan.duration
+    t_o = orientation_overlap(*_corner_vectors(contour.plan), np.array([0.03]), 1.0, contour.plan.fir)[0]
+    if contour.plan.overlap[0] < t_o - 1e-6:  # tool tip binds: its deviation is the tolerance
+        assert contour.tip_error.max() == pytest.approx(0.3, abs=2e-3)
+
+
+def _corner_vectors(plan):
+    vel = plan.displacement / plan.pulse[:, None]
+    dv = vel[1] - vel[0]
+    axis = (plan.waypoints[1, 3:] - plan.waypoints[1, :3]) / plan.tool_offset
+    return dv[None, :3], dv[None, 3:], axis[None]
