@@ -74,6 +74,26 @@ def interpolate(program: Path, machine: str, output: str | None, tolerance: floa
         click.echo(f"output    {out}", err=echo_err)
 
 
+@main.command()
+@click.argument("program", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("-m", "--machine", default=DEFAULT_MACHINE, show_default=True,
+              help="Machine file (YAML) or name of a bundled machine.")
+@click.option("-o", "--output", default=None, help="PNG file. [default: PROGRAM with suffix .png]")
+@click.option("--tolerance-mode", type=click.Choice(["corner", "contour"]), default="contour", show_default=True,
+              help="How corners are timed.")
+def plot(program: Path, machine: str, output: str | None, tolerance_mode: str) -> None:
+    """Plan PROGRAM and draw path, feeds, joint motion against limits and errors (PNG; needs matplotlib)."""
+    from fircnc.pipeline import interpolate as run
+    from fircnc.plots import plot_interpolation
+
+    out = output or str(program.with_suffix(".png"))
+    try:
+        plot_interpolation(run(program, machine, tolerance_mode=tolerance_mode), out)
+    except FircncError as exc:
+        _fail(exc)
+    click.echo(f"output    {out}")
+
+
 PROGRAM_SUFFIXES = (".nc", ".ngc", ".gcode", ".tap")
 
 
@@ -97,12 +117,16 @@ def _report_one(args: tuple) -> tuple[str, object, str | None]:
     """Plan (or read the log) and measure one program; errors come back as text."""
     from fircnc.pipeline import interpolate as run, report_for, report_log
 
-    path, machine, log, tolerance, angle_tolerance, mode = args
+    path, machine, log, tolerance, angle_tolerance, mode, figure = args
     try:
         if log is not None:
             return str(path), report_log(path, log, machine, tolerance, angle_tolerance), None
         interp = run(path, machine, position_tolerance=tolerance, orientation_tolerance=angle_tolerance,
                      tolerance_mode=mode)
+        if figure is not None:
+            from fircnc.plots import plot_interpolation
+
+            plot_interpolation(interp, figure)
         return str(path), report_for(interp), None
     except FircncError as exc:
         return str(path), None, str(exc)
@@ -127,9 +151,11 @@ def _report_one(args: tuple) -> tuple[str, object, str | None]:
               help="Programs planned in parallel processes. [default: the number of cores]")
 @click.option("--exclude", multiple=True, metavar="GLOB",
               help="Leave out programs whose file name matches (repeatable), e.g. '*_fails.nc'.")
+@click.option("--plot", "plot_dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Also draw one PNG per planned program into this folder (needs matplotlib).")
 def report(programs: tuple[str, ...], machine: str, log: Path | None, tolerance: float | None,
            angle_tolerance: float | None, tolerance_mode: str, as_json: bool, junit: Path | None,
-           jobs: int | None, exclude: tuple[str, ...]) -> None:
+           jobs: int | None, exclude: tuple[str, ...], plot_dir: Path | None) -> None:
     """Check programs (files, directories, globs) against tolerances and joint limits.
 
     Every servo sample is measured. Exit code 0: all within tolerances and limits; 1: some
@@ -150,7 +176,10 @@ def report(programs: tuple[str, ...], machine: str, log: Path | None, tolerance:
     if log is not None and len(paths) != 1:
         click.echo(f"{log}: --log goes with exactly one program", err=True)
         sys.exit(2)
-    work = [(p, machine, log, tolerance, angle_tolerance, tolerance_mode) for p in paths]
+    if plot_dir is not None:
+        plot_dir.mkdir(parents=True, exist_ok=True)
+    work = [(p, machine, log, tolerance, angle_tolerance, tolerance_mode,
+             None if plot_dir is None or log is not None else plot_dir / f"{p.stem}.png") for p in paths]
     jobs = min(jobs or os.cpu_count() or 1, len(work))
     results: list = []
     show = sys.stderr.isatty()
