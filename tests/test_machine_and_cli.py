@@ -95,3 +95,35 @@ def test_help_states_units_and_defaults():
     result = CliRunner().invoke(main, ["interpolate", "--help"])
     assert "mm" in result.output and "rad" in result.output and "Hz" in result.output
     assert "trunnion-ac" in result.output
+
+
+def test_orientation_only_move_is_timed_on_the_q_path(tmp_path):
+    from conftest import unlimited
+    from fircnc.pipeline import interpolate
+
+    # 90 deg turn of the tool axis about a fixed tip: Q travels H * sqrt(2) at the programmed feed
+    program = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 I0 J0 K1 F600\nI1 J0 K0\n")
+    interp = interpolate(program, unlimited("head-bc"), tool_offset=10.0)
+    plan = interp.result.plan
+    assert plan.tip_length[0] == 0.0
+    assert plan.pulse[0] == pytest.approx(10.0 * np.sqrt(2) / 10.0, rel=1e-12)  # Lq / (600 mm/min)
+    np.testing.assert_allclose(interp.trajectory.axis[-1], [1, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(interp.trajectory.tip, 0.0, atol=1e-9)
+
+
+def test_interrupted_write_leaves_nothing(tmp_path, monkeypatch):
+    import fircnc.writers.csv as csv_writer
+
+    out = tmp_path / "o.csv"
+    out.write_text("old")
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(csv_writer, "write_csv_stream", interrupted)
+    from fircnc.pipeline import interpolate
+
+    interp = interpolate(SAMPLES / "paper-table1.nc")
+    with pytest.raises(KeyboardInterrupt):
+        csv_writer.write_csv(interp.trajectory, interp.machine, out)
+    assert out.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["o.csv"]
