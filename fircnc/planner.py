@@ -172,31 +172,16 @@ def contour_overlap(tip_disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarr
     return np.where(fits, td, lo)
 
 
-def corner_overlaps(plan_waypoints: np.ndarray, pulse: np.ndarray, corner_axis: np.ndarray,
-                    position_tolerance: np.ndarray, orientation_tolerance: np.ndarray,
-                    tool_offset: float, fir: FirChain, mode: str = "corner") -> np.ndarray:
-    """Overlapping time T_k (K-1) of each corner: the smaller of the tool-tip and the tool-axis one.
+def corner_overlaps(way: np.ndarray, pulse: np.ndarray, axis: np.ndarray, corner_pos: np.ndarray,
+                    corner_ori: np.ndarray, options: PlanOptions, fir: FirChain, corners: np.ndarray) -> np.ndarray:
+    """Overlapping time T_k of the listed corners (corner k joins moves k and k+1), in s.
 
-    Tool tip: Eq. (9) (``mode="corner"``: distance from the corner point) or the contour
-    deviation (:func:`contour_overlap`); tool axis: Eqs. (12)-(13). Zero tolerance gives
-    T_k = 0 (exact stop). Where more than two pulses overlap the analysis no longer bounds the
-    error; the planner measures and repairs it.
+    The smaller of the tool-tip one - Eq. (9) in corner mode (distance from the corner point),
+    :func:`contour_overlap` in contour mode - and the tool-axis one, Eqs. (12)-(13). Zero
+    tolerance gives T_k = 0 (exact stop). Where more than two pulses overlap the analysis no
+    longer bounds the error; the planner measures and repairs it. ``way`` (W, 6) P and Q
+    waypoints, ``pulse`` (K) s, ``axis`` (W, 3) programmed tool axes.
     """
-    disp = np.diff(plan_waypoints, axis=0)
-    vel = disp / pulse[:, None]
-    dv = vel[1:] - vel[:-1]
-    if mode == "contour":
-        t_p = contour_overlap(disp[:, :3], pulse, position_tolerance, fir)
-    else:
-        t_p = tool_tip_overlap(dv[:, :3], position_tolerance, fir)
-    t_o = orientation_overlap(dv[:, :3], dv[:, 3:], corner_axis, orientation_tolerance, tool_offset, fir)
-    overlap = np.minimum(t_p, t_o)
-    return np.where((position_tolerance <= 0) | (orientation_tolerance <= 0), 0.0, overlap)
-
-
-def _corner_overlaps_at(way: np.ndarray, pulse: np.ndarray, axis: np.ndarray, corner_pos: np.ndarray,
-                        corner_ori: np.ndarray, options: PlanOptions, fir: FirChain, corners: np.ndarray) -> np.ndarray:
-    """:func:`corner_overlaps` of the listed corners only (corner k joins moves k and k+1)."""
     out = np.empty(len(corners))
     for lo in range(0, len(corners), 4096):
         c = corners[lo:lo + 4096]
@@ -222,21 +207,6 @@ def _contour_pairs(disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarray, f
     pulses = pulse.reshape(2 * n)
     # corners 0, 2, 4, ... of the interleaved list are the wanted ones (odd ones are fillers)
     return contour_overlap(tips, pulses, np.repeat(tolerance, 2)[:-1], fir)[::2]
-
-
-def cap_overlaps(overlap: np.ndarray, pulse: np.ndarray, total_delay: float) -> np.ndarray:
-    """Keep each corner a two-pulse blend (method notes): T_k <= Td, T_k <= 2 Tv of both
-    moves, and T_(k-1) + T_k <= Tv_k + Td for the move between two corners (shared pro rata)."""
-    overlap = np.minimum(overlap, np.minimum(total_delay, 2.0 * np.minimum(pulse[:-1], pulse[1:])))
-    if len(overlap) > 1:
-        budget = pulse[1:-1] + total_delay
-        need = overlap[:-1] + overlap[1:]
-        share = np.where(need > budget, budget / np.maximum(need, _TINY), 1.0)
-        factor = np.ones_like(overlap)
-        factor[:-1] = np.minimum(factor[:-1], share)
-        factor[1:] = np.minimum(factor[1:], share)
-        overlap = overlap * factor
-    return overlap
 
 
 def _first_unreachable(machine: Machine, program: Program) -> int | None:
@@ -383,7 +353,7 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions) -> Pl
         changed = pulse != timed_pulse
         redo = np.where(changed[:-1] | changed[1:])[0]
         if len(redo):
-            timed[redo] = _corner_overlaps_at(way, pulse, program.axis, corner_pos, corner_ori, options, fir, redo)
+            timed[redo] = corner_overlaps(way, pulse, program.axis, corner_pos, corner_ori, options, fir, redo)
             timed_pulse = pulse.copy()
         overlap = timed * shrink
         plan = make_plan(pulse, overlap)
