@@ -16,6 +16,17 @@ def _fail(exc: FircncError) -> None:
     sys.exit(2)
 
 
+def _terminal_progress():
+    """A one-line progress display on stderr, only when stderr is a terminal."""
+    if not sys.stderr.isatty():
+        return None, lambda: None
+
+    def show(stage: str, step: int, of: int) -> None:
+        click.echo(f"\r{stage}: pass {step} (at most {of})   ", err=True, nl=False)
+
+    return show, lambda: click.echo("\r" + " " * 60 + "\r", err=True, nl=False)
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="fircnc")
 def main() -> None:
@@ -52,9 +63,13 @@ def interpolate(program: Path, machine: str, output: str | None, tolerance: floa
     from fircnc.writers import write_trajectory
 
     out = output if output is not None else str(program.with_suffix(".csv"))
+    show, clear = _terminal_progress()
     try:
-        result = run(program, machine, position_tolerance=tolerance, orientation_tolerance=angle_tolerance,
-                     tolerance_mode=tolerance_mode, servo_rate=rate)
+        try:
+            result = run(program, machine, progress=show, position_tolerance=tolerance,
+                         orientation_tolerance=angle_tolerance, tolerance_mode=tolerance_mode, servo_rate=rate)
+        finally:
+            clear()
         extra = dict(programmed_tip=result.program.tip, tip_error=result.result.tip_error,
                      axis_error=result.result.axis_error)
         meta = {"program": str(program), "position_tolerance_mm": result.options.position_tolerance,

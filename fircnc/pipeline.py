@@ -58,12 +58,14 @@ class Interpolation:
         return lines
 
 
-def interpolate(program_path: str | Path, machine: str | Path | Machine | None = None, **options) -> Interpolation:
-    """Parse, plan and sample a program. ``options`` override :class:`PlanOptions` fields."""
+def interpolate(program_path: str | Path, machine: str | Path | Machine | None = None, progress=None,
+                **options) -> Interpolation:
+    """Parse, plan and sample a program. ``options`` override :class:`PlanOptions` fields;
+    ``progress`` is passed to :func:`~fircnc.planner.plan_program`."""
     mach = machine if isinstance(machine, Machine) else load_machine(machine)
     program = parse_program(program_path, mach)
     opts = PlanOptions.for_machine(mach, **options)
-    return Interpolation(mach, program, opts, plan_program(program, mach, opts))
+    return Interpolation(mach, program, opts, plan_program(program, mach, opts, progress))
 
 
 def corner_errors(interp: Interpolation) -> tuple[np.ndarray, np.ndarray]:

@@ -9,6 +9,7 @@ tolerances and the joint limits. Units: mm, s, rad. No I/O.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 
@@ -281,8 +282,12 @@ def observed_order(ratio_before: np.ndarray, ratio_after: np.ndarray, alpha: np.
     return np.where(valid, np.clip(order, 1.0, 3.0), TIME_SCALING_ORDER)
 
 
-def plan_program(program: Program, machine: Machine, options: PlanOptions) -> PlanResult:
-    """Plan a program on a machine (see the module docstring); raises FircncError for bad input."""
+def plan_program(program: Program, machine: Machine, options: PlanOptions,
+                 progress: Callable[[str, int, int], None] | None = None) -> PlanResult:
+    """Plan a program on a machine (see the module docstring); raises FircncError for bad input.
+
+    ``progress(stage, step, of)`` is called once per pass when given.
+    """
     if options.tolerance_mode not in ("corner", "contour"):
         raise ValueError(f"unknown tolerance mode {options.tolerance_mode!r}")
     bad = _first_unreachable(machine, program)
@@ -325,7 +330,9 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions) -> Pl
     zero = np.zeros(moves - 1)
     order = np.tile(TIME_SCALING_ORDER, (moves, 1))
     previous = None
-    for _ in range(40):
+    for step in range(40):
+        if progress:
+            progress("feed scaling", step + 1, 40)
         plan = make_plan(base_pulse * scale, zero)
         traj = run(plan)
         first, stop = active_range(plan, traj.t)
@@ -348,6 +355,8 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions) -> Pl
     passes = 0
     timed_pulse, timed = np.full(moves, np.nan), np.zeros(moves - 1)
     for passes in range(1, options.max_passes + 1):
+        if progress:
+            progress("blending", passes, options.max_passes)
         pulse = base_pulse * scale
         # re-time only the corners whose moves changed feed since the last pass
         changed = pulse != timed_pulse
