@@ -32,7 +32,8 @@ def one(size: int, machine_name: str) -> dict:
     from fircnc.gcode import parse_program
     from fircnc.kinematics import inverse_kinematics
     from fircnc.machine import load_machine
-    from fircnc.planner import PlanOptions, plan_program
+    from fircnc.engine import plan_program
+from fircnc.planner import PlanOptions
     from fircnc.programs import moves_to_gcode, wavy_raster
     from fircnc.trajectory import poses, sample_times
     from fircnc.writers.csv import write_csv

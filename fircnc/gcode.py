@@ -84,6 +84,28 @@ class Program:
         return self.lines[1:]
 
 
+_MOVE_FIELDS = ("feed", "duration", "rapid", "position_tolerance", "orientation_tolerance", "exact_stop", "dwell")
+
+
+def program_slice(program: Program, first: int, stop: int) -> Program:
+    """Moves ``[first, stop)`` of a program (waypoints ``first`` .. ``stop``)."""
+    return Program(program.source, program.tip[first:stop + 1], program.axis[first:stop + 1],
+                   program.lines[first:stop + 1],
+                   **{name: getattr(program, name)[first:stop] for name in _MOVE_FIELDS},
+                   counts=program.counts if first == 0 else {})
+
+
+def join_programs(head: Program, tail: Program) -> Program:
+    """``head`` then ``tail``, which starts at ``head``'s last waypoint."""
+    counts = dict(head.counts)
+    for key, value in tail.counts.items():
+        counts[key] = counts.get(key, 0) + value
+    return Program(head.source, np.concatenate([head.tip, tail.tip[1:]]), np.concatenate([head.axis, tail.axis[1:]]),
+                   np.concatenate([head.lines, tail.lines[1:]]),
+                   **{name: np.concatenate([getattr(head, name), getattr(tail, name)]) for name in _MOVE_FIELDS},
+                   counts=counts)
+
+
 @dataclass
 class _State:
     motion: float | None = None

@@ -197,24 +197,46 @@ def _shift_into_range(seq: np.ndarray, low: np.ndarray, high: np.ndarray, start:
     return out
 
 
+def _chain_affine(joints: list[tuple[int, Joint]], q: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[int, np.ndarray]]:
+    """A chain's pose with its linear joints at zero, and the (N,3) translation per unit of each
+    linear joint: for fixed rotary angles the chain's translation is affine in the linear joints."""
+    n = q.shape[0]
+    rot = None
+    trans = np.zeros((n, 3))
+    columns = {}
+    for col, joint in joints:
+        axis = np.array(joint.axis)
+        if joint.is_rotary:
+            r = rotation_matrices(axis, q[:, col])
+            local_t = np.array(joint.origin) - r @ np.array(joint.origin)
+            if rot is None:
+                trans = trans + local_t
+                rot = r
+            else:
+                trans = trans + np.einsum("nij,nj->ni", rot, local_t)
+                rot = rot @ r
+        else:
+            columns[col] = np.broadcast_to(axis, (n, 3)) if rot is None else rot @ axis
+    if rot is None:
+        rot = np.broadcast_to(np.eye(3), (n, 3, 3))
+    return rot, trans, columns
+
+
 def _linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarray:
     """Linear joints that put the tool tip on ``tip`` given the rotary joints in ``q``.
 
-    For fixed rotary angles the tip in the workpiece frame is affine in the linear joints,
-    so three unit probes give the matrix of a 3x3 linear solve per sample.
+    tip_w = R_w^T (t_tool - t_work) is affine in the linear joints for fixed rotary angles:
+    one pass over both chains gives its offset and matrix, then a 3x3 solve per sample.
     """
+    tool = [(i, j) for i, j in enumerate(machine.joints) if j.chain == "tool"]
+    work = [(i, j) for i, j in enumerate(machine.joints) if j.chain == "workpiece"]
+    _, trans_t, cols_t = _chain_affine(tool, q)
+    rot_w, trans_w, cols_w = _chain_affine(work, q)
     lin = np.where(~machine.rotary_mask)[0]
-    base = q.copy()
-    base[:, lin] = 0.0
-    origin, _ = forward_kinematics(machine, base)
-    columns = []
-    for col in lin:
-        probe = base.copy()
-        probe[:, col] = 1.0
-        columns.append(forward_kinematics(machine, probe)[0] - origin)
-    matrix = np.stack(columns, axis=2)
+    columns = np.stack([cols_t[c] if c in cols_t else -cols_w[c] for c in lin], axis=2)  # base frame
+    rhs = np.einsum("nij,nj->ni", rot_w, tip) - (trans_t - trans_w)  # both sides in the base frame
     out = q.copy()
-    out[:, lin] = np.linalg.solve(matrix, (tip - origin)[:, :, None])[:, :, 0]
+    out[:, lin] = np.linalg.solve(columns, rhs[:, :, None])[:, :, 0]
     return out
 
 
@@ -299,37 +321,54 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
 
 
 def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
-                       start: np.ndarray | None = None, singular_cone: float = 0.0) -> np.ndarray:
+                       start: np.ndarray | None = None, singular_cone: float = 0.0,
+                       history: np.ndarray | None = None, return_bridged: bool = False):
     """Joint values (N,5, mm and rad) for tool tips ``tip`` and tool axes ``axis`` (N,3 each).
 
     The samples are taken as one continuous motion: of the two solutions, the one that stays
     inside the joint ranges and starts nearest ``start`` (or home) is followed; it may cross to
     the other solution at a singularity, where the free rotary axis is held where it was.
     Endless rotary axes wind freely; limited ones are shifted by whole turns into range.
-    Within ``singular_cone`` rad of a singularity the free axis is bridged linearly (see
+    Within ``singular_cone`` rad of a singularity the free axis is bridged smoothly (see
     :func:`_bridge_singular_runs`): the tool axis may then deviate by up to about twice the cone.
+    ``history`` (h, 5): joints already taken for the first h samples; they are kept exactly and
+    the motion continues from them (``start`` is then ``history[0]``). ``return_bridged`` also
+    returns the (N) mask of bridged samples.
     Raises :class:`UnreachableError` for a tool axis no rotary setting gives.
     """
     tip = np.atleast_2d(np.asarray(tip, dtype=float))
     axis = np.atleast_2d(np.asarray(axis, dtype=float))
     angles, free, unreachable = rotary_solutions(machine, axis, singular_cone)
+    rot = np.where(machine.rotary_mask)[0]
+    h = 0 if history is None else len(history)
+    if h:
+        history = np.asarray(history, dtype=float)
+        start = history[0]
+        angles[:h] = _wrap(history[:, rot])[:, None, :]
+        free[:h] = False
+        unreachable[:h] = False
     if unreachable.any():
         i = int(np.argmax(unreachable))
         raise UnreachableError(f"tool axis {np.round(axis[i], 6).tolist()} is outside the reach of the rotary axes", i)
     branches = _continuous_branches(angles, free)
-    rot = np.where(machine.rotary_mask)[0]
     low, high = machine.ranges()
     best, best_key = None, None
+    bridged = np.zeros(len(tip), dtype=bool)
     for b in range(2):
         q = np.zeros((len(tip), len(machine.joints)))
         ref = None if start is None else np.asarray(start)[rot]
         q[:, rot] = _shift_into_range(branches[:, b], low[rot], high[rot], ref)
         if singular_cone > 0 and free.any():
             q = _bridge_singular_runs(machine, q, axis, _free_in_factor_order(machine, free[:, 0]))
+            bridged = free[:, 0].any(axis=1)
         q = _linear_solve(machine, q, tip)
+        if h:
+            q[:h] = history
         excess = (np.maximum(low - q, 0) + np.maximum(q - high, 0)).max()
         home = np.zeros(len(machine.joints)) if start is None else np.asarray(start)
-        key = (excess > 1e-9, excess, float(np.abs(q[0, rot] - home[rot]).sum()))
+        # after a history both labels share it: the branch that continues it has no jump
+        jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
+        key = (excess > 1e-9, jump > 0.5, excess, float(np.abs(q[0, rot] - home[rot]).sum()))
         if best_key is None or key < best_key:
             best, best_key = q, key
-    return best
+    return (best, bridged) if return_bridged else best

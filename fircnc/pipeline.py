@@ -10,7 +10,8 @@ import numpy as np
 from fircnc.gcode import Program, parse_program
 from fircnc.machine import Machine, load_machine
 from fircnc.measure import LimitPeak, limit_peaks
-from fircnc.planner import PlanOptions, PlanResult, plan_program
+from fircnc.engine import PlanResult, plan_program
+from fircnc.planner import PlanOptions
 
 
 @dataclass(frozen=True)

@@ -35,7 +35,8 @@ class PlanOptions:
     ``position_tolerance`` mm and ``orientation_tolerance`` rad at each corner (where the
     program gives none); ``tolerance_mode`` is ``"corner"`` (the paper: distance from the corner
     point to the blend) or ``"contour"`` (deviation from the programmed path). ``fir_delays``
-    in s, ``servo_rate`` Hz, ``tool_offset`` H mm. ``repair`` runs the measured guarantee.
+    in s, ``servo_rate`` Hz, ``tool_offset`` H mm. ``repair`` runs the measured guarantee;
+    ``window`` is the number of moves planned at once (see :mod:`fircnc.engine`).
     The default is contour: what a machinist measures and what LinuxCNC's G64 P bounds.
     """
 
@@ -48,6 +49,7 @@ class PlanOptions:
     repair: bool = True
     max_passes: int = 60
     singular_cone: float | None = None
+    window: int = 400
 
     def cone(self, orientation_tolerances: np.ndarray) -> float:
         """Cone (rad) around a singularity where the free rotary axis is bridged: a quarter of
@@ -64,21 +66,6 @@ class PlanOptions:
                     fir_delays=c.fir_delays, servo_rate=c.servo_rate, tool_offset=c.tool_offset)
         base.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**base)
-
-
-@dataclass(frozen=True)
-class PlanResult:
-    """A plan, its samples, and what it took: ``feed_scale`` is alpha per move (>= 1)."""
-
-    plan: Plan
-    trajectory: Trajectory
-    feed_scale: np.ndarray
-    position_tolerance: np.ndarray
-    orientation_tolerance: np.ndarray
-    passes: int
-    exact_stop_duration: float
-    tip_error: np.ndarray = field(repr=False)
-    axis_error: np.ndarray = field(repr=False)
 
 
 def tool_tip_overlap(dv_p: np.ndarray, tolerance: np.ndarray, fir: FirChain) -> np.ndarray:
@@ -120,7 +107,7 @@ def orientation_overlap(dv_p: np.ndarray, dv_q: np.ndarray, corner_axis: np.ndar
 
 
 def contour_overlap(tip_disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarray, fir: FirChain,
-                    points: int = 64, iterations: int = 30) -> np.ndarray:
+                    points: int = 32, iterations: int = 16) -> np.ndarray:
     """T_k (K-1) at which the blend of two moves deviates from the programmed path by ``tolerance``.
 
     The local two-pulse blend around corner k, in the closed form, is
@@ -154,7 +141,7 @@ def contour_overlap(tip_disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarr
         i = np.argmax(coarse, axis=1)
         a = u[np.maximum(i - 1, 0)]
         b = u[np.minimum(i + 1, points - 1)]
-        for _ in range(30):
+        for _ in range(14):
             m1, m2 = a + (b - a) / 3, b - (b - a) / 3
             d = distance(tk, np.stack([m1, m2], axis=1))
             left = d[:, 0] < d[:, 1]
@@ -274,18 +261,55 @@ def feed_scale_step(ratio: np.ndarray, order: np.ndarray, target: float = 1.0, m
     return alpha.max(axis=1)
 
 
-def observed_order(ratio_before: np.ndarray, ratio_after: np.ndarray, alpha: np.ndarray) -> np.ndarray:
-    """How fast each ratio fell with the feed, log(r0 / r1) / log(alpha), clipped to [1, 3]."""
+def observed_order(ratio_before: np.ndarray, ratio_after: np.ndarray, alpha: np.ndarray,
+                   lowest: float = 1.0, fallback: np.ndarray = TIME_SCALING_ORDER) -> np.ndarray:
+    """How fast each ratio fell with the feed, log(r0 / r1) / log(alpha), clipped to [lowest, 3]."""
     with np.errstate(divide="ignore", invalid="ignore"):
         order = np.log(ratio_before / ratio_after) / np.log(alpha)[:, None]
     valid = np.isfinite(order) & (alpha[:, None] > 1.0 + 1e-6) & (ratio_before > 1e-9) & (ratio_after > 1e-9)
-    return np.where(valid, np.clip(order, 1.0, 3.0), TIME_SCALING_ORDER)
+    return np.where(valid, np.clip(order, lowest, 3.0), fallback)
 
 
-def plan_program(program: Program, machine: Machine, options: PlanOptions,
-                 progress: Callable[[str, int, int], None] | None = None) -> PlanResult:
-    """Plan a program on a machine (see the module docstring); raises FircncError for bad input.
+@dataclass(frozen=True)
+class FixedPrefix:
+    """The committed start of a window (see :mod:`fircnc.engine`).
 
+    Its first L >= 1 moves keep ``pulse`` (L, s), ``scale`` (L) and the corners between them
+    ``overlap`` (L-1, s); corner L-1, to the first new move, is free. ``origin`` is the global
+    start time of the first move (s); samples from ``check_from`` (s) on are the window's own;
+    ``history`` (h, n_joints) holds the joints already emitted at the h ticks just before it.
+    """
+
+    pulse: np.ndarray
+    overlap: np.ndarray
+    scale: np.ndarray
+    origin: float
+    check_from: float
+    history: np.ndarray
+
+
+@dataclass(frozen=True)
+class WindowPlan:
+    """A window's plan (global times), its samples from the first tick it needs, and what it took."""
+
+    plan: Plan
+    trajectory: Trajectory
+    feed_scale: np.ndarray
+    position_tolerance: np.ndarray
+    orientation_tolerance: np.ndarray
+    passes: int
+    exact_stop_pulse: np.ndarray
+    tip_error: np.ndarray = field(repr=False)
+    axis_error: np.ndarray = field(repr=False)
+
+
+def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None = None,
+                progress: Callable[[str, int, int], None] | None = None,
+                start_joints: np.ndarray | None = None) -> WindowPlan:
+    """Plan consecutive moves (a whole program, or one window of it after ``fixed``).
+
+    The window ends at rest on its last waypoint. Without ``fixed`` the joint solution starts
+    nearest ``start_joints`` (mm, rad). Raises FircncError for bad input.
     ``progress(stage, step, of)`` is called once per pass when given.
     """
     if options.tolerance_mode not in ("corner", "contour"):
@@ -296,8 +320,15 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions,
                           f"of the rotary axes within their ranges", program.source, int(program.lines[bad]))
     fir = FirChain(options.fir_delays)
     td = fir.total_delay
+    rate = options.servo_rate
     way = waypoints_pq(program, options.tool_offset)
     moves = program.move_count
+    frozen = 0 if fixed is None else len(fixed.pulse)
+    free_move = np.arange(moves) >= frozen
+    free_corner = np.arange(moves - 1) >= frozen - 1
+    origin = 0.0 if fixed is None else fixed.origin
+    history = None if fixed is None else fixed.history
+    first_tick = 0 if fixed is None else int(np.ceil(fixed.check_from * rate - 1e-9)) - len(history)
     pos_tol = np.where(np.isnan(program.position_tolerance), options.position_tolerance, program.position_tolerance)
     ori_tol = np.where(np.isnan(program.orientation_tolerance), options.orientation_tolerance, program.orientation_tolerance)
     stop_at = program.exact_stop.copy()
@@ -306,23 +337,33 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions,
     corner_ori = np.where(stop_at[:-1], 0.0, ori_tol[:-1])
     base_pulse = programmed_pulses(program, machine, way)
     scale = np.ones(moves)
+    if fixed is not None:
+        scale[:frozen] = fixed.scale
 
-    def make_plan(pulse: np.ndarray, overlap: np.ndarray) -> Plan:
-        return Plan(way, layout(pulse, overlap, program.dwell, td), pulse, overlap, fir,
+    def pulses() -> np.ndarray:
+        out = base_pulse * scale
+        if fixed is not None:
+            out[:frozen] = fixed.pulse
+        return out
+
+    def make_plan(pulse: np.ndarray, overlap: np.ndarray, at: float) -> Plan:
+        return Plan(way, at + layout(pulse, overlap, program.dwell, td), pulse, overlap, fir,
                     options.tool_offset, program.move_lines, program.feed)
 
     cone = options.cone(np.append(ori_tol, options.orientation_tolerance))
 
-    def run(plan: Plan) -> Trajectory:
-        if plan.duration * options.servo_rate > 2e8:
+    def run(plan: Plan, tick: int = 0, past: np.ndarray | None = None, near: np.ndarray | None = None) -> Trajectory:
+        if (plan.duration - plan.start[0]) * rate > 2e8:
             slow = int(np.argmax(scale))
             raise FircncError(f"the joint limits would need the feed cut to {100 / scale[slow]:.2g} % of programmed "
                               f"(a singularity or a move the machine cannot follow)", program.source,
                               int(plan.lines[slow]))
         try:
-            return sample(plan, machine, options.servo_rate, singular_cone=cone)
+            return sample(plan, machine, rate, singular_cone=cone, first_tick=tick, history=past,
+                          start_joints=near)
         except UnreachableError as exc:
-            first, _ = active_range(plan, sample_times(plan.duration, options.servo_rate)[exc.index:exc.index + 1])
+            when = sample_times(plan.duration, rate, tick)[exc.index:exc.index + 1]
+            first, _ = active_range(plan, when)
             line = int(plan.lines[min(int(first[0]), moves - 1)])
             raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source, line) from None
 
@@ -330,23 +371,25 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions,
     zero = np.zeros(moves - 1)
     order = np.tile(TIME_SCALING_ORDER, (moves, 1))
     previous = None
+    if history is not None:
+        start_joints = history[-1]
     for step in range(40):
         if progress:
             progress("feed scaling", step + 1, 40)
-        plan = make_plan(base_pulse * scale, zero)
-        traj = run(plan)
+        plan = make_plan(pulses(), zero, 0.0)
+        traj = run(plan, near=start_joints)
         first, stop = active_range(plan, traj.t)
-        ratio = move_limit_ratios(limit_ratio_series(machine, traj.joints, options.servo_rate), first, stop, moves)
+        ratio = move_limit_ratios(limit_ratio_series(machine, traj.joints, rate), first, stop, moves)
         if previous is not None:
             order = np.where((previous[1] > 1.0)[:, None], observed_order(previous[0], ratio, previous[1]), order)
-        alpha = feed_scale_step(ratio, order, EXACT_STOP_TARGET)
+        alpha = np.where(free_move, feed_scale_step(ratio, order, EXACT_STOP_TARGET), 1.0)
         if (alpha <= 1.0).all():
             break
         previous = (ratio, alpha)
         scale *= alpha
     else:
         raise FircncError("feed scaling to the joint limits did not converge", program.source)
-    exact_stop_duration = plan.duration
+    exact_stop_pulse = pulses()[free_move]
 
     # Corners timed on the scaled feeds, then measured and repaired locally: a sample out of
     # tolerance or over a limit while a corner is blended shortens that corner's overlap (towards
@@ -354,30 +397,43 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions,
     shrink = np.ones(moves - 1)
     passes = 0
     timed_pulse, timed = np.full(moves, np.nan), np.zeros(moves - 1)
+    if fixed is not None:
+        timed[:frozen - 1] = fixed.overlap
+    # blended moves share the filters' time: acceleration and jerk follow the feed linearly
+    # (Eq. 15) until the observed answer of each move says otherwise
+    repair_order, slowed = np.ones((moves, 3)), None
     for passes in range(1, options.max_passes + 1):
         if progress:
             progress("blending", passes, options.max_passes)
-        pulse = base_pulse * scale
-        # re-time only the corners whose moves changed feed since the last pass
+        pulse = pulses()
+        # re-time only the free corners whose moves changed feed since the last pass
         changed = pulse != timed_pulse
-        redo = np.where(changed[:-1] | changed[1:])[0]
+        redo = np.where((changed[:-1] | changed[1:]) & free_corner)[0]
         if len(redo):
             timed[redo] = corner_overlaps(way, pulse, program.axis, corner_pos, corner_ori, options, fir, redo)
             timed_pulse = pulse.copy()
-        overlap = timed * shrink
-        plan = make_plan(pulse, overlap)
-        traj = run(plan)
+        overlap = np.where(free_corner, timed * shrink, timed)
+        plan = make_plan(pulse, overlap, origin)
+        traj = run(plan, first_tick, history, start_joints)
         first, stop = active_range(plan, traj.t)
         tip_err, axis_err, _ = path_errors(traj.tip, traj.axis, program.tip, program.axis, first, stop)
         if not options.repair:
             break
-        ratios = limit_ratio_series(machine, traj.joints, options.servo_rate)
-        corner_shrink = _tolerance_shrink(tip_err, axis_err, first, stop, corner_pos, corner_ori, moves)
-        limit_shrink, stuck = _limit_shrink(ratios, first, stop, moves, shrink)
-        alpha = feed_scale_step(move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves),
-                                np.tile(TIME_SCALING_ORDER, (moves, 1)), min_step=1.003)
+        ratios = limit_ratio_series(machine, traj.joints, rate)
+        corner_shrink = np.where(free_corner, _tolerance_shrink(tip_err, axis_err, first, stop, corner_pos,
+                                                                corner_ori, moves), 1.0)
+        limit_shrink, stuck = _limit_shrink(ratios, first, stop, moves, np.where(free_corner, shrink, 0.0))
+        limit_shrink = np.where(free_corner, limit_shrink, 1.0)
+        over = move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves)
+        over[~free_move] = 0.0
+        if slowed is not None:  # learn how each slowed move's ratios answered its feed cut
+            learn = (slowed[1] > 1.0)[:, None] & (over > 0)
+            repair_order = np.where(learn, observed_order(slowed[0], over, slowed[1], 0.5, repair_order),
+                                    repair_order)
+        alpha = feed_scale_step(over, repair_order, min_step=1.003)
         if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all() and (limit_shrink >= 1.0).all():
             break
+        slowed = (over, alpha)
         scale *= alpha
         factor = np.minimum(corner_shrink, limit_shrink)
         if passes > options.max_passes // 2:
@@ -385,9 +441,9 @@ def plan_program(program: Program, machine: Machine, options: PlanOptions,
         shrink *= factor
     else:
         raise FircncError(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
-                          program.source)
+                          program.source, int(program.move_lines[frozen]))
     _check_ranges(machine, traj, plan, program)
-    return PlanResult(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_duration, tip_err, axis_err)
+    return WindowPlan(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_pulse, tip_err, axis_err)
 
 
 def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Program) -> None:

@@ -128,10 +128,10 @@ class Trajectory:
     rate: float
 
 
-def sample_times(duration: float, rate: float) -> np.ndarray:
-    """Servo ticks i / rate from 0 through the first tick at or after ``duration``."""
+def sample_times(duration: float, rate: float, first_tick: int = 0) -> np.ndarray:
+    """Servo ticks i / rate from ``first_tick`` through the first tick at or after ``duration``."""
     count = int(np.ceil(duration * rate - 1e-9)) + 1
-    return np.arange(count) / rate
+    return np.arange(first_tick, max(count, first_tick + 1)) / rate
 
 
 def poses(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -142,16 +142,21 @@ def poses(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return tip, axis / np.linalg.norm(axis, axis=1, keepdims=True)
 
 
-def sample(plan: Plan, machine: Machine, rate: float, start_joints: np.ndarray | None = None,
-           singular_cone: float = 0.0) -> Trajectory:
-    """Sample a plan at ``rate`` Hz and solve the inverse kinematics of every sample.
+def sample(plan: Plan, machine: Machine, rate: float, singular_cone: float = 0.0, first_tick: int = 0,
+           history: np.ndarray | None = None, start_joints: np.ndarray | None = None) -> Trajectory:
+    """Sample a plan at ``rate`` Hz from tick ``first_tick`` on and solve the inverse kinematics.
 
-    The tool pose recorded is the machine's (forward kinematics of the joints): it differs from
-    the planned pose only within ``singular_cone`` rad of a singularity.
+    ``history`` (h, n_joints): joints already emitted at the first h ticks; the motion continues
+    from them (same solution branch and turns) and keeps them exactly;
+    else the solution starts nearest ``start_joints``. The tool pose recorded is
+    the machine's (forward kinematics of the joints) where the free axis near a singularity was
+    bridged (within ``singular_cone`` rad), else the planned one.
     """
-    t = sample_times(plan.duration, rate)
+    t = sample_times(plan.duration, rate, first_tick)
     tip, axis = poses(plan, t)
-    joints = inverse_kinematics(machine, tip, axis, start=start_joints, singular_cone=singular_cone)
-    if singular_cone > 0:
-        tip, axis = forward_kinematics(machine, joints)
+    joints, bridged = inverse_kinematics(machine, tip, axis, singular_cone=singular_cone, history=history,
+                                         start=start_joints, return_bridged=True)
+    if bridged.any():
+        tip, axis = tip.copy(), axis.copy()
+        tip[bridged], axis[bridged] = forward_kinematics(machine, joints[bridged])
     return Trajectory(t, tip, axis, joints, machine.joint_names, rate)

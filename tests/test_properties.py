@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 from conftest import MACHINE_FILES, brute_force_tip_deviation, fd_ratios
 from fircnc.gcode import parse_program
 from fircnc.machine import load_machine
-from fircnc.planner import PlanOptions, plan_program
+from fircnc.engine import plan_program
+from fircnc.planner import PlanOptions
 
 MACHINES = {p.stem: load_machine(p) for p in MACHINE_FILES}
 

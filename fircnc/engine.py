@@ -1,0 +1,190 @@
+"""The streaming engine: plan, sample and hand on a program window by window.
+
+A move's influence reaches only as far as the filters carry it (Td after its pulse ends), so a
+long program is planned in windows of ``PlanOptions.window`` moves. Each window starts with the
+last committed moves of the one before, frozen (their pulses, corners and start times, and the
+joints already emitted just before the window's first tick), plans its new moves to rest at its
+last waypoint, and emits the samples that only committed moves and corners shape:
+
+    ticks from ceil(E_c * rate) up to ceil(E_c+1 * rate),   E_c+1 = s_(b-1) + Tv_(b-1),
+
+where b-1 is the window's last move (no later move can start before E_c+1, since T_k <= Td).
+Every emitted sample was measured by the window that emitted it with exactly the values it is
+made of, so the guarantee (tolerances, joint limits) holds on the whole output; the window's
+exact stop at its end is the fall-back the next window can always return to. Memory is bounded
+by the window, not the program. No I/O: input is an iterable of program pieces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Iterable, Iterator
+
+import numpy as np
+
+from fircnc.fir import FirChain
+from fircnc.gcode import Program, join_programs, program_slice
+from fircnc.kinematics import inverse_kinematics, rotary_solutions
+from fircnc.machine import Machine
+from fircnc.planner import FixedPrefix, PlanOptions, WindowPlan, plan_window
+from fircnc.trajectory import Plan, Trajectory
+
+LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start
+HISTORY_TICKS = 3  # joints carried into the next window: enough for the jerk's finite difference
+
+
+@dataclass(frozen=True)
+class Block:
+    """What one window commits: its servo samples and its new moves.
+
+    Samples: ``t`` (N) s, ``tip`` (N,3) mm, ``axis`` (N,3), ``joints`` (N,n) mm/rad, and the
+    measured ``tip_error`` mm and ``axis_error`` rad. Moves ``[first_move, first_move + M)``:
+    ``pulse``, ``start`` s, ``feed_scale``, ``exact_stop_pulse`` s, tolerances mm/rad; corners
+    ``[first_corner, first_corner + C)``: ``overlap`` s. ``passes`` the window took.
+    """
+
+    t: np.ndarray
+    tip: np.ndarray
+    axis: np.ndarray
+    joints: np.ndarray
+    tip_error: np.ndarray
+    axis_error: np.ndarray
+    first_move: int
+    pulse: np.ndarray
+    start: np.ndarray
+    feed_scale: np.ndarray
+    exact_stop_pulse: np.ndarray
+    position_tolerance: np.ndarray
+    orientation_tolerance: np.ndarray
+    first_corner: int
+    overlap: np.ndarray
+    passes: int
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A whole program's plan, its samples, and what it took: ``feed_scale`` is alpha per move (>= 1)."""
+
+    plan: Plan
+    trajectory: Trajectory
+    feed_scale: np.ndarray
+    position_tolerance: np.ndarray
+    orientation_tolerance: np.ndarray
+    passes: int
+    exact_stop_duration: float
+    tip_error: np.ndarray = field(repr=False)
+    axis_error: np.ndarray = field(repr=False)
+    windows: int = 1
+
+
+def _clear_of_singularity(machine: Machine, program: Program, cone: float) -> np.ndarray:
+    """(K) moves whose tool axis stays well away (16 cones + 0.01 rad) from a singularity, at
+    both ends and halfway: a window seam there has no bridged free axis running across it."""
+    margin = 16.0 * cone + 0.01
+    ends = rotary_solutions(machine, program.axis, margin)[1].any(axis=(1, 2))
+    middle = program.axis[:-1] + program.axis[1:]
+    norm = np.linalg.norm(middle, axis=1, keepdims=True)
+    mids = rotary_solutions(machine, middle / np.where(norm > 0, norm, 1.0), margin)[1].any(axis=(1, 2))
+    return ~(ends[:-1] | ends[1:] | mids | (norm[:, 0] == 0))
+
+
+def _seam(machine: Machine, program: Program, lowest: int, highest: int, cone: float) -> int:
+    """Number of moves of the window: the largest in [lowest, highest] whose seam (the last move
+    and the three before it) is clear of singularities, else ``highest``."""
+    clear = _clear_of_singularity(machine, program_slice(program, max(lowest - 4, 0), highest + 1), cone)
+    offset = max(lowest - 4, 0)
+    for end in range(highest, lowest - 1, -1):
+        lo = end - 4 - offset
+        if lo >= 0 and clear[lo:end + 1 - offset].all():
+            return end
+    return highest
+
+
+def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOptions,
+                progress: Callable[[str, int, int], None] | None = None) -> Iterator[Block]:
+    """Plan consecutive program pieces (each starting at the last waypoint of the one before)
+    window by window and yield one :class:`Block` per window (see the module docstring)."""
+    source = iter(pieces)
+    rate = options.servo_rate
+    window = max(int(options.window), 2)
+    buffer: Program | None = None
+    exhausted = False
+    fixed: FixedPrefix | None = None
+    history = np.empty((0, len(machine.joints)))
+    first_move = 0  # global index of the buffer's first move
+    committed_moves = 0
+
+    def fill(need: int) -> None:
+        nonlocal buffer, exhausted
+        while not exhausted and (buffer is None or buffer.move_count < need):
+            piece = next(source, None)
+            if piece is None:
+                exhausted = True
+            else:
+                buffer = piece if buffer is None else join_programs(buffer, piece)
+
+    while True:
+        frozen = 0 if fixed is None else len(fixed.pulse)
+        fill(frozen + window + 1 if fixed is not None else LOOKAHEAD_WINDOWS * window)
+        if buffer is None:
+            return
+        last = exhausted and buffer.move_count <= frozen + window
+        if last:
+            end = buffer.move_count
+        else:
+            end = _seam(machine, buffer, frozen + max(window // 2, 1), frozen + window,
+                        options.cone(np.array([options.orientation_tolerance])))
+        start_joints = None
+        if fixed is None:  # branch and turns of the rotary axes chosen for all the motion in sight
+            start_joints = inverse_kinematics(machine, buffer.tip, buffer.axis)[0]
+        result: WindowPlan = plan_window(program_slice(buffer, 0, end), machine, options, fixed, progress,
+                                         start_joints)
+        plan = result.plan
+        tick_from = 0 if fixed is None else int(np.ceil(fixed.check_from * rate - 1e-9))
+        next_from = np.inf if last else float(plan.start[end - 1] + plan.pulse[end - 1])
+        traj = result.trajectory
+        ticks = np.rint(traj.t * rate).astype(np.int64)
+        keep = ticks >= tick_from
+        if not last:
+            keep &= ticks < int(np.ceil(next_from * rate - 1e-9))
+        first_corner = max(frozen - 1, 0)
+        block = Block(
+            t=traj.t[keep], tip=traj.tip[keep], axis=traj.axis[keep], joints=traj.joints[keep],
+            tip_error=result.tip_error[keep], axis_error=result.axis_error[keep],
+            first_move=committed_moves, pulse=plan.pulse[frozen:end], start=plan.start[frozen:end],
+            feed_scale=result.feed_scale[frozen:end], exact_stop_pulse=result.exact_stop_pulse,
+            position_tolerance=result.position_tolerance[frozen:end],
+            orientation_tolerance=result.orientation_tolerance[frozen:end],
+            first_corner=first_move + first_corner, overlap=plan.overlap[first_corner:end - 1],
+            passes=result.passes)
+        yield block
+        committed_moves += end - frozen
+        if last:
+            return
+        history = np.concatenate([history, block.joints])[-HISTORY_TICKS:]
+        first_tick = int(np.ceil(next_from * rate - 1e-9)) - len(history)
+        # the next window starts at the first move still under way at its first tick
+        complete = np.maximum.accumulate(plan.end) <= first_tick / rate
+        keep_from = min(int(complete[:end - 1].sum()), end - 1)
+        fixed = FixedPrefix(pulse=plan.pulse[keep_from:end], overlap=plan.overlap[keep_from:end - 1],
+                            scale=result.feed_scale[keep_from:end], origin=float(plan.start[keep_from]),
+                            check_from=next_from, history=history)
+        buffer = program_slice(buffer, keep_from, buffer.move_count)
+        first_move += keep_from
+
+
+def plan_program(program: Program, machine: Machine, options: PlanOptions,
+                 progress: Callable[[str, int, int], None] | None = None) -> PlanResult:
+    """Plan a whole program in memory: :func:`stream_plan` collected into one :class:`PlanResult`."""
+    blocks = list(stream_plan([program], machine, options, progress))
+    fir = FirChain(options.fir_delays)
+    cat = lambda name: np.concatenate([getattr(b, name) for b in blocks])  # noqa: E731
+    pulse = cat("pulse")
+    plan = Plan(np.hstack([program.tip, program.tip + options.tool_offset * program.axis]), cat("start"), pulse,
+                cat("overlap"), fir, options.tool_offset, program.move_lines, program.feed)
+    exact = cat("exact_stop_pulse")
+    traj = Trajectory(cat("t"), cat("tip"), cat("axis"), cat("joints"), machine.joint_names, options.servo_rate)
+    return PlanResult(plan, traj, cat("feed_scale"), cat("position_tolerance"), cat("orientation_tolerance"),
+                      max(b.passes for b in blocks),
+                      float((exact + fir.total_delay).sum() + program.dwell[:-1].sum()),
+                      cat("tip_error"), cat("axis_error"), len(blocks))
