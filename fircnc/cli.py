@@ -52,38 +52,55 @@ def main() -> None:
                    "corner: distance from the corner point to the blend (the paper, Eq. 9).")
 @click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Servo rate in Hz. [default: the machine's]")
+@click.option("--window", type=click.IntRange(min=2), default=None,
+              help="Moves planned at once; memory is bounded by the window, not the program. [default: 400]")
 @click.option("--rerun", "rerun_spawn", is_flag=True, help="Also stream to a Rerun viewer spawned here (needs a display).")
 @click.option("--rerun-connect", metavar="URL", default=None,
               help="Also stream to a running Rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
 def interpolate(program: Path, machine: str, output: str | None, tolerance: float | None,
-                angle_tolerance: float | None, tolerance_mode: str, rate: float | None,
+                angle_tolerance: float | None, tolerance_mode: str, rate: float | None, window: int | None,
                 rerun_spawn: bool, rerun_connect: str | None) -> None:
-    """Smooth PROGRAM (G-code) into a joint trajectory at the servo rate."""
-    from fircnc.pipeline import interpolate as run
-    from fircnc.writers import write_trajectory
+    """Smooth PROGRAM (G-code) into a joint trajectory at the servo rate.
+
+    The program is read, planned and written window by window: the output grows while the
+    planner works, and a live Rerun viewer shows the motion as it is planned.
+    """
+    import contextlib
+
+    from fircnc.pipeline import stream
+    from fircnc.writers import open_sink, output_suffix
 
     out = output if output is not None else str(program.with_suffix(".csv"))
     show, clear = _terminal_progress()
     try:
         try:
-            result = run(program, machine, progress=show, position_tolerance=tolerance,
-                         orientation_tolerance=angle_tolerance, tolerance_mode=tolerance_mode, servo_rate=rate)
+            output_suffix(out)
+            planned = stream(program, machine, progress=show, position_tolerance=tolerance,
+                             orientation_tolerance=angle_tolerance, tolerance_mode=tolerance_mode, servo_rate=rate,
+                             window=window)
+            opts = planned.options
+            meta = {"program": str(program), "position_tolerance_mm": opts.position_tolerance,
+                    "orientation_tolerance_rad": opts.orientation_tolerance, "tolerance_mode": opts.tolerance_mode}
+            with contextlib.ExitStack() as stack:
+                sinks = []
+                if rerun_spawn or rerun_connect:
+                    from fircnc.writers.rerun import RerunSink, finish, recording
+
+                    rec = recording(spawn=rerun_spawn, connect=rerun_connect)
+                    stack.callback(finish, rec)
+                    sinks.append(RerunSink(rec, planned.machine, opts.servo_rate))
+                sinks.append(stack.enter_context(open_sink(out, planned.machine, opts.servo_rate, meta)))
+                for block in planned:
+                    for sink in sinks:
+                        sink.write(block)
+                if rerun_spawn or rerun_connect:
+                    sinks[0].close()
         finally:
             clear()
-        extra = dict(programmed_tip=result.program.tip, tip_error=result.result.tip_error,
-                     axis_error=result.result.axis_error)
-        meta = {"program": str(program), "position_tolerance_mm": result.options.position_tolerance,
-                "orientation_tolerance_rad": result.options.orientation_tolerance,
-                "tolerance_mode": result.options.tolerance_mode}
-        if rerun_spawn or rerun_connect:
-            from fircnc.writers.rerun import write_rerun
-
-            write_rerun(result.trajectory, result.machine, spawn=rerun_spawn, connect=rerun_connect, **extra)
-        write_trajectory(result.trajectory, result.machine, out, metadata=meta, **extra)
     except FircncError as exc:
         _fail(exc)
     echo_err = out == "-"
-    for line in result.summary_lines():
+    for line in planned.summary.lines():
         click.echo(line, err=echo_err)
     if out != "-":
         click.echo(f"output    {out}", err=echo_err)

@@ -30,6 +30,7 @@ from fircnc.planner import FixedPrefix, PlanOptions, WindowPlan, plan_window
 from fircnc.trajectory import Plan, Trajectory
 
 LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start
+SEAM_REACH = 4  # a window may grow to this many times its size to put its seam clear of a singularity
 HISTORY_TICKS = 3  # joints carried into the next window: enough for the jerk's finite difference
 
 
@@ -39,7 +40,9 @@ class Block:
 
     Samples: ``t`` (N) s, ``tip`` (N,3) mm, ``axis`` (N,3), ``joints`` (N,n) mm/rad, and the
     measured ``tip_error`` mm and ``axis_error`` rad. Moves ``[first_move, first_move + M)``:
-    ``pulse``, ``start`` s, ``feed_scale``, ``exact_stop_pulse`` s, tolerances mm/rad; corners
+    ``pulse``, ``start`` s, ``feed_scale``, ``exact_stop_pulse`` s, tolerances mm/rad, program
+    ``lines``, ``programmed_tip`` (M, 3) mm their end points (the first block also the start,
+    M + 1 rows); ``exact_stop_time`` s their share of the G61 cycle; corners
     ``[first_corner, first_corner + C)``: ``overlap`` s. ``passes`` the window took.
     """
 
@@ -59,6 +62,9 @@ class Block:
     first_corner: int
     overlap: np.ndarray
     passes: int
+    lines: np.ndarray
+    programmed_tip: np.ndarray
+    exact_stop_time: float
 
 
 @dataclass(frozen=True)
@@ -88,16 +94,24 @@ def _clear_of_singularity(machine: Machine, program: Program, cone: float) -> np
     return ~(ends[:-1] | ends[1:] | mids | (norm[:, 0] == 0))
 
 
-def _seam(machine: Machine, program: Program, lowest: int, highest: int, cone: float) -> int:
-    """Number of moves of the window: the largest in [lowest, highest] whose seam (the last move
-    and the three before it) is clear of singularities, else ``highest``."""
-    clear = _clear_of_singularity(machine, program_slice(program, max(lowest - 4, 0), highest + 1), cone)
+def _seam(machine: Machine, program: Program, lowest: int, highest: int, furthest: int, cone: float) -> int | None:
+    """Number of moves of the window: the largest in [lowest, highest] whose seam (the last move,
+    the three before it and the next) is clear of singularities, else the smallest such up to
+    ``furthest``, else None (a long stretch near the singularity, as a 3-axis program)."""
     offset = max(lowest - 4, 0)
+    clear = _clear_of_singularity(machine, program_slice(program, offset, min(furthest + 1, program.move_count)), cone)
+
+    def ok(end: int) -> bool:
+        lo, hi = end - 4 - offset, end + 1 - offset
+        return lo >= 0 and hi <= len(clear) and bool(clear[lo:hi].all())
+
     for end in range(highest, lowest - 1, -1):
-        lo = end - 4 - offset
-        if lo >= 0 and clear[lo:end + 1 - offset].all():
+        if ok(end):
             return end
-    return highest
+    for end in range(highest + 1, furthest + 1):
+        if ok(end):
+            return end
+    return None
 
 
 def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOptions,
@@ -113,6 +127,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
     history = np.empty((0, len(machine.joints)))
     first_move = 0  # global index of the buffer's first move
     committed_moves = 0
+    td = FirChain(options.fir_delays).total_delay
 
     def fill(need: int) -> None:
         nonlocal buffer, exhausted
@@ -125,15 +140,17 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
 
     while True:
         frozen = 0 if fixed is None else len(fixed.pulse)
-        fill(frozen + window + 1 if fixed is not None else LOOKAHEAD_WINDOWS * window)
+        fill(frozen + SEAM_REACH * window + 1 if fixed is not None else LOOKAHEAD_WINDOWS * window)
         if buffer is None:
             return
-        last = exhausted and buffer.move_count <= frozen + window
-        if last:
-            end = buffer.move_count
-        else:
+        reach = frozen + SEAM_REACH * window
+        end = buffer.move_count if exhausted and buffer.move_count <= frozen + window else None
+        if end is None:
             end = _seam(machine, buffer, frozen + max(window // 2, 1), frozen + window,
-                        options.cone(np.array([options.orientation_tolerance])))
+                        min(reach, buffer.move_count - 1), options.cone(np.array([options.orientation_tolerance])))
+        if end is None:  # no clear seam in reach: the whole stretch, or as much of it as allowed
+            end = buffer.move_count if exhausted and buffer.move_count <= reach else reach
+        last = exhausted and end == buffer.move_count
         start_joints = None
         if fixed is None:  # branch and turns of the rotary axes chosen for all the motion in sight
             start_joints = inverse_kinematics(machine, buffer.tip, buffer.axis)[0]
@@ -156,7 +173,10 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             position_tolerance=result.position_tolerance[frozen:end],
             orientation_tolerance=result.orientation_tolerance[frozen:end],
             first_corner=first_move + first_corner, overlap=plan.overlap[first_corner:end - 1],
-            passes=result.passes)
+            passes=result.passes, lines=buffer.move_lines[frozen:end],
+            programmed_tip=buffer.tip[(frozen + 1 if fixed is not None else 0):end + 1],
+            exact_stop_time=float((result.exact_stop_pulse + td).sum()
+                                  + buffer.dwell[frozen:end - 1 if last else end].sum()))
         yield block
         committed_moves += end - frozen
         if last:
@@ -173,18 +193,20 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         first_move += keep_from
 
 
+def collect(blocks: Iterable[Block], program: Program, machine: Machine, options: PlanOptions) -> PlanResult:
+    """The blocks of a whole program gathered into one :class:`PlanResult`."""
+    blocks = list(blocks)
+    fir = FirChain(options.fir_delays)
+    cat = lambda name: np.concatenate([getattr(b, name) for b in blocks])  # noqa: E731
+    plan = Plan(np.hstack([program.tip, program.tip + options.tool_offset * program.axis]), cat("start"),
+                cat("pulse"), cat("overlap"), fir, options.tool_offset, program.move_lines, program.feed)
+    traj = Trajectory(cat("t"), cat("tip"), cat("axis"), cat("joints"), machine.joint_names, options.servo_rate)
+    return PlanResult(plan, traj, cat("feed_scale"), cat("position_tolerance"), cat("orientation_tolerance"),
+                      max(b.passes for b in blocks), float(sum(b.exact_stop_time for b in blocks)),
+                      cat("tip_error"), cat("axis_error"), len(blocks))
+
+
 def plan_program(program: Program, machine: Machine, options: PlanOptions,
                  progress: Callable[[str, int, int], None] | None = None) -> PlanResult:
     """Plan a whole program in memory: :func:`stream_plan` collected into one :class:`PlanResult`."""
-    blocks = list(stream_plan([program], machine, options, progress))
-    fir = FirChain(options.fir_delays)
-    cat = lambda name: np.concatenate([getattr(b, name) for b in blocks])  # noqa: E731
-    pulse = cat("pulse")
-    plan = Plan(np.hstack([program.tip, program.tip + options.tool_offset * program.axis]), cat("start"), pulse,
-                cat("overlap"), fir, options.tool_offset, program.move_lines, program.feed)
-    exact = cat("exact_stop_pulse")
-    traj = Trajectory(cat("t"), cat("tip"), cat("axis"), cat("joints"), machine.joint_names, options.servo_rate)
-    return PlanResult(plan, traj, cat("feed_scale"), cat("position_tolerance"), cat("orientation_tolerance"),
-                      max(b.passes for b in blocks),
-                      float((exact + fir.total_delay).sum() + program.dwell[:-1].sum()),
-                      cat("tip_error"), cat("axis_error"), len(blocks))
+    return collect(stream_plan([program], machine, options, progress), program, machine, options)

@@ -236,13 +236,38 @@ class _Builder:
         self.lines.append(line)
         return True
 
+    def take(self, moves: int, where: str, counts: Counter) -> Program:
+        """The first ``moves`` moves as a :class:`Program`; their end waypoint stays as the first."""
+        m = {k: np.array(v[:moves]) for k, v in self.move.items()}
+        program = Program(
+            source=where, tip=np.array(self.tip[:moves + 1]), axis=np.array(self.axis[:moves + 1]),
+            lines=np.array(self.lines[:moves + 1]), feed=m["feed"].astype(float),
+            duration=m["duration"].astype(float), rapid=m["rapid"].astype(bool),
+            position_tolerance=m["pos_tol"].astype(float), orientation_tolerance=m["ori_tol"].astype(float),
+            exact_stop=m["exact"].astype(bool), dwell=m["dwell"].astype(float), counts=dict(counts))
+        del self.tip[:moves], self.axis[:moves], self.lines[:moves]
+        for values in self.move.values():
+            del values[:moves]
+        return program
+
 
 def parse_program(path: str | Path, machine: Machine, lines: Iterable[tuple[int, str]] | None = None) -> Program:
-    """Read a program into a :class:`Program`; ``lines`` overrides reading ``path``.
+    """Read a whole program into a :class:`Program`; ``lines`` overrides reading ``path``.
 
     A/B/C words are joint positions (deg) of the machine's rotary axes of those names, turned
     into a tool vector by forward kinematics; I/J/K (or A3=/B3=/C3=) are tool vectors.
     """
+    pieces = iter_program(path, machine, lines)
+    program = next(pieces)
+    for piece in pieces:
+        program = join_programs(program, piece)
+    return program
+
+
+def iter_program(path: str | Path, machine: Machine, lines: Iterable[tuple[int, str]] | None = None,
+                 piece_moves: int = 4096) -> Iterator[Program]:
+    """Read a program as consecutive pieces of about ``piece_moves`` moves, each starting at the
+    last waypoint of the one before (see :func:`join_programs`): memory bounded by the piece."""
     where = str(path)
     state = _State()
     home_tip, home_axis = forward_kinematics(machine, np.zeros((1, len(machine.joints))))
@@ -252,7 +277,7 @@ def parse_program(path: str | Path, machine: Machine, lines: Iterable[tuple[int,
     counts: Counter = Counter()
     out = _Builder()
     source = read_lines(Path(path)) if lines is None else lines
-    ended = False
+    yielded = False
     for number, raw in source:
         text = raw.strip()
         if not text or text.startswith("%"):
@@ -264,19 +289,18 @@ def parse_program(path: str | Path, machine: Machine, lines: Iterable[tuple[int,
         if not block:
             continue
         words = tokenize(block, where, number)
-        ended = _apply_block(words, state, out, machine, rotary_names, counts, where, number)
-        if ended:
+        if _apply_block(words, state, out, machine, rotary_names, counts, where, number):
             break
-    if len(out.tip) < 2:
+        # the last move stays behind: a later dwell or exact stop may still amend it
+        if len(out.move["feed"]) > piece_moves:
+            yield out.take(len(out.move["feed"]) - 1, where, counts)
+            counts = Counter()
+            yielded = True
+    if not yielded and len(out.tip) < 2:
         raise FircncError("no motion: the program needs at least two distinct positions", where,
                           out.lines[0] if out.lines else None)
-    m = {k: np.array(v) for k, v in out.move.items()}
-    return Program(
-        source=where, tip=np.array(out.tip), axis=np.array(out.axis), lines=np.array(out.lines),
-        feed=m["feed"].astype(float), duration=m["duration"].astype(float), rapid=m["rapid"].astype(bool),
-        position_tolerance=m["pos_tol"].astype(float), orientation_tolerance=m["ori_tol"].astype(float),
-        exact_stop=m["exact"].astype(bool), dwell=m["dwell"].astype(float), counts=dict(counts),
-    )
+    if len(out.tip) >= 2:
+        yield out.take(len(out.move["feed"]), where, counts)
 
 
 def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Builder, machine: Machine,

@@ -7,21 +7,96 @@ from pathlib import Path
 
 import numpy as np
 
-from fircnc.gcode import Program, parse_program
+from typing import Iterable, Iterator
+
+from fircnc.engine import Block, PlanResult, collect, stream_plan
+from fircnc.fir import FirChain
+from fircnc.gcode import Program, iter_program, parse_program
 from fircnc.machine import Machine, load_machine
-from fircnc.measure import LimitPeak, limit_peaks
-from fircnc.engine import PlanResult, plan_program
+from fircnc.measure import QUANTITIES, LimitPeak, limit_peaks, limit_ratio_series
 from fircnc.planner import PlanOptions
+
+
+class StreamSummary:
+    """Running totals of a planned program, fed one :class:`~fircnc.engine.Block` at a time:
+    what ``fircnc interpolate`` prints. Joint peaks are finite differences across block seams."""
+
+    def __init__(self, machine: Machine, options: PlanOptions, source: str) -> None:
+        self.machine, self.options, self.source = machine, options, source
+        self.moves = self.blended = self.corners = self.samples = self.scaled = 0
+        self.exact_stop_duration = self.duration = self.tip_error = self.axis_error = 0.0
+        self.max_scale = 1.0
+        self.passes = self.windows = 0
+        self.counts: dict[str, int] = {}
+        self.worst: tuple[float, int, int, float] = (-1.0, 0, 0, 0.0)  # ratio, joint, quantity, value
+        self._tail = np.empty((0, len(machine.joints)))
+        self._td = FirChain(options.fir_delays).total_delay
+
+    def add(self, block: Block) -> None:
+        self.moves += len(block.pulse)
+        self.blended += int((block.overlap > 0).sum())
+        self.corners += len(block.overlap)
+        self.samples += len(block.t)
+        self.scaled += int((block.feed_scale > 1.0 + 1e-9).sum())
+        if len(block.feed_scale):
+            self.max_scale = max(self.max_scale, float(block.feed_scale.max()))
+            self.duration = max(self.duration, float((block.start + block.pulse).max()) + self._td)
+        self.exact_stop_duration += block.exact_stop_time
+        if len(block.t):
+            self.tip_error = max(self.tip_error, float(block.tip_error.max()))
+            self.axis_error = max(self.axis_error, float(block.axis_error.max()))
+        self.passes = max(self.passes, block.passes)
+        self.windows += 1
+        joints = np.concatenate([self._tail, block.joints])
+        ratios = limit_ratio_series(self.machine, joints, self.options.servo_rate)[len(self._tail):]
+        if len(ratios):
+            i, q, j = np.unravel_index(int(np.argmax(ratios)), ratios.shape)
+            if ratios[i, q, j] > self.worst[0]:
+                self.worst = (float(ratios[i, q, j]), int(j), int(q),
+                              float(ratios[i, q, j] * self.machine.limit_table()[j, q]))
+        self._tail = joints[-3:]
+
+    def add_counts(self, counts: dict[str, int]) -> None:
+        for key, value in counts.items():
+            self.counts[key] = self.counts.get(key, 0) + value
+
+    def lines(self) -> list[str]:
+        """A short human summary: moves, cycle time, feeds scaled, worst errors and ratios."""
+        o = self.options
+        ratio, j, q, value = self.worst
+        joint = self.machine.joints[j]
+        quantity = QUANTITIES[q]
+        unit = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}[quantity]
+        delays = " + ".join(f"{d * 1e3:g}" for d in o.fir_delays)
+        out = [
+            f"program   {self.source}: {self.moves} moves, {self.blended} corners blended, "
+            f"{self.corners - self.blended} exact stops",
+            f"machine   {self.machine.name}, FIR {delays} ms, {o.tolerance_mode} tolerance "
+            f"{o.position_tolerance:g} mm / {o.orientation_tolerance:g} rad",
+            f"cycle     {self.duration:.4f} s (exact stop {self.exact_stop_duration:.4f} s), "
+            f"{self.samples} samples at {o.servo_rate:g} Hz",
+            f"feed      {self.scaled} of {self.moves} moves slowed to the joint limits "
+            f"(lowest {100.0 / self.max_scale:.1f} % of programmed)",
+            f"errors    tool tip {self.tip_error:.4f} mm, tool axis {self.axis_error:.5f} rad (measured)",
+            f"limits    worst {joint.name} {quantity} {value * joint.user_scale:.6g} {joint.unit}{unit} "
+            f"= {100 * ratio:.2f} % of limit",
+            f"planning  {self.windows} windows of up to {o.window} moves, at most {self.passes} passes each",
+        ]
+        for key, value in sorted(self.counts.items()):
+            if key != "blocks with motion":
+                out.append(f"ignored   {value} {key}")
+        return out
 
 
 @dataclass(frozen=True)
 class Interpolation:
-    """The result of interpolating one program on one machine."""
+    """The result of interpolating one program on one machine, in memory."""
 
     machine: Machine
     program: Program
     options: PlanOptions
     result: PlanResult
+    summary: StreamSummary
 
     @property
     def trajectory(self):
@@ -31,42 +106,58 @@ class Interpolation:
         return limit_peaks(self.machine, self.trajectory.joints, self.options.servo_rate)
 
     def summary_lines(self) -> list[str]:
-        """A short human summary: moves, cycle time, feeds scaled, worst errors and ratios."""
-        r, p = self.result, self.program
-        plan = r.plan
-        scaled = int((r.feed_scale > 1.0 + 1e-9).sum())
-        worst = max(self.peaks(), key=lambda pk: pk.ratio)
-        joint = self.machine.joints[self.machine.index(worst.joint)]
-        unit = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}[worst.quantity]
-        blended = int((plan.overlap > 0).sum())
-        lines = [
-            f"program   {p.source}: {p.move_count} moves, {blended} corners blended, "
-            f"{len(plan.overlap) - blended} exact stops",
-            f"machine   {self.machine.name}, FIR {' + '.join(f'{d * 1e3:g}' for d in plan.fir.delays)} ms, "
-            f"{self.options.tolerance_mode} tolerance {self.options.position_tolerance:g} mm / "
-            f"{self.options.orientation_tolerance:g} rad",
-            f"cycle     {plan.duration:.4f} s (exact stop {r.exact_stop_duration:.4f} s), "
-            f"{len(self.trajectory.t)} samples at {self.options.servo_rate:g} Hz",
-            f"feed      {scaled} of {p.move_count} moves slowed to the joint limits "
-            f"(lowest {100.0 / r.feed_scale.max():.1f} % of programmed)",
-            f"errors    tool tip {r.tip_error.max():.4f} mm, tool axis {r.axis_error.max():.5f} rad (measured)",
-            f"limits    worst {worst.joint} {worst.quantity} "
-            f"{worst.value * joint.user_scale:.6g} {joint.unit}{unit} = {100 * worst.ratio:.2f} % of limit",
-        ]
-        for key, value in sorted(p.counts.items()):
-            if key != "blocks with motion":
-                lines.append(f"ignored   {value} {key}")
-        return lines
+        return self.summary.lines()
+
+
+def _summarised(blocks: Iterable[Block], summary: StreamSummary) -> Iterator[Block]:
+    for block in blocks:
+        summary.add(block)
+        yield block
 
 
 def interpolate(program_path: str | Path, machine: str | Path | Machine | None = None, progress=None,
                 **options) -> Interpolation:
-    """Parse, plan and sample a program. ``options`` override :class:`PlanOptions` fields;
-    ``progress`` is passed to :func:`~fircnc.planner.plan_program`."""
+    """Parse, plan and sample a whole program in memory. ``options`` override :class:`PlanOptions`
+    fields; ``progress`` is passed to :func:`~fircnc.engine.stream_plan`."""
     mach = machine if isinstance(machine, Machine) else load_machine(machine)
     program = parse_program(program_path, mach)
     opts = PlanOptions.for_machine(mach, **options)
-    return Interpolation(mach, program, opts, plan_program(program, mach, opts, progress))
+    summary = StreamSummary(mach, opts, program.source)
+    summary.add_counts(program.counts)
+    blocks = _summarised(stream_plan([program], mach, opts, progress), summary)
+    return Interpolation(mach, program, opts, collect(blocks, program, mach, opts), summary)
+
+
+@dataclass(frozen=True)
+class Stream:
+    """A program planned as it is read: iterate for :class:`~fircnc.engine.Block` s, one per
+    window; ``summary`` is complete once the iteration is. Memory is bounded by the window."""
+
+    machine: Machine
+    options: PlanOptions
+    summary: StreamSummary
+    blocks: Iterator[Block]
+
+    def __iter__(self) -> Iterator[Block]:
+        return self.blocks
+
+
+def stream(program_path: str | Path, machine: str | Path | Machine | None = None, progress=None,
+           **options) -> Stream:
+    """Plan a program window by window while reading it: ``for block in fircnc.stream(path): ...``.
+
+    ``options`` override :class:`PlanOptions` fields (e.g. ``window``, ``position_tolerance``).
+    """
+    mach = machine if isinstance(machine, Machine) else load_machine(machine)
+    opts = PlanOptions.for_machine(mach, **options)
+    summary = StreamSummary(mach, opts, str(program_path))
+
+    def pieces() -> Iterator[Program]:
+        for piece in iter_program(program_path, mach):
+            summary.add_counts(piece.counts)
+            yield piece
+
+    return Stream(mach, opts, summary, _summarised(stream_plan(pieces(), mach, opts, progress), summary))
 
 
 def corner_errors(interp: Interpolation) -> tuple[np.ndarray, np.ndarray]:

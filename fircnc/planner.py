@@ -382,7 +382,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         ratio = move_limit_ratios(limit_ratio_series(machine, traj.joints, rate), first, stop, moves)
         if previous is not None:
             order = np.where((previous[1] > 1.0)[:, None], observed_order(previous[0], ratio, previous[1]), order)
-        alpha = np.where(free_move, feed_scale_step(ratio, order, EXACT_STOP_TARGET), 1.0)
+        # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
+        alpha = np.where(free_move, feed_scale_step(ratio, order, EXACT_STOP_TARGET, 1.001 if step >= 3 else 1.0), 1.0)
         if (alpha <= 1.0).all():
             break
         previous = (ratio, alpha)
@@ -420,8 +421,9 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         if not options.repair:
             break
         ratios = limit_ratio_series(machine, traj.joints, rate)
-        corner_shrink = np.where(free_corner, _tolerance_shrink(tip_err, axis_err, first, stop, corner_pos,
-                                                                corner_ori, moves), 1.0)
+        corner_shrink, tolerance_excess = _tolerance_shrink(tip_err, axis_err, first, stop, corner_pos,
+                                                            corner_ori, moves)
+        corner_shrink = np.where(free_corner, corner_shrink, 1.0)
         limit_shrink, stuck = _limit_shrink(ratios, first, stop, moves, np.where(free_corner, shrink, 0.0))
         limit_shrink = np.where(free_corner, limit_shrink, 1.0)
         over = move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves)
@@ -431,8 +433,16 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             repair_order = np.where(learn, observed_order(slowed[0], over, slowed[1], 0.5, repair_order),
                                     repair_order)
         alpha = feed_scale_step(over, repair_order, min_step=1.003)
-        if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all() and (limit_shrink >= 1.0).all():
+        violated = tolerance_excess > 1.0 or ratios.max() > 1.0 - LIMIT_MARGIN
+        if not violated:
             break
+        if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all() and (limit_shrink >= 1.0).all():
+            # out of bounds where only committed moves are under way (a window seam): stop at
+            # the seam, after which the committed motion ends as the last window measured it
+            if fixed is None or shrink[frozen - 1] == 0.0:
+                raise FircncError("the planner cannot meet the tolerances and limits at a planning-window seam "
+                                  "(try a larger --window)", program.source, int(program.move_lines[frozen]))
+            corner_shrink[frozen - 1] = 0.0
         slowed = (over, alpha)
         scale *= alpha
         factor = np.minimum(corner_shrink, limit_shrink)
@@ -498,20 +508,21 @@ def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, moves
 
 
 def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarray, stop: np.ndarray,
-                      corner_pos: np.ndarray, corner_ori: np.ndarray, moves: int) -> np.ndarray:
-    """Factor (<= 1) for the overlap of every corner blended at a sample out of tolerance.
+                      corner_pos: np.ndarray, corner_ori: np.ndarray, moves: int) -> tuple[np.ndarray, float]:
+    """Factor (<= 1) for the overlap of every corner blended at a sample out of tolerance, and
+    the worst error over its tolerance (> 1: out of tolerance).
 
     A sample may belong to the corners between the moves ``[first - 1, stop)``; its tolerance
     is the tightest of theirs. A sample on a single move has nothing to blend.
     """
     factor = np.ones(max(moves - 1, 0))
     if moves < 2:
-        return factor
+        return factor, 0.0
     c_lo, c_hi = _near_corners(first, stop, moves)
     blended = c_hi > c_lo
     c_lo, c_hi = c_lo[blended], c_hi[blended]
     if len(c_lo) == 0:
-        return factor
+        return factor, 0.0
     sample, corner, group = _ranges_to_pairs(c_lo, c_hi)
     # an exact-stop corner (tolerance 0) bounds nothing: the path passes through it
     tp = np.minimum.reduceat(np.where(corner_pos[corner] > 0, corner_pos[corner], np.inf), group)
@@ -521,4 +532,4 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     over = np.maximum(tip_err[blended] / tp, axis_err[blended] / to)
     worst = over[sample]
     np.minimum.at(factor, corner, np.where(worst > 1.0, 0.98 / np.sqrt(np.maximum(worst, 1.0)), 1.0))
-    return factor
+    return factor, float(over.max())

@@ -17,7 +17,7 @@ MACHINES = {p.stem: load_machine(p) for p in MACHINE_FILES}
 
 @st.composite
 def programs(draw):
-    moves = draw(st.integers(2, 7))
+    moves = draw(st.integers(2, 9))
     lengths = [draw(st.floats(0.01, 50.0)) for _ in range(moves)]
     turns = [draw(st.floats(0.0, np.pi)) for _ in range(moves)]  # up to full reversals
     heading, tip, rows = 0.0, np.zeros(3), []
@@ -35,16 +35,18 @@ def programs(draw):
 
 @pytest.mark.parametrize("name", sorted(MACHINES))
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(text=programs(), mode=st.sampled_from(["corner", "contour"]))
-def test_random_programs_within_bounds(tmp_path, name, text, mode):
+@given(text=programs(), mode=st.sampled_from(["corner", "contour"]), window=st.sampled_from([2, 3, 5, 400]))
+def test_random_programs_within_bounds(tmp_path, name, text, mode, window):
     machine = MACHINES[name]
     path = tmp_path / "random.nc"
     path.write_text(text)
     program = parse_program(path, machine)
-    options = PlanOptions.for_machine(machine, tolerance_mode=mode)
+    options = PlanOptions.for_machine(machine, tolerance_mode=mode, window=window)
     result = plan_program(program, machine, options)
     traj = result.trajectory
     user = traj.joints * machine.user_scale
     assert fd_ratios(user, options.servo_rate, machine).max() <= 1.0 + 1e-6
     assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
     np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-9)
+    # the windows' samples join into one servo-rate sequence: every tick once, none missing
+    np.testing.assert_array_equal(np.rint(traj.t * options.servo_rate), np.arange(len(traj.t)))

@@ -50,9 +50,24 @@ def brute_force_axis_deviation(tip, axis, way_tip, way_axis, band):
 @pytest.mark.parametrize("machine_path", MACHINE_FILES, ids=lambda p: p.stem)
 @pytest.mark.parametrize("sample", GOOD_SAMPLES, ids=lambda p: p.stem)
 def test_machine_x_sample(machine_path, sample, tmp_path):
+    check_sample(machine_path, sample, tmp_path, [])
+
+
+SMALL = [p for p in GOOD_SAMPLES if len(p.read_text().splitlines()) < 60]
+
+
+@pytest.mark.parametrize("machine_path", [p for p in MACHINE_FILES if p.stem in ("trunnion-ac", "head-bc")],
+                         ids=lambda p: p.stem)
+@pytest.mark.parametrize("sample", SMALL, ids=lambda p: p.stem)
+def test_machine_x_sample_in_small_windows(machine_path, sample, tmp_path):
+    """Planned two or three moves at a time, the output keeps every guarantee."""
+    check_sample(machine_path, sample, tmp_path, ["--window", "2"])
+
+
+def check_sample(machine_path, sample, tmp_path, extra):
     machine = load_machine(machine_path)
     out = tmp_path / "out.csv"
-    result = CliRunner().invoke(main, ["interpolate", str(sample), "-m", str(machine_path), "-o", str(out)])
+    result = CliRunner().invoke(main, ["interpolate", str(sample), "-m", str(machine_path), "-o", str(out), *extra])
     wanted = sample_machines(sample)
     if wanted is not None and machine.name not in wanted:
         assert result.exit_code == 2, result.output

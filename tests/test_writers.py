@@ -12,13 +12,16 @@ from conftest import SAMPLES
 from fircnc.cli import main
 from fircnc.writers.csv import read_csv
 
+PROGRAM = SAMPLES / "zigzag-reversals.nc"
+WINDOW = 3
+
 
 @pytest.fixture(scope="module")
 def outputs(tmp_path_factory):
     folder = tmp_path_factory.mktemp("writers")
     runner = CliRunner()
-    for suffix in ("csv", "mcap", "rrd"):
-        result = runner.invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-o", str(folder / f"p.{suffix}")])
+    for suffix in ("csv", "mcap", "rrd"):  # several planning windows: the writers take block after block
+        result = runner.invoke(main, ["interpolate", str(PROGRAM), "--window", str(WINDOW), "-o", str(folder / f"p.{suffix}")])
         assert result.exit_code == 0, result.output
     header, data = read_csv(folder / "p.csv")
     return folder, header, data
@@ -43,6 +46,11 @@ def test_mcap_messages_match_the_csv(outputs):
     si = np.array([1e-3, 1e-3, 1e-3, np.pi / 180, np.pi / 180])
     pos = np.array([body["position"] for _, body, _ in joints])
     np.testing.assert_allclose(pos, data[:, 1:6] * si, rtol=1e-14, atol=1e-18)
+    # velocities and accelerations: backward differences across the block seams too
+    vel = np.array([body["velocity"] for _, body, _ in joints])
+    acc = np.array([body["acceleration"] for _, body, _ in joints])
+    np.testing.assert_allclose(vel[1:], np.diff(data[:, 1:6] * si, axis=0) * 1000.0, rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(acc[2:], np.diff(data[:, 1:6] * si, 2, axis=0) * 1e6, rtol=1e-5, atol=1e-6)
     assert joints[0][1]["name"] == header[1:6]
     tip = np.array([[b["pose"]["position"][k] for k in "xyz"] for _, b, _ in poses])
     np.testing.assert_allclose(tip, data[:, 6:9] * 1e-3, rtol=1e-14, atol=1e-18)
@@ -66,9 +74,15 @@ def _rrd_columns(path):
 def test_rerun_recording_matches_the_csv(outputs):
     folder, header, data = outputs
     entities = _rrd_columns(folder / "p.rrd")
-    for name in ("/path/programmed", "/path/smoothed", "/path/tool_axes", "/tool", "/errors/tool_tip",
-                 "/joints/C/jerk", "/joints/X/velocity_limit_max"):
+    for name in ("/tool", "/errors/tool_tip", "/joints/C/jerk", "/joints/X/velocity_limit_max"):
         assert name in entities, sorted(entities)
+    for prefix in ("/path/programmed/", "/path/smoothed/", "/path/tool_axes/"):  # one strip per block
+        assert sum(name.startswith(prefix) for name in entities) >= 2, sorted(entities)
+    # the smoothed strips join up into the whole tool-tip path
+    strips = [np.array(entities[n][0].column("LineStrips3D:strips").to_pylist()[0][0])
+              for n in sorted(n for n in entities if n.startswith("/path/smoothed/"))]
+    path = np.concatenate([strips[0]] + [s[1:] for s in strips[1:]])
+    np.testing.assert_allclose(path, data[:, 6:9], rtol=1e-6, atol=1e-4)
     batches = entities["/joints/X/position"]
     values = np.concatenate([np.concatenate(b.column("Scalars:scalars").to_pylist()) for b in batches])
     times = np.concatenate([b.column("t").cast("int64").to_numpy() for b in batches])
@@ -112,7 +126,7 @@ def test_live_stream_to_a_headless_viewer(tmp_path, outputs):
                 if s.connect_ex(("127.0.0.1", port)) == 0:
                     break
             time.sleep(0.1)
-        result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-o",
+        result = CliRunner().invoke(main, ["interpolate", str(PROGRAM), "--window", str(WINDOW), "-o",
                                            str(tmp_path / "p.csv"), "--rerun-connect",
                                            f"rerun+http://127.0.0.1:{port}/proxy"])
         assert result.exit_code == 0, result.output
@@ -131,3 +145,17 @@ def test_live_stream_to_a_headless_viewer(tmp_path, outputs):
         entities = _rrd_columns(saved)
     rows = sum(b.num_rows for b in entities["/joints/X/position"])
     assert rows == len(data)
+    assert sum(name.startswith("/path/smoothed/") for name in entities) >= 2  # sent window by window
+
+
+def test_blocks_arrive_while_planning_proceeds():
+    """The first block is handed on before the later windows are planned (a live viewer sees it)."""
+    import fircnc
+
+    passes = []
+    planned = fircnc.stream(PROGRAM, progress=lambda stage, step, of: passes.append(stage), window=WINDOW)
+    seen = []
+    for block in planned:
+        seen.append(len(passes))
+    assert len(seen) >= 3 and seen[0] < seen[-1] < len(passes) + 1
+    assert seen == sorted(seen) and len(set(seen)) == len(seen)

@@ -6,7 +6,6 @@ workpiece frame), ``tool_i, tool_j, tool_k`` (unit tool axis, workpiece frame).
 
 from __future__ import annotations
 
-import io
 import sys
 from pathlib import Path
 from typing import BinaryIO
@@ -24,34 +23,55 @@ def csv_header(machine: Machine) -> list[str]:
     return ["t", *machine.joint_names, *POSE_COLUMNS]
 
 
-def csv_columns(trajectory: Trajectory, machine: Machine) -> np.ndarray:
-    """(N, 12) table in user units (joints in mm and deg)."""
-    joints = trajectory.joints * machine.user_scale
-    return np.column_stack([trajectory.t, joints, trajectory.tip, trajectory.axis]) + 0.0  # no -0
+def csv_columns(samples, machine: Machine) -> np.ndarray:
+    """(N, 12) table in user units (joints in mm and deg) of a Trajectory or a Block."""
+    joints = samples.joints * machine.user_scale
+    return np.column_stack([samples.t, joints, samples.tip, samples.axis]) + 0.0  # no -0
+
+
+class CsvSink:
+    """Writes blocks of samples as CSV rows to a binary stream (pyarrow when present)."""
+
+    def __init__(self, machine: Machine, stream: BinaryIO) -> None:
+        self.machine, self.stream = machine, stream
+        self.header = csv_header(machine)
+        stream.write((",".join(self.header) + "\n").encode())
+        try:
+            import pyarrow as pa
+            import pyarrow.csv as pacsv
+        except ImportError:  # pragma: no cover - pyarrow comes with rerun-sdk
+            self.arrow = None
+            return
+        self.arrow = pa
+        schema = pa.schema([(name, pa.float64()) for name in self.header])
+        self.writer = pacsv.CSVWriter(stream, schema, write_options=pacsv.WriteOptions(include_header=False))
+
+    def write(self, samples) -> None:
+        table = csv_columns(samples, self.machine)
+        if self.arrow is None:  # pragma: no cover
+            for row in table.tolist():
+                self.stream.write((",".join(map(repr, row)) + "\n").encode())
+            return
+        pa = self.arrow
+        self.writer.write_batch(pa.record_batch([pa.array(table[:, i]) for i in range(table.shape[1])],
+                                                names=self.header))
+
+    def close(self) -> None:
+        if self.arrow is not None:
+            self.writer.close()
 
 
 def write_csv_stream(trajectory: Trajectory, machine: Machine, stream: BinaryIO) -> None:
-    """Write the CSV table to a binary stream (pyarrow when present, else Python's repr)."""
-    header = csv_header(machine)
-    stream.write((",".join(header) + "\n").encode())
-    table = csv_columns(trajectory, machine)
-    try:
-        import pyarrow as pa
-        import pyarrow.csv as pacsv
-    except ImportError:  # pragma: no cover - pyarrow comes with rerun-sdk
-        for row in table.tolist():
-            stream.write((",".join(map(repr, row)) + "\n").encode())
-        return
-    arrow = pa.table({name: table[:, i] for i, name in enumerate(header)})
-    pacsv.write_csv(arrow, stream, write_options=pacsv.WriteOptions(include_header=False))
+    """Write a whole trajectory as CSV to a binary stream."""
+    sink = CsvSink(machine, stream)
+    sink.write(trajectory)
+    sink.close()
 
 
 def write_csv(trajectory: Trajectory, machine: Machine, path: str | Path) -> None:
     """Write the CSV to ``path`` atomically, or to stdout for ``-``."""
     if str(path) == "-":
-        buffer = io.BytesIO()
-        write_csv_stream(trajectory, machine, buffer)
-        sys.stdout.buffer.write(buffer.getvalue())
+        write_csv_stream(trajectory, machine, sys.stdout.buffer)
         sys.stdout.flush()
         return
     with atomic_path(path) as tmp, open(tmp, "wb") as handle:

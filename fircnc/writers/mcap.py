@@ -57,59 +57,85 @@ def quaternions_from_z_to(axis: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
-def si_joint_values(trajectory: Trajectory, machine: Machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Positions, velocities, accelerations in m and rad (central differences at the servo rate)."""
+def si_joint_values(joints: np.ndarray, machine: Machine, rate: float, tail: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Positions, velocities, accelerations in m and rad: backward differences at the servo rate
+    (zero where no earlier sample exists); ``tail`` holds up to two earlier samples (internal units)."""
     si = np.where(machine.rotary_mask, 1.0, 1e-3)
-    pos = trajectory.joints * si
-    dt = 1.0 / trajectory.rate
-    vel = np.gradient(pos, dt, axis=0) if len(pos) > 1 else np.zeros_like(pos)
-    acc = np.gradient(vel, dt, axis=0) if len(pos) > 1 else np.zeros_like(pos)
-    return pos, vel, acc
+    both = np.concatenate([tail, joints]) * si
+    vel = np.zeros_like(both)
+    vel[1:] = np.diff(both, axis=0) * rate
+    acc = np.zeros_like(both)
+    acc[2:] = np.diff(both, 2, axis=0) * rate * rate
+    return both[len(tail):], vel[len(tail):], acc[len(tail):]
 
 
-def write_mcap(trajectory: Trajectory, machine: Machine, path: str | Path, metadata: dict | None = None,
-               programmed_tip: np.ndarray | None = None) -> None:
-    """Write the trajectory to an MCAP file atomically."""
-    from mcap.writer import CompressionType, Writer
+def _scene(points_mm: np.ndarray) -> dict:
+    points = [{"x": p[0] * 1e-3, "y": p[1] * 1e-3, "z": p[2] * 1e-3} for p in points_mm.tolist()]
+    return {"deletions": [], "entities": [{
+        "timestamp": {"sec": 0, "nsec": 0}, "frame_id": "workpiece", "id": "programmed_path",
+        "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False, "metadata": [],
+        "lines": [{"type": 0, "pose": {"position": {"x": 0, "y": 0, "z": 0},
+                                        "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}},
+                   "thickness": 2, "scale_invariant": True, "points": points,
+                   "color": {"r": 0.2, "g": 0.4, "b": 1.0, "a": 1.0}, "colors": [], "indices": []}]}]}
 
-    from fircnc import __version__
 
-    pos, vel, acc = si_joint_values(trajectory, machine)
-    quat = quaternions_from_z_to(trajectory.axis)
-    tip_m = trajectory.tip * 1e-3
-    names = list(machine.joint_names)
-    ns = np.round(trajectory.t * 1e9).astype(np.int64)
-    with atomic_path(path) as tmp, open(tmp, "wb") as stream:
-        writer = Writer(stream, compression=CompressionType.ZSTD)
+class McapSink:
+    """Writes blocks of samples to an MCAP stream; the programmed path (the blocks' waypoints,
+    or ``programmed_tip``) goes in once at the end, at log time 0."""
+
+    def __init__(self, machine: Machine, stream, rate: float, metadata: dict | None = None) -> None:
+        from mcap.writer import CompressionType, Writer
+
+        from fircnc import __version__
+
+        self.machine, self.rate = machine, rate
+        self.names = list(machine.joint_names)
+        self.writer = writer = Writer(stream, compression=CompressionType.ZSTD)
         writer.start(profile="", library=f"fircnc {__version__}")
         joint_schema = writer.register_schema("fircnc.JointState", "jsonschema", json.dumps(JOINT_STATE_SCHEMA).encode())
         pose_schema = writer.register_schema("foxglove.PoseInFrame", "jsonschema", json.dumps(POSE_SCHEMA).encode())
         scene_schema = writer.register_schema("foxglove.SceneUpdate", "jsonschema", json.dumps(SCENE_SCHEMA).encode())
-        joint_ch = writer.register_channel("/joint_states", "json", joint_schema)
-        pose_ch = writer.register_channel("/tool_pose", "json", pose_schema)
-        scene_ch = writer.register_channel("/programmed_path", "json", scene_schema)
-        meta = {"machine": machine.name, "fircnc_version": __version__, "servo_rate_hz": repr(trajectory.rate)}
+        self.joint_ch = writer.register_channel("/joint_states", "json", joint_schema)
+        self.pose_ch = writer.register_channel("/tool_pose", "json", pose_schema)
+        self.scene_ch = writer.register_channel("/programmed_path", "json", scene_schema)
+        meta = {"machine": machine.name, "fircnc_version": __version__, "servo_rate_hz": repr(rate)}
         meta.update({k: str(v) for k, v in (metadata or {}).items()})
         writer.add_metadata("fircnc", meta)
-        if programmed_tip is not None:
-            points = [{"x": p[0] * 1e-3, "y": p[1] * 1e-3, "z": p[2] * 1e-3} for p in programmed_tip.tolist()]
-            scene = {"deletions": [], "entities": [{
-                "timestamp": {"sec": 0, "nsec": 0}, "frame_id": "workpiece", "id": "programmed_path",
-                "lifetime": {"sec": 0, "nsec": 0}, "frame_locked": False, "metadata": [],
-                "lines": [{"type": 0, "pose": {"position": {"x": 0, "y": 0, "z": 0},
-                                                "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}},
-                           "thickness": 2, "scale_invariant": True, "points": points,
-                           "color": {"r": 0.2, "g": 0.4, "b": 1.0, "a": 1.0}, "colors": [], "indices": []}]}]}
-            writer.add_message(scene_ch, 0, json.dumps(scene).encode(), 0)
-        for i, t_ns in enumerate(ns.tolist()):
+        self.tail = np.empty((0, len(machine.joints)))
+        self.path: list[np.ndarray] = []
+
+    def write(self, samples) -> None:
+        pos, vel, acc = si_joint_values(samples.joints, self.machine, self.rate, self.tail)
+        self.tail = np.concatenate([self.tail, samples.joints])[-2:]
+        if getattr(samples, "programmed_tip", None) is not None:
+            self.path.append(samples.programmed_tip)
+        quat = quaternions_from_z_to(samples.axis)
+        tip_m = samples.tip * 1e-3
+        writer, names = self.writer, self.names
+        for i, t_ns in enumerate(np.round(samples.t * 1e9).astype(np.int64).tolist()):
             stamp = {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
             joint_msg = {"timestamp": stamp, "name": names, "position": pos[i].tolist(),
                          "velocity": vel[i].tolist(), "acceleration": acc[i].tolist()}
-            writer.add_message(joint_ch, t_ns, json.dumps(joint_msg).encode(), t_ns)
+            writer.add_message(self.joint_ch, t_ns, json.dumps(joint_msg).encode(), t_ns)
             x, y, z = tip_m[i].tolist()
             qx, qy, qz, qw = quat[i].tolist()
             pose_msg = {"timestamp": stamp, "frame_id": "workpiece",
                         "pose": {"position": {"x": x, "y": y, "z": z},
                                  "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}}
-            writer.add_message(pose_ch, t_ns, json.dumps(pose_msg).encode(), t_ns)
-        writer.finish()
+            writer.add_message(self.pose_ch, t_ns, json.dumps(pose_msg).encode(), t_ns)
+
+    def close(self, programmed_tip: np.ndarray | None = None) -> None:
+        path = programmed_tip if programmed_tip is not None else (np.concatenate(self.path) if self.path else None)
+        if path is not None:
+            self.writer.add_message(self.scene_ch, 0, json.dumps(_scene(path)).encode(), 0)
+        self.writer.finish()
+
+
+def write_mcap(trajectory: Trajectory, machine: Machine, path: str | Path, metadata: dict | None = None,
+               programmed_tip: np.ndarray | None = None) -> None:
+    """Write a whole trajectory to an MCAP file atomically."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as stream:
+        sink = McapSink(machine, stream, trajectory.rate, metadata)
+        sink.write(trajectory)
+        sink.close(programmed_tip)

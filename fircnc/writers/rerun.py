@@ -19,7 +19,7 @@ from fircnc.machine import Machine
 from fircnc.trajectory import Trajectory
 from fircnc.writers.atomic import atomic_path
 
-AXES_SHOWN = 200  # tool-axis arrows along the path
+AXES_EVERY = 100  # samples between tool-axis arrows along the path
 
 
 def has_display() -> bool:
@@ -32,45 +32,80 @@ def _time_column(t: np.ndarray):
     return rr.TimeColumn("t", duration=np.round(t * 1e9).astype("timedelta64[ns]"))
 
 
-def log_trajectory(rec, trajectory: Trajectory, machine: Machine, programmed_tip: np.ndarray | None = None,
-                   tip_error: np.ndarray | None = None, axis_error: np.ndarray | None = None) -> None:
-    """Send a trajectory to a recording stream."""
-    import rerun as rr
+class RerunSink:
+    """Sends blocks of samples to a recording stream as they come (live viewers see the motion
+    while planning proceeds). Time series go through ``send_columns``."""
 
-    from fircnc.measure import joint_derivatives
+    def __init__(self, rec, machine: Machine, rate: float) -> None:
+        self.rec, self.machine, self.rate = rec, machine, rate
+        self.tail = np.empty((0, len(machine.joints)))
+        self.last_tip: np.ndarray | None = None
+        self.last_programmed: np.ndarray | None = None
+        self.count = self.blocks = 0
+        self.t_end = 0.0
 
-    t = trajectory.t
-    if programmed_tip is not None:
-        rec.log("path/programmed", rr.LineStrips3D([programmed_tip], colors=[[80, 120, 255]]), static=True)
-    rec.log("path/smoothed", rr.LineStrips3D([trajectory.tip], colors=[[255, 160, 40]]), static=True)
-    step = max(1, len(t) // AXES_SHOWN)
-    rec.log("path/tool_axes", rr.Arrows3D(vectors=trajectory.axis[::step] * 5.0, origins=trajectory.tip[::step]),
-            static=True)
-    rec.send_columns("tool", indexes=[_time_column(t)],
-                     columns=rr.Transform3D.columns(translation=trajectory.tip))
-    scale = machine.user_scale
-    derivs = [trajectory.joints] + joint_derivatives(trajectory.joints, trajectory.rate)
-    limits = machine.limit_table()
-    for j, joint in enumerate(machine.joints):
+    def write(self, samples, programmed_tip: np.ndarray | None = None, tip_error: np.ndarray | None = None,
+              axis_error: np.ndarray | None = None) -> None:
+        import rerun as rr
+
+        rec, n = self.rec, len(samples.t)
+        if n == 0:
+            return
+        t = samples.t
+        programmed_tip = getattr(samples, "programmed_tip", programmed_tip)
+        tip_error = getattr(samples, "tip_error", tip_error)
+        axis_error = getattr(samples, "axis_error", axis_error)
+        tag = f"{self.blocks:06d}"
+        if programmed_tip is not None and len(programmed_tip):
+            strip = programmed_tip if self.last_programmed is None else np.vstack([self.last_programmed, programmed_tip])
+            rec.log(f"path/programmed/{tag}", rr.LineStrips3D([strip], colors=[[80, 120, 255]]), static=True)
+            self.last_programmed = programmed_tip[-1:]
+        strip = samples.tip if self.last_tip is None else np.vstack([self.last_tip, samples.tip])
+        rec.log(f"path/smoothed/{tag}", rr.LineStrips3D([strip], colors=[[255, 160, 40]]), static=True)
+        self.last_tip = samples.tip[-1:]
+        pick = np.where((self.count + np.arange(n)) % AXES_EVERY == 0)[0]
+        if len(pick):
+            rec.log(f"path/tool_axes/{tag}", rr.Arrows3D(vectors=samples.axis[pick] * 5.0, origins=samples.tip[pick]),
+                    static=True)
+        rec.send_columns("tool", indexes=[_time_column(t)], columns=rr.Transform3D.columns(translation=samples.tip))
+        scale = self.machine.user_scale
+        joints = np.concatenate([self.tail, samples.joints])
+        h = len(self.tail)
+        d = joints
         for order, name in enumerate(("position", "velocity", "acceleration", "jerk")):
-            values = derivs[order][:, j] * scale[j]
-            times = t[order:order + len(values)] if order else t
-            rec.send_columns(f"joints/{joint.name}/{name}", indexes=[_time_column(times)],
-                             columns=rr.Scalars.columns(scalars=values))
             if order:
-                limit = limits[j, order - 1] * scale[j]
+                d = np.diff(d, axis=0) * self.rate
+            first = max(h - order, 0)  # rows of d that end inside this block
+            if first >= len(d):
+                continue
+            times = t[first + order - h:]
+            for j, joint in enumerate(self.machine.joints):
+                rec.send_columns(f"joints/{joint.name}/{name}", indexes=[_time_column(times)],
+                                 columns=rr.Scalars.columns(scalars=d[first:, j] * scale[j]))
+        for name, values in (("tool_tip", tip_error), ("tool_axis", axis_error)):
+            if values is not None:
+                rec.send_columns(f"errors/{name}", indexes=[_time_column(t)], columns=rr.Scalars.columns(scalars=values))
+        self.tail = joints[-3:]
+        self.count += n
+        self.blocks += 1
+        self.t_end = float(t[-1])
+
+    def close(self) -> None:
+        import rerun as rr
+
+        limits = self.machine.limit_table()
+        scale = self.machine.user_scale
+        for j, joint in enumerate(self.machine.joints):
+            for order, name in enumerate(("velocity", "acceleration", "jerk")):
+                limit = limits[j, order] * scale[j]
                 for sign, tag in ((1, "max"), (-1, "min")):
-                    rec.send_columns(f"joints/{joint.name}/{name}_limit_{tag}",
-                                     indexes=[_time_column(t[[0, -1]])],
-                                     columns=rr.Scalars.columns(scalars=[sign * limit, sign * limit]))
-    for name, values in (("tool_tip", tip_error), ("tool_axis", axis_error)):
-        if values is not None:
-            rec.send_columns(f"errors/{name}", indexes=[_time_column(t)], columns=rr.Scalars.columns(scalars=values))
+                    self.rec.send_columns(f"joints/{joint.name}/{name}_limit_{tag}",
+                                          indexes=[_time_column(np.array([0.0, self.t_end]))],
+                                          columns=rr.Scalars.columns(scalars=[sign * limit, sign * limit]))
 
 
-def write_rerun(trajectory: Trajectory, machine: Machine, path: str | Path | None = None, spawn: bool = False,
-                connect: str | None = None, **extra) -> None:
-    """Write an .rrd file (atomically), spawn a viewer, or stream to a viewer at ``connect``."""
+def recording(path: str | Path | None = None, spawn: bool = False, connect: str | None = None):
+    """A recording stream saving to ``path``, spawning a viewer, or connected to ``connect``."""
     import rerun as rr
 
     rec = rr.RecordingStream("fircnc")
@@ -79,17 +114,31 @@ def write_rerun(trajectory: Trajectory, machine: Machine, path: str | Path | Non
             raise FircncError("no display to spawn a Rerun viewer on: write a file with -o OUT.rrd instead",
                               "--rerun")
         rec.spawn()
-        log_trajectory(rec, trajectory, machine, **extra)
-        rec.disconnect()
-        return
-    if connect:
+    elif connect:
         rec.connect_grpc(connect)
-        log_trajectory(rec, trajectory, machine, **extra)
-        rec.flush()
-        rec.disconnect()
+    else:
+        rec.save(str(path))
+    return rec
+
+
+def finish(rec) -> None:
+    rec.flush()
+    rec.disconnect()
+
+
+def write_rerun(trajectory: Trajectory, machine: Machine, path: str | Path | None = None, spawn: bool = False,
+                connect: str | None = None, **extra) -> None:
+    """Write a whole trajectory to an .rrd file (atomically), a spawned viewer, or one at ``connect``."""
+    if spawn or connect:
+        rec = recording(spawn=spawn, connect=connect)
+        sink = RerunSink(rec, machine, trajectory.rate)
+        sink.write(trajectory, **extra)
+        sink.close()
+        finish(rec)
         return
     with atomic_path(path) as tmp:
-        rec.save(str(tmp))
-        log_trajectory(rec, trajectory, machine, **extra)
-        rec.flush()
-        rec.disconnect()
+        rec = recording(tmp)
+        sink = RerunSink(rec, machine, trajectory.rate)
+        sink.write(trajectory, **extra)
+        sink.close()
+        finish(rec)
