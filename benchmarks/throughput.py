@@ -2,12 +2,14 @@
 
     python benchmarks/throughput.py [--sizes 1000 10000] [--machine trunnion-ac]
 
-Per size, in a fresh process each: moves, servo samples, wall time of the full plan (feed
-scaling and the measured repair passes included), of one closed-form evaluation plus inverse
-kinematics of the final plan, of the CSV and MCAP writers, samples per second, the real-time
-factor (trajectory seconds per wall second of planning), peak RSS, and the same plan's samples
-computed the naive way (numpy.convolve of the pulse train at the servo rate, then inverse
-kinematics one sample at a time) with the speed ratio. Prints a Markdown table.
+Per size, in a fresh process each, through the streaming engine (``fircnc.stream``, windows of
+moves): moves, servo samples, windows and the most passes one took, wall time of planning with
+inverse kinematics (feed scaling and the measured repair passes included), samples per second,
+real-time factor (trajectory seconds per wall second of planning), time in the CSV writer and
+CSV samples per second end to end, MCAP writer time, peak RSS of the process; for programs up to
+10 000 moves also one closed-form evaluation plus inverse kinematics of the final plan, and the
+same plan's samples computed the naive way (numpy.convolve of the pulse train at the servo rate,
+then inverse kinematics one sample at a time), with the speed ratio. Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -28,41 +30,62 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 
-def one(size: int, machine_name: str) -> dict:
+def one(size: int, machine_name: str, reference_limit: int = 10000) -> dict:
+    import fircnc
+    from fircnc.fir import FirChain
     from fircnc.gcode import parse_program
     from fircnc.kinematics import inverse_kinematics
     from fircnc.machine import load_machine
-    from fircnc.engine import plan_program
-from fircnc.planner import PlanOptions
     from fircnc.programs import moves_to_gcode, wavy_raster
-    from fircnc.trajectory import poses, sample_times
-    from fircnc.writers.csv import write_csv
-    from fircnc.writers.mcap import write_mcap
+    from fircnc.trajectory import Plan, poses, sample_times
+    from fircnc.writers import open_sink
 
     machine = load_machine(machine_name)
     tip, axis = wavy_raster(size, step=0.5)
     folder = Path(tempfile.mkdtemp())
     program_path = folder / "raster.nc"
     program_path.write_text("\n".join(moves_to_gcode(tip, axis, 1800)) + "\n")
+    del tip, axis
+    rate = machine.controller.servo_rate
+    keep = size <= reference_limit  # the whole plan is kept (and the naive scheme run) only for these
+    parts: dict[str, list] = {"start": [], "pulse": [], "overlap": []}
+    write = {"csv": 0.0, "mcap": 0.0}
+    samples = 0
     t0 = time.perf_counter()
+    planned = fircnc.stream(program_path, machine)
+    with open_sink(folder / "out.csv", machine, rate) as csv_sink, \
+            open_sink(folder / "out.mcap", machine, rate) as mcap_sink:
+        for block in planned:
+            samples += len(block.t)
+            t1 = time.perf_counter()
+            csv_sink.write(block)
+            t2 = time.perf_counter()
+            if keep:
+                mcap_sink.write(block)
+                for name in parts:
+                    parts[name].append(getattr(block, name))
+            write["csv"] += t2 - t1
+            write["mcap"] += time.perf_counter() - t2
+    total = time.perf_counter() - t0
+    s = planned.summary
+    out = {"moves": s.moves, "samples": samples, "plan": total - write["csv"] - write["mcap"], "csv": write["csv"],
+           "mcap": write["mcap"] if keep else float("nan"), "duration": s.duration, "windows": s.windows,
+           "passes": s.passes, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           "sample_ik": float("nan"), "naive": float("nan"), "drift": float("nan")}
+    if not keep:
+        return out
+    # the final plan evaluated once more in closed form with inverse kinematics, and the naive scheme
     program = parse_program(program_path, machine)
-    t1 = time.perf_counter()
-    result = plan_program(program, machine, PlanOptions.for_machine(machine))
-    t2 = time.perf_counter()
-    plan = result.plan
-    t = sample_times(plan.duration, machine.controller.servo_rate)
+    opts = planned.options
+    plan = Plan(np.hstack([program.tip, program.tip + opts.tool_offset * program.axis]),
+                *(np.concatenate(parts[name]) for name in ("start", "pulse", "overlap")),
+                FirChain(opts.fir_delays), opts.tool_offset, program.move_lines, program.feed)
+    t3 = time.perf_counter()
+    t = sample_times(plan.duration, rate)
     p, o = poses(plan, t)
     inverse_kinematics(machine, p, o)
-    t3 = time.perf_counter()
-    write_csv(result.trajectory, machine, folder / "out.csv")
-    t4 = time.perf_counter()
-    mcap_time = float("nan")
-    if size <= 20000:
-        write_mcap(result.trajectory, machine, folder / "out.mcap")
-        mcap_time = time.perf_counter() - t4
-    # naive reference on the same plan: discrete convolution, then per-sample IK (on a subset)
+    out["sample_ik"] = time.perf_counter() - t3
     t5 = time.perf_counter()
-    rate = machine.controller.servo_rate
     n = len(t)
     vel = np.zeros((n, 6))
     disp = plan.displacement
@@ -81,11 +104,9 @@ from fircnc.planner import PlanOptions
     for i in range(probe):
         inverse_kinematics(machine, pq[i:i + 1, :3], axis_n[i:i + 1])
     t7 = time.perf_counter()
-    naive = (t6 - t5) + (t7 - t6) * n / probe
-    drift = float(np.abs(pq[-1, :3] - program.tip[-1]).max())
-    return {"moves": program.move_count, "samples": n, "parse": t1 - t0, "plan": t2 - t1, "sample_ik": t3 - t2,
-            "csv": t4 - t3, "mcap": mcap_time, "duration": plan.duration, "naive": naive, "drift": drift,
-            "passes": result.passes, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    out["naive"] = (t6 - t5) + (t7 - t6) * n / probe
+    out["drift"] = float(np.abs(pq[-1, :3] - program.tip[-1]).max())
+    return out
 
 
 def main() -> None:
@@ -100,17 +121,19 @@ def main() -> None:
     print(f"machine {args.machine}; {platform.machine()}, {platform.python_version()}, "
           f"{len(__import__('os').sched_getaffinity(0))} cores")
     print()
-    print("| moves | samples | plan s (passes) | samples/s planned | real-time factor | closed form + IK s | "
-          "samples/s | CSV s | MCAP s | peak RSS MB | naive s | naive / closed form | naive end drift mm |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| moves | samples | windows (passes) | plan + IK s | samples/s planned | real-time factor | CSV s | "
+          "CSV end to end samples/s | MCAP s | peak RSS MB | closed form + IK s | samples/s | naive s | "
+          "naive / closed form | naive end drift mm |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for size in args.sizes:
         out = subprocess.run([sys.executable, __file__, "--one", str(size), "--machine", args.machine],
                              capture_output=True, text=True, check=True)
         r = json.loads(out.stdout)
-        print(f"| {r['moves']} | {r['samples']} | {r['plan']:.2f} ({r['passes']}) | {r['samples'] / r['plan']:,.0f} | "
-              f"{r['duration'] / r['plan']:.0f} | {r['sample_ik']:.3f} | {r['samples'] / r['sample_ik']:,.0f} | "
-              f"{r['csv']:.3f} | {r['mcap']:.2f} | {r['rss_mb']:.0f} | {r['naive']:.2f} | "
-              f"{r['naive'] / r['sample_ik']:.0f}x | {r['drift']:.2g} |")
+        print(f"| {r['moves']} | {r['samples']} | {r['windows']} ({r['passes']}) | {r['plan']:.1f} | "
+              f"{r['samples'] / r['plan']:,.0f} | {r['duration'] / r['plan']:.1f} | {r['csv']:.2f} | "
+              f"{r['samples'] / (r['plan'] + r['csv']):,.0f} | {r['mcap']:.1f} | {r['rss_mb']:.0f} | "
+              f"{r['sample_ik']:.2f} | {r['samples'] / r['sample_ik']:,.0f} | {r['naive']:.1f} | "
+              f"{r['naive'] / r['sample_ik']:.0f}x | {r['drift']:.2g} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,19 @@ def _terminal_progress():
     return show, lambda: click.echo("\r" + " " * 60 + "\r", err=True, nl=False)
 
 
+def parse_fir(text: str | None) -> tuple[float, ...] | str | None:
+    """``--fir``: None, ``auto``, or comma-separated positive delays in s."""
+    if text is None or text.strip().lower() == "auto":
+        return None if text is None else "auto"
+    try:
+        delays = tuple(float(part) for part in text.split(","))
+    except ValueError:
+        delays = ()
+    if not delays or any(not d > 0 for d in delays):
+        raise click.BadParameter(f"{text!r}: give 'auto' or positive delays in s, e.g. 0.1,0.06", param_hint="--fir")
+    return delays
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="fircnc")
 def main() -> None:
@@ -52,14 +65,17 @@ def main() -> None:
                    "corner: distance from the corner point to the blend (the paper, Eq. 9).")
 @click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Servo rate in Hz. [default: the machine's]")
+@click.option("--fir", "fir", default=None, metavar="auto|T1,T2,...",
+              help="FIR filter delays in s (e.g. 0.1,0.06), or 'auto': matched to the program's feed and the "
+                   "joint limits (T1 = F/A, T2 = A/J). [default: the machine's]")
 @click.option("--window", type=click.IntRange(min=2), default=None,
               help="Moves planned at once; memory is bounded by the window, not the program. [default: 400]")
 @click.option("--rerun", "rerun_spawn", is_flag=True, help="Also stream to a Rerun viewer spawned here (needs a display).")
 @click.option("--rerun-connect", metavar="URL", default=None,
               help="Also stream to a running Rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
 def interpolate(program: Path, machine: str, output: str | None, tolerance: float | None,
-                angle_tolerance: float | None, tolerance_mode: str, rate: float | None, window: int | None,
-                rerun_spawn: bool, rerun_connect: str | None) -> None:
+                angle_tolerance: float | None, tolerance_mode: str, rate: float | None, fir: str | None,
+                window: int | None, rerun_spawn: bool, rerun_connect: str | None) -> None:
     """Smooth PROGRAM (G-code) into a joint trajectory at the servo rate.
 
     The program is read, planned and written window by window: the output grows while the
@@ -77,7 +93,7 @@ def interpolate(program: Path, machine: str, output: str | None, tolerance: floa
             output_suffix(out)
             planned = stream(program, machine, progress=show, position_tolerance=tolerance,
                              orientation_tolerance=angle_tolerance, tolerance_mode=tolerance_mode, servo_rate=rate,
-                             window=window)
+                             window=window, fir_delays=parse_fir(fir))
             opts = planned.options
             meta = {"program": str(program), "position_tolerance_mm": opts.position_tolerance,
                     "orientation_tolerance_rad": opts.orientation_tolerance, "tolerance_mode": opts.tolerance_mode}

@@ -83,10 +83,9 @@ class PlanResult:
     windows: int = 1
 
 
-def _clear_of_singularity(machine: Machine, program: Program, cone: float) -> np.ndarray:
-    """(K) moves whose tool axis stays well away (16 cones + 0.01 rad) from a singularity, at
-    both ends and halfway: a window seam there has no bridged free axis running across it."""
-    margin = 16.0 * cone + 0.01
+def _clear_of_singularity(machine: Machine, program: Program, margin: float) -> np.ndarray:
+    """(K) moves whose tool axis stays ``margin`` rad away from a singularity, at both ends and
+    halfway: a window seam there has no bridged free axis running across it."""
     ends = rotary_solutions(machine, program.axis, margin)[1].any(axis=(1, 2))
     middle = program.axis[:-1] + program.axis[1:]
     norm = np.linalg.norm(middle, axis=1, keepdims=True)
@@ -94,12 +93,13 @@ def _clear_of_singularity(machine: Machine, program: Program, cone: float) -> np
     return ~(ends[:-1] | ends[1:] | mids | (norm[:, 0] == 0))
 
 
-def _seam(machine: Machine, program: Program, lowest: int, highest: int, furthest: int, cone: float) -> int | None:
+def _seam(machine: Machine, program: Program, lowest: int, highest: int, furthest: int, margin: float) -> int | None:
     """Number of moves of the window: the largest in [lowest, highest] whose seam (the last move,
     the three before it and the next) is clear of singularities, else the smallest such up to
     ``furthest``, else None (a long stretch near the singularity, as a 3-axis program)."""
     offset = max(lowest - 4, 0)
-    clear = _clear_of_singularity(machine, program_slice(program, offset, min(furthest + 1, program.move_count)), cone)
+    clear = _clear_of_singularity(machine, program_slice(program, offset, min(furthest + 1, program.move_count)),
+                                  margin)
 
     def ok(end: int) -> bool:
         lo, hi = end - 4 - offset, end + 1 - offset
@@ -127,6 +127,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
     history = np.empty((0, len(machine.joints)))
     first_move = 0  # global index of the buffer's first move
     committed_moves = 0
+    cone = options.cone(np.array([options.orientation_tolerance]))
     td = FirChain(options.fir_delays).total_delay
 
     def fill(need: int) -> None:
@@ -146,8 +147,12 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         reach = frozen + SEAM_REACH * window
         end = buffer.move_count if exhausted and buffer.move_count <= frozen + window else None
         if end is None:
+            # the blend may bring the tool axis nearer the singularity than the program by the
+            # tolerance; the free axis is bridged within the cone
+            tolerance = np.nanmax(np.append(buffer.orientation_tolerance, options.orientation_tolerance))
+            seam_margin = cone + float(tolerance) + 0.005
             end = _seam(machine, buffer, frozen + max(window // 2, 1), frozen + window,
-                        min(reach, buffer.move_count - 1), options.cone(np.array([options.orientation_tolerance])))
+                        min(reach, buffer.move_count - 1), seam_margin)
         if end is None:  # no clear seam in reach: the whole stretch, or as much of it as allowed
             end = buffer.move_count if exhausted and buffer.move_count <= reach else reach
         last = exhausted and end == buffer.move_count

@@ -15,6 +15,7 @@ import numpy as np
 from fircnc.machine import Joint, Machine
 
 _SINGULAR = 1e-9
+BRIDGE_RAMP = 100  # samples over which a free axis at the start or end of a run ramps
 TWO_PI = 2.0 * np.pi
 
 
@@ -243,8 +244,9 @@ def _linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarra
 def _bridge(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     """Replace each run of masked samples by the quintic that continues value, first and second
     difference of the samples on both sides (C2 across the run). A run at the start of the data
-    starts at rest, one at the end comes to rest, each moving half as far as its neighbour's
-    velocity would carry it over the run."""
+    is held at rest and ramps into the motion after it over its last ``BRIDGE_RAMP`` samples (at
+    most), one at the end ramps to rest and is held: the free axis travels no further for a
+    longer run (a slower feed)."""
     out = values.copy()
     n = len(values)
     edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
@@ -261,17 +263,20 @@ def _bridge(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
         if 0 <= right and right + 2 < n and not mask[right + 1] and not mask[right + 2]:
             v1 = values[right + 1] - values[right]
             a1 = values[right + 2] - 2 * values[right + 1] + values[right]
-        if left < 0:  # run at the start: begin at rest, reaching the motion after the run
-            left, y1 = start - 1, values[right]
-            h = float(right - left)
+        if left < 0:  # run at the start: held at rest, then a ramp into the motion after the run
+            h = float(min(right - left, BRIDGE_RAMP))
+            left, y1 = right - int(h), values[right]
             y0 = y1 - 0.5 * v1 * h
-        elif right >= n:  # run at the end: come to rest
-            right, y0 = stop, values[left]
-            h = float(right - left)
+            out[start:max(left + 1, start)] = y0
+        elif right >= n:  # run at the end: a ramp to rest, then held
+            h = float(min(right - left, BRIDGE_RAMP))
+            right, y0 = left + int(h), values[left]
             y1 = y0 + 0.5 * v0 * h
+            out[min(right, stop):stop] = y1
         else:
             y0, y1 = values[left], values[right]
         d0, d1, c0, c1 = v0 * h, v1 * h, a0 * h * h, a1 * h * h
+        start, stop = max(start, left + 1), min(stop, right)
         s = (np.arange(start, stop) - left) / h
         # quintic Hermite basis
         h0 = 1 - 10 * s**3 + 15 * s**4 - 6 * s**5

@@ -69,13 +69,19 @@ class JointLimits:
 
 @dataclass(frozen=True)
 class Controller:
-    """Controller settings: servo rate (Hz), FIR delays (s), tolerances (mm, rad), H (mm)."""
+    """Controller settings: servo rate (Hz), FIR delays (s), tolerances (mm, rad), H (mm).
+
+    ``fir_auto``: the delays are chosen per program from its feed and the joint limits
+    (``fir: auto``), never shorter than ``fir_min_delay`` s (the machine's smoothing need).
+    """
 
     servo_rate: float = 1000.0
     fir_delays: tuple[float, ...] = (0.100, 0.060)
     position_tolerance: float = 0.3
     orientation_tolerance: float = 0.03
     tool_offset: float = 1.0
+    fir_auto: bool = False
+    fir_min_delay: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -262,17 +268,22 @@ def machine_from_dict(data: Any, where: str = "<machine>") -> Machine:
 
     controller = Controller()
     if top.get("controller") is not None:
-        c = r.mapping(top["controller"], "controller", {"servo_rate", "fir", "tolerance", "tool_offset"})
+        c = r.mapping(top["controller"], "controller", {"servo_rate", "fir", "fir_min_delay", "tolerance", "tool_offset"})
         rate = r.number(c.get("servo_rate", controller.servo_rate), "controller.servo_rate", positive=True)
         fir = c.get("fir", list(controller.fir_delays))
-        if not isinstance(fir, list) or not fir:
-            raise r.fail("controller.fir", f"must be a list of filter delays in s, got {fir!r}")
-        delays = tuple(r.number(d, f"controller.fir[{i}]", positive=True) for i, d in enumerate(fir))
+        auto = fir == "auto"
+        if auto:
+            delays = controller.fir_delays
+        elif not isinstance(fir, list) or not fir:
+            raise r.fail("controller.fir", f"must be 'auto' or a list of filter delays in s, got {fir!r}")
+        else:
+            delays = tuple(r.number(d, f"controller.fir[{i}]", positive=True) for i, d in enumerate(fir))
+        min_delay = r.number(c.get("fir_min_delay", 0.0), "controller.fir_min_delay", minimum=0)
         tol = r.mapping(c.get("tolerance", {}), "controller.tolerance", {"position", "orientation"})
         pos = r.number(tol.get("position", controller.position_tolerance), "controller.tolerance.position", minimum=0)
         ori = r.number(tol.get("orientation", controller.orientation_tolerance), "controller.tolerance.orientation", minimum=0)
         offset = r.number(c.get("tool_offset", controller.tool_offset), "controller.tool_offset", positive=True)
-        controller = Controller(rate, delays, pos, ori, offset)
+        controller = Controller(rate, delays, pos, ori, offset, auto, min_delay)
 
     name = top["name"]
     if not isinstance(name, str):

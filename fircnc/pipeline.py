@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,10 +12,11 @@ from typing import Iterable, Iterator
 
 from fircnc.engine import Block, PlanResult, collect, stream_plan
 from fircnc.fir import FirChain
-from fircnc.gcode import Program, iter_program, parse_program
+from fircnc.gcode import Program, iter_program, parse_program, program_slice
 from fircnc.machine import Machine, load_machine
 from fircnc.measure import QUANTITIES, LimitPeak, limit_peaks, limit_ratio_series
-from fircnc.planner import PlanOptions
+from fircnc.errors import FircncError
+from fircnc.planner import PlanOptions, matched_fir_delays, plan_window
 
 
 class StreamSummary:
@@ -109,6 +111,46 @@ class Interpolation:
         return self.summary.lines()
 
 
+FIR_TRIAL_MOVES = 100  # moves of the program's start planned with each candidate for fir: auto
+
+
+def fir_candidates(program: Program, machine: Machine) -> list[tuple[float, float]]:
+    """Delay pairs tried by ``fir: auto``: the machine's own, and the matched delays
+    (:func:`~fircnc.planner.matched_fir_delays`) stretched where 5-axis joint motion needs it;
+    none below the machine's ``fir_min_delay``."""
+    t1, t2 = matched_fir_delays(program, machine, machine.controller.fir_min_delay)
+    own = machine.controller.fir_delays
+    pairs = [own] if len(own) == 2 else []
+    pairs += [(t1, t2), (1.5 * t1, 1.5 * t2), (2 * t1, 2 * t2), (2 * t1, t2), (t1, 2 * t2), (3 * t1, 1.5 * t2)]
+    floor = machine.controller.fir_min_delay
+    return [tuple(sorted(p, reverse=True)) for p in pairs if min(p) >= floor - 1e-12]
+
+
+def choose_fir(program: Program, machine: Machine, options: dict) -> tuple[float, ...]:
+    """``fir: auto``: of :func:`fir_candidates`, the delays that finish the program's first
+    ``FIR_TRIAL_MOVES`` moves soonest within the tolerances and limits (each fully planned)."""
+    trial = program_slice(program, 0, min(program.move_count, FIR_TRIAL_MOVES))
+    best, best_time = None, np.inf
+    for delays in fir_candidates(program, machine):
+        opts = PlanOptions.for_machine(machine, **{**options, "fir_delays": delays})
+        try:
+            duration = plan_window(trial, machine, opts).plan.duration
+        except FircncError:
+            continue
+        if duration < best_time:
+            best, best_time = delays, duration
+    return best if best is not None else machine.controller.fir_delays
+
+
+def _with_fir(machine: Machine, program: Program, options: dict) -> dict:
+    """``options`` with ``fir_delays`` resolved: ``"auto"`` (or the machine's ``fir: auto`` when
+    none is given) becomes the delays of :func:`choose_fir`."""
+    wanted = options.get("fir_delays")
+    if wanted == "auto" or (wanted is None and machine.controller.fir_auto):
+        return {**options, "fir_delays": choose_fir(program, machine, {**options, "fir_delays": None})}
+    return options
+
+
 def _summarised(blocks: Iterable[Block], summary: StreamSummary) -> Iterator[Block]:
     for block in blocks:
         summary.add(block)
@@ -121,7 +163,7 @@ def interpolate(program_path: str | Path, machine: str | Path | Machine | None =
     fields; ``progress`` is passed to :func:`~fircnc.engine.stream_plan`."""
     mach = machine if isinstance(machine, Machine) else load_machine(machine)
     program = parse_program(program_path, mach)
-    opts = PlanOptions.for_machine(mach, **options)
+    opts = PlanOptions.for_machine(mach, **_with_fir(mach, program, options))
     summary = StreamSummary(mach, opts, program.source)
     summary.add_counts(program.counts)
     blocks = _summarised(stream_plan([program], mach, opts, progress), summary)
@@ -149,11 +191,13 @@ def stream(program_path: str | Path, machine: str | Path | Machine | None = None
     ``options`` override :class:`PlanOptions` fields (e.g. ``window``, ``position_tolerance``).
     """
     mach = machine if isinstance(machine, Machine) else load_machine(machine)
-    opts = PlanOptions.for_machine(mach, **options)
+    reader = iter_program(program_path, mach)
+    first = next(reader)  # read now: bad input fails here, and fir: auto looks at its feeds
+    opts = PlanOptions.for_machine(mach, **_with_fir(mach, first, options))
     summary = StreamSummary(mach, opts, str(program_path))
 
     def pieces() -> Iterator[Program]:
-        for piece in iter_program(program_path, mach):
+        for piece in itertools.chain([first], reader):
             summary.add_counts(piece.counts)
             yield piece
 

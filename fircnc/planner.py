@@ -211,6 +211,31 @@ def _first_unreachable(machine: Machine, program: Program) -> int | None:
     return int(bad[0]) if len(bad) else None
 
 
+def matched_fir_delays(program: Program, machine: Machine, min_delay: float = 0.0) -> tuple[float, float]:
+    """FIR delays matched to a program and machine (``fir: auto``), s.
+
+    T1 = F / A and T2 = A / J: a rest-to-rest move at the feed F (the length-weighted median of
+    the program's G1 feeds, mm/s) then just reaches the acceleration A and jerk J of the
+    tightest linear joint, its peaks being F / T1 and F / (T1 T2). Both are at least
+    ``min_delay`` (the machine's smoothing need) and two servo periods; the tolerance timing
+    (Eqs. 9, 12-13) then uses these delays. Moves the delays do not suit are slowed by the
+    feed scaling.
+    """
+    linear = [lim for j, lim in zip(machine.joints, machine.limits) if not j.is_rotary]
+    accel = min(lim.acceleration for lim in linear)
+    jerk = min(lim.jerk for lim in linear)
+    lengths = np.linalg.norm(np.diff(program.tip, axis=0), axis=1)
+    fed = np.isfinite(program.feed) & ~program.rapid & (lengths > 0)
+    if fed.any():
+        order = np.argsort(program.feed[fed])
+        cumulative = np.cumsum(lengths[fed][order])
+        feed = float(program.feed[fed][order][np.searchsorted(cumulative, 0.5 * cumulative[-1])])
+    else:
+        feed = min(lim.velocity for lim in linear)
+    floor = max(min_delay, 2.0 / machine.controller.servo_rate)
+    return max(feed / accel, floor), max(accel / jerk, floor)
+
+
 def waypoints_pq(program: Program, tool_offset: float) -> np.ndarray:
     """(W, 6) waypoints: tool tip P and Q = P + H O, Eq. (8)."""
     return np.hstack([program.tip, program.tip + tool_offset * program.axis])

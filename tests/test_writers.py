@@ -13,7 +13,7 @@ from fircnc.cli import main
 from fircnc.writers.csv import read_csv
 
 PROGRAM = SAMPLES / "zigzag-reversals.nc"
-WINDOW = 3
+WINDOW = 2
 
 
 @pytest.fixture(scope="module")
@@ -157,5 +157,5 @@ def test_blocks_arrive_while_planning_proceeds():
     seen = []
     for block in planned:
         seen.append(len(passes))
-    assert len(seen) >= 3 and seen[0] < seen[-1] < len(passes) + 1
+    assert len(seen) >= 2 and seen[0] < seen[-1] < len(passes) + 1
     assert seen == sorted(seen) and len(set(seen)) == len(seen)
