@@ -1,5 +1,6 @@
 """Cycle time of every sample program: exact stop (G61), the paper's corner mode, contour mode,
-and Ruckig's time-optimal jerk-limited exact stop in joint space as the reference.
+contour mode with filter delays matched to the machine (fir: auto), and Ruckig's time-optimal
+jerk-limited exact stop in joint space as the reference.
 
     python benchmarks/cycle_time.py [-m MACHINE]
 
@@ -51,9 +52,9 @@ def ruckig_exact_stop(machine, program) -> float | None:
     return total
 
 
-def run(path: Path, machine, mode: str, tolerance: float | None = None):
+def run(path: Path, machine, mode: str, tolerance: float | None = None, fir=None):
     start = time.perf_counter()
-    interp = interpolate(path, machine, tolerance_mode=mode, position_tolerance=tolerance)
+    interp = interpolate(path, machine, tolerance_mode=mode, position_tolerance=tolerance, fir_delays=fir)
     wall = time.perf_counter() - start
     r = interp.result
     worst = max(interp.peaks(), key=lambda p: p.ratio)
@@ -68,8 +69,9 @@ def main() -> None:
     print(f"machine {machine.name}; {platform.processor() or platform.machine()}, Python {platform.python_version()}")
     print()
     print("| program | moves | exact stop s | corner s | corner tip mm / axis rad / limit | contour s "
-          "| contour tip mm / axis rad / limit | Ruckig exact stop s | contour vs G61 | contour vs corner |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| contour tip mm / axis rad / limit | auto s (FIR ms) | auto tip mm / axis rad / limit "
+          "| Ruckig exact stop s | auto vs G61 | auto vs corner | auto vs Ruckig |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for path in sorted((ROOT / "samples").glob("*.nc")):
         if path.stem.endswith("_fails"):
             continue
@@ -77,16 +79,22 @@ def main() -> None:
             exact = run(path, machine, "corner", tolerance=0.0)
             corner = run(path, machine, "corner")
             contour = run(path, machine, "contour")
+            auto = run(path, machine, "contour", fir="auto")
+            delays = interpolate(path, machine, fir_delays="auto").options.fir_delays
         except FircncError as exc:
             print(f"| {path.name} | {exc} |")
             continue
         interp = interpolate(path, machine, position_tolerance=0.0)
         ruck = ruckig_exact_stop(machine, interp.program)
         ruck_text = "n/a" if ruck is None else f"{ruck:.3f}"
+        versus = "n/a" if ruck is None else f"{100 * (1 - auto[0] / ruck):+.0f} %"
+        fir = "/".join(f"{d * 1e3:.0f}" for d in delays)
         print(f"| {path.name} | {interp.program.move_count} | {exact[0]:.3f} | {corner[0]:.3f} | "
               f"{corner[1]:.3f} / {corner[2]:.4f} / {corner[3]:.3f} | {contour[0]:.3f} | "
-              f"{contour[1]:.3f} / {contour[2]:.4f} / {contour[3]:.3f} | {ruck_text} | "
-              f"{100 * (1 - contour[0] / exact[0]):+.0f} % | {100 * (1 - contour[0] / corner[0]):+.1f} % |")
+              f"{contour[1]:.3f} / {contour[2]:.4f} / {contour[3]:.3f} | {auto[0]:.3f} ({fir}) | "
+              f"{auto[1]:.3f} / {auto[2]:.4f} / {auto[3]:.3f} | {ruck_text} | "
+              f"{100 * (1 - auto[0] / exact[0]):+.0f} % | {100 * (1 - auto[0] / corner[0]):+.1f} % | {versus} |",
+              flush=True)
 
 
 if __name__ == "__main__":

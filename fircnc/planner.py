@@ -416,6 +416,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     else:
         raise FircncError("feed scaling to the joint limits did not converge", program.source)
     exact_stop_pulse = pulses()[free_move]
+    exact_stop_scale = scale.copy()
 
     # Corners timed on the scaled feeds, then measured and repaired locally: a sample out of
     # tolerance or over a limit while a corner is blended shortens that corner's overlap (towards
@@ -477,6 +478,19 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     else:
         raise FircncError(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
                           program.source, int(program.move_lines[frozen]))
+    if options.repair and moves > frozen:
+        # never slower than the exact stop: where the repairs cost more than the blends gain,
+        # stop at every new corner (the rest-to-rest feeds were measured feasible), if it measures so
+        stop_scale = np.where(free_move, exact_stop_scale, scale)
+        stopped = make_plan(np.where(free_move, base_pulse * stop_scale, pulse), np.where(free_corner, 0.0, timed),
+                            origin)
+        if stopped.duration < plan.duration - 1e-9:
+            stop_traj = run(stopped, first_tick, history, start_joints)
+            first, stop = active_range(stopped, stop_traj.t)
+            stop_tip, stop_axis, _ = path_errors(stop_traj.tip, stop_traj.axis, program.tip, program.axis, first, stop)
+            _, excess = _tolerance_shrink(stop_tip, stop_axis, first, stop, corner_pos, corner_ori, moves)
+            if excess <= 1.0 and limit_ratio_series(machine, stop_traj.joints, rate).max() <= 1.0 - LIMIT_MARGIN:
+                plan, traj, scale, tip_err, axis_err = stopped, stop_traj, stop_scale, stop_tip, stop_axis
     _check_ranges(machine, traj, plan, program)
     return WindowPlan(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_pulse, tip_err, axis_err)
 

@@ -114,3 +114,17 @@ def test_failing_samples_fail_with_their_message(sample, tmp_path):
     assert message.startswith(f"{sample}:{line}: ")
     assert fragment in message
     assert not out.exists()
+
+
+@pytest.mark.parametrize("sample", GOOD_SAMPLES, ids=lambda p: p.stem)
+def test_never_slower_than_exact_stop(sample):
+    """Blending is kept only where it pays: the cycle is at most the G61 cycle of the same feeds."""
+    from fircnc.pipeline import interpolate
+
+    machine = load_machine("trunnion-ac")
+    if sample_machines(sample) not in (None, ["trunnion-ac"]) and "trunnion-ac" not in sample_machines(sample):
+        pytest.skip("written for other machines")
+    result = interpolate(sample, machine, window=10000).result
+    stopped = interpolate(sample, machine, window=10000, position_tolerance=0.0).result
+    assert result.plan.duration <= result.exact_stop_duration + 1e-9
+    assert result.plan.duration <= stopped.plan.duration + 1e-6
