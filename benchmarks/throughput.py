@@ -6,7 +6,7 @@ Per size, in a fresh process each, through the streaming engine (``fircnc.stream
 moves): moves, servo samples, windows and the most passes one took, wall time of planning with
 inverse kinematics (feed scaling and the measured repair passes included), samples per second,
 real-time factor (trajectory seconds per wall second of planning), time in the CSV writer and
-CSV samples per second end to end, MCAP writer time, peak RSS of the process; for programs up to
+CSV samples per second end to end, MCAP writer time, peak RSS of the streaming run; for programs up to
 10 000 moves also one closed-form evaluation plus inverse kinematics of the final plan, and the
 same plan's samples computed the naive way (numpy.convolve of the pulse train at the servo rate,
 then inverse kinematics one sample at a time), with the speed ratio. Prints a Markdown table.
@@ -67,10 +67,11 @@ def one(size: int, machine_name: str, reference_limit: int = 10000) -> dict:
             write["csv"] += t2 - t1
             write["mcap"] += time.perf_counter() - t2
     total = time.perf_counter() - t0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # the streaming run's peak
     s = planned.summary
     out = {"moves": s.moves, "samples": samples, "plan": total - write["csv"] - write["mcap"], "csv": write["csv"],
            "mcap": write["mcap"] if keep else float("nan"), "duration": s.duration, "windows": s.windows,
-           "passes": s.passes, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           "passes": s.passes, "rss_mb": rss,
            "sample_ik": float("nan"), "naive": float("nan"), "drift": float("nan")}
     if not keep:
         return out

@@ -23,6 +23,7 @@ from fircnc.trajectory import Plan, Trajectory, active_range, layout, sample, sa
 
 _TINY = 1e-9
 LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
+LIMIT_SHRINK = 0.7  # overlap factor per pass at a corner well over a joint limit
 SLIGHT_EXCESS = 1.1  # limit ratios up to this are repaired by feed, above by shorter overlaps
 EXACT_STOP_TARGET = 1.0  # rest-to-rest profiles are scaled to this ratio: finite differences
 # at the servo rate depend on where the ticks fall on the pulses, which shifts once corners blend
@@ -268,6 +269,23 @@ def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, m
     return out
 
 
+REST_TICKS = 3  # samples at rest before and after a move measured alone
+
+
+def rest_to_rest_ratios(plan: Plan, move: int, machine: Machine, rate: float, cone: float,
+                        start_joints: np.ndarray) -> np.ndarray:
+    """(3): worst joint velocity, acceleration and jerk ratio of one move of an exact-stop plan,
+    sampled alone from rest to rest (its own ticks, a few at rest on either side)."""
+    pulse = plan.pulse[move]
+    ticks = np.arange(-REST_TICKS, int(np.ceil((pulse + plan.fir.total_delay) * rate)) + REST_TICKS + 1) / rate
+    frac = plan.fir.pulse_fraction(ticks, pulse)
+    pq = plan.waypoints[move] + frac[:, None] * plan.displacement[move]
+    axis = pq[:, 3:] - pq[:, :3]
+    joints = inverse_kinematics(machine, pq[:, :3], axis / np.linalg.norm(axis, axis=1, keepdims=True),
+                                start=start_joints, singular_cone=cone)
+    return limit_ratio_series(machine, joints, rate).max(axis=(0, 2))
+
+
 TIME_SCALING_ORDER = np.array([1.0, 2.0, 3.0])
 
 
@@ -398,21 +416,37 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     previous = None
     if history is not None:
         start_joints = history[-1]
+    redo, full = np.arange(moves), True
     for step in range(40):
         if progress:
             progress("feed scaling", step + 1, 40)
         plan = make_plan(pulses(), zero, 0.0)
-        traj = run(plan, near=start_joints)
-        first, stop = active_range(plan, traj.t)
-        ratio = move_limit_ratios(limit_ratio_series(machine, traj.joints, rate), first, stop, moves)
+        if full:
+            traj = run(plan, near=start_joints)
+            first, stop = active_range(plan, traj.t)
+            ratio = move_limit_ratios(limit_ratio_series(machine, traj.joints, rate), first, stop, moves)
+            # each move's joints where it starts: later passes re-measure only the moves they slowed
+            move_start_joints = traj.joints[np.minimum(np.searchsorted(traj.t, plan.start), len(traj.t) - 1)]
+        else:
+            ratio = ratio.copy()
+            for k in redo:
+                try:
+                    ratio[k] = rest_to_rest_ratios(plan, int(k), machine, rate, cone, move_start_joints[k])
+                except UnreachableError as exc:
+                    raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source,
+                                      int(plan.lines[k])) from None
         if previous is not None:
             order = np.where((previous[1] > 1.0)[:, None], observed_order(previous[0], ratio, previous[1]), order)
         # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
         alpha = np.where(free_move, feed_scale_step(ratio, order, EXACT_STOP_TARGET, 1.001 if step >= 3 else 1.0), 1.0)
         if (alpha <= 1.0).all():
-            break
+            if full:
+                break
+            full = True  # converged move by move: measured once more in sequence before it counts
+            continue
         previous = (ratio, alpha)
         scale *= alpha
+        redo, full = np.where(alpha > 1.0)[0], False
     else:
         raise FircncError("feed scaling to the joint limits did not converge", program.source)
     exact_stop_pulse = pulses()[free_move]
@@ -541,7 +575,7 @@ def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, moves
     near = np.where(over & (hi > lo) & ~slight)[0]
     if len(near):
         sample, corner, group = _ranges_to_pairs(lo[near], hi[near])
-        np.minimum.at(factor, corner, 0.7)
+        np.minimum.at(factor, corner, LIMIT_SHRINK)
         stuck[near] = np.maximum.reduceat(shrink[corner], group) < 0.05
     return factor, stuck
 
