@@ -1,0 +1,59 @@
+"""The streaming engine: lazy reading, bounded read-ahead, and seams that match up."""
+
+import numpy as np
+
+from conftest import write_program
+from fircnc.engine import LOOKAHEAD_WINDOWS, SEAM_REACH, stream_plan
+from fircnc.gcode import iter_program
+from fircnc.machine import load_machine
+from fircnc.planner import PlanOptions
+
+
+def tilted_line_program(moves: int) -> str:
+    """Short moves along a gentle wave, the tool tilted 0.3 rad (clear of any singularity)."""
+    lines = ["G21 G90 G94", "G1 X0 Y0 Z0 I0.29552 J0 K0.95534 F1800"]
+    for k in range(1, moves + 1):
+        lines.append(f"X{0.5 * k:.4f} Y{2 * np.sin(0.05 * k):.4f}")
+    return "\n".join(lines) + "\n"
+
+
+def test_reads_lazily_and_boundedly(tmp_path):
+    machine = load_machine("trunnion-ac")
+    path = write_program(tmp_path, tilted_line_program(3000))
+    window, piece = 20, 50
+    read = []
+
+    def pieces():
+        for p in iter_program(path, machine, piece_moves=piece):
+            read.append(p.move_count)
+            yield p
+
+    options = PlanOptions.for_machine(machine, window=window)
+    committed = 0
+    for n, block in enumerate(stream_plan(pieces(), machine, options)):
+        committed += len(block.pulse)
+        ahead = sum(read) - committed
+        # the start looks ahead for the rotary turns; later windows need only a window and its seam reach
+        assert ahead <= max(LOOKAHEAD_WINDOWS, SEAM_REACH + 1) * window + 2 * piece
+        if n == 4:
+            break
+    assert sum(read) < 3000  # not the whole program
+    assert committed >= 4 * window // 2
+
+
+def test_blocks_join_into_one_motion(tmp_path):
+    """Consecutive blocks: ticks contiguous, committed moves and corners counted once, and the
+    motion continuous across every seam (no jump beyond the joint velocity limit)."""
+    machine = load_machine("trunnion-ac")
+    path = write_program(tmp_path, tilted_line_program(120))
+    options = PlanOptions.for_machine(machine, window=10)
+    blocks = list(stream_plan(iter_program(path, machine, piece_moves=7), machine, options))
+    assert len(blocks) >= 5
+    t = np.concatenate([b.t for b in blocks])
+    np.testing.assert_array_equal(np.rint(t * 1000), np.arange(len(t)))
+    assert sum(len(b.pulse) for b in blocks) == 120
+    assert sum(len(b.overlap) for b in blocks) == 119
+    assert [b.first_move for b in blocks] == list(np.cumsum([0] + [len(b.pulse) for b in blocks[:-1]]))
+    joints = np.concatenate([b.joints for b in blocks])
+    step = np.abs(np.diff(joints, axis=0)) * 1000.0 / machine.limit_table()[:, 0]
+    assert step.max() <= 1.0 + 1e-6
