@@ -417,6 +417,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     if history is not None:
         start_joints = history[-1]
     redo, full = np.arange(moves), True
+    feasible_at, over_at = np.full(moves, np.inf), np.zeros(moves)
+    in_sequence = np.zeros(moves, dtype=bool)
     for step in range(40):
         if progress:
             progress("feed scaling", step + 1, 40)
@@ -439,14 +441,31 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             order = np.where((previous[1] > 1.0)[:, None], observed_order(previous[0], ratio, previous[1]), order)
         # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
         alpha = np.where(free_move, feed_scale_step(ratio, order, EXACT_STOP_TARGET, 1.001 if step >= 3 else 1.0), 1.0)
-        if (alpha <= 1.0).all():
+        # each move's scale is bracketed between the fastest known over its limits and the slowest
+        # known within them; a step that overshot is bisected back up (log scale)
+        feasible = ratio.max(axis=1) <= EXACT_STOP_TARGET * (1.0 - LIMIT_MARGIN)
+        if full:  # measured in sequence: that overrides a move measured alone, which is then
+            # measured in sequence from here on (a free axis bridged across its ends, say)
+            in_sequence |= ~feasible & np.isfinite(feasible_at)
+            feasible_at = np.where(feasible, feasible_at, np.inf)
+        feasible_at = np.where(feasible, np.minimum(feasible_at, scale), feasible_at)
+        over_at = np.where(feasible, over_at, np.maximum(over_at, scale))
+        bracketed = np.isfinite(feasible_at) & (over_at > 0) & (over_at < feasible_at)
+        wide = bracketed & (feasible_at > 1.01 * over_at)
+        new = scale * alpha
+        new = np.where(~feasible & np.isfinite(feasible_at), np.minimum(new, feasible_at), new)
+        new = np.where(wide, np.sqrt(feasible_at * over_at), np.where(bracketed, feasible_at, new))
+        new = np.where(free_move, new, scale)
+        changed = np.abs(new - scale) > 1e-12 * scale
+        if not changed.any():
             if full:
                 break
             full = True  # converged move by move: measured once more in sequence before it counts
             continue
-        previous = (ratio, alpha)
-        scale *= alpha
-        redo, full = np.where(alpha > 1.0)[0], False
+        previous = (ratio, new / scale)
+        scale = new
+        redo = np.where(changed)[0]
+        full = bool(in_sequence[redo].any())
     else:
         raise FircncError("feed scaling to the joint limits did not converge", program.source)
     exact_stop_pulse = pulses()[free_move]

@@ -38,7 +38,7 @@ def programs(draw):
 
 @pytest.mark.parametrize("name", sorted(MACHINES))
 @settings(max_examples=10, deadline=None, derandomize=True, database=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(text=programs(), mode=st.sampled_from(["corner", "contour"]), window=st.sampled_from([2, 3, 5, 400]))
 def test_random_programs_within_bounds(tmp_path, name, text, mode, window):
     machine = MACHINES[name]
