@@ -128,7 +128,11 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for size in args.sizes:
         out = subprocess.run([sys.executable, __file__, "--one", str(size), "--machine", args.machine],
-                             capture_output=True, text=True, check=True)
+                             capture_output=True, text=True)
+        if out.returncode != 0:
+            last = (out.stderr.strip().splitlines() or ["(no message)"])[-1]
+            print(f"| {size} | failed: {last} |", flush=True)
+            continue
         r = json.loads(out.stdout)
         print(f"| {r['moves']} | {r['samples']} | {r['windows']} ({r['passes']}) | {r['plan']:.1f} | "
               f"{r['samples'] / r['plan']:,.0f} | {r['duration'] / r['plan']:.1f} | {r['csv']:.2f} | "
