@@ -57,3 +57,35 @@ def test_blocks_join_into_one_motion(tmp_path):
     joints = np.concatenate([b.joints for b in blocks])
     step = np.abs(np.diff(joints, axis=0)) * 1000.0 / machine.limit_table()[:, 0]
     assert step.max() <= 1.0 + 1e-6
+
+
+def test_feed_scaling_slows_no_move_more_than_its_limits_need(tmp_path):
+    """A move slowed for its limits ends near one of them (a step that overshot is bisected back):
+    a move passing close to the singularity once ended at a tenth of the feed it could have."""
+    from fircnc.fir import FirChain
+    from fircnc.measure import limit_ratio_series
+    from fircnc.planner import PlanOptions, move_limit_ratios, plan_window, programmed_pulses, waypoints_pq
+    from fircnc.trajectory import Plan, active_range, layout, sample
+
+    machine = load_machine("mixed-bc")
+    path = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 I0 J0 K1 F3000\n"
+                                   "X-1.7957 Y-33.1961 Z-4.7116 I0 J0 K1\nX-2.8220 Y-52.1683 Z-4.7116 I0.000706 J0 K1\n"
+                                   "X-32.6231 Y-15.6090 Z-14.9352 I0.042578 J0.330599 K0.942811\n")
+    from fircnc.gcode import parse_program
+
+    program = parse_program(path, machine)
+    options = PlanOptions.for_machine(machine)
+    result = plan_window(program, machine, options)
+    fir = FirChain(options.fir_delays)
+    way = waypoints_pq(program, options.tool_offset)
+    pulse = result.exact_stop_pulse
+    plan = Plan(way, layout(pulse, np.zeros(len(pulse) - 1), program.dwell, fir.total_delay), pulse,
+                np.zeros(len(pulse) - 1), fir, options.tool_offset, program.move_lines, program.feed)
+    slowed = pulse > programmed_pulses(program, machine, way) * 1.02  # (the bisection stops within 1 %)
+    assert slowed.any()
+    traj = sample(plan, machine, options.servo_rate, singular_cone=options.cone(np.array([0.02])))
+    first, stop = active_range(plan, traj.t)
+    worst = move_limit_ratios(limit_ratio_series(machine, traj.joints, options.servo_rate), first, stop,
+                              len(pulse)).max(axis=1)
+    assert np.all(worst <= 1.0 + 1e-6)
+    assert np.all(worst[slowed] >= 0.95), worst
