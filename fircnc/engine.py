@@ -24,7 +24,7 @@ import numpy as np
 
 from fircnc.fir import FirChain
 from fircnc.gcode import Program, join_programs, program_slice
-from fircnc.kinematics import inverse_kinematics, rotary_solutions
+from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.planner import FixedPrefix, PlanOptions, WindowPlan, plan_window
 from fircnc.trajectory import Plan, Trajectory
@@ -158,7 +158,10 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         last = exhausted and end == buffer.move_count
         start_joints = None
         if fixed is None:  # branch and turns of the rotary axes chosen for all the motion in sight
-            start_joints = inverse_kinematics(machine, buffer.tip, buffer.axis)[0]
+            try:
+                start_joints = inverse_kinematics(machine, buffer.tip, buffer.axis)[0]
+            except UnreachableError:
+                pass  # plan_window names the line
         result: WindowPlan = plan_window(program_slice(buffer, 0, end), machine, options, fixed, progress,
                                          start_joints)
         plan = result.plan

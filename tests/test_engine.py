@@ -89,3 +89,14 @@ def test_feed_scaling_slows_no_move_more_than_its_limits_need(tmp_path):
                               len(pulse)).max(axis=1)
     assert np.all(worst <= 1.0 + 1e-6)
     assert np.all(worst[slowed] >= 0.95), worst
+
+
+def test_an_axis_no_rotary_setting_reaches_is_a_one_line_error(tmp_path):
+    from click.testing import CliRunner
+
+    from fircnc.cli import main
+
+    path = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 I0 J0 K1 F600\nX10 I0 J0 K-1\n")
+    result = CliRunner().invoke(main, ["interpolate", str(path), "-m", "nutating-45", "-o", str(tmp_path / "o.csv")])
+    assert result.exit_code == 2 and result.output.startswith(f"{path}:3: ") and "Traceback" not in result.output
+    assert not (tmp_path / "o.csv").exists()
