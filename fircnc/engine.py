@@ -17,7 +17,7 @@ by the window, not the program. No I/O: input is an iterable of program pieces.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
 import numpy as np
@@ -68,18 +68,12 @@ class Block:
 
 
 @dataclass(frozen=True)
-class PlanResult:
-    """A whole program's plan, its samples, and what it took: ``feed_scale`` is alpha per move (>= 1)."""
+class PlanResult(WindowPlan):
+    """A whole program's plan, its samples, and what it took (the fields of a
+    :class:`~fircnc.planner.WindowPlan` for all its windows): ``feed_scale`` is alpha per move
+    (>= 1); ``exact_stop_duration`` the G61 cycle of the same feeds, s."""
 
-    plan: Plan
-    trajectory: Trajectory
-    feed_scale: np.ndarray
-    position_tolerance: np.ndarray
-    orientation_tolerance: np.ndarray
-    passes: int
-    exact_stop_duration: float
-    tip_error: np.ndarray = field(repr=False)
-    axis_error: np.ndarray = field(repr=False)
+    exact_stop_duration: float = 0.0
     windows: int = 1
 
 
@@ -210,8 +204,8 @@ def collect(blocks: Iterable[Block], program: Program, machine: Machine, options
                 cat("pulse"), cat("overlap"), fir, options.tool_offset, program.move_lines, program.feed)
     traj = Trajectory(cat("t"), cat("tip"), cat("axis"), cat("joints"), machine.joint_names, options.servo_rate)
     return PlanResult(plan, traj, cat("feed_scale"), cat("position_tolerance"), cat("orientation_tolerance"),
-                      max(b.passes for b in blocks), float(sum(b.exact_stop_time for b in blocks)),
-                      cat("tip_error"), cat("axis_error"), len(blocks))
+                      max(b.passes for b in blocks), cat("exact_stop_pulse"), cat("tip_error"), cat("axis_error"),
+                      float(sum(b.exact_stop_time for b in blocks)), len(blocks))
 
 
 def plan_program(program: Program, machine: Machine, options: PlanOptions,
