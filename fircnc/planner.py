@@ -24,6 +24,7 @@ from fircnc.trajectory import Plan, Trajectory, active_range, layout, sample, sa
 _TINY = 1e-9
 LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
 LIMIT_SHRINK = 0.7  # overlap factor per pass at a corner well over a joint limit
+FEED_STEPS, BISECT_STEPS = 80, 30  # exact-stop feed scaling: steps in all, and those that may speed up
 SLIGHT_EXCESS = 1.1  # limit ratios up to this are repaired by feed, above by shorter overlaps
 EXACT_STOP_TARGET = 1.0  # rest-to-rest profiles are scaled to this ratio: finite differences
 # at the servo rate depend on where the ticks fall on the pulses, which shifts once corners blend
@@ -419,9 +420,9 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     redo, full = np.arange(moves), True
     feasible_at, over_at = np.full(moves, np.inf), np.zeros(moves)
     in_sequence = np.zeros(moves, dtype=bool)
-    for step in range(40):
+    for step in range(FEED_STEPS):
         if progress:
-            progress("feed scaling", step + 1, 40)
+            progress("feed scaling", step + 1, FEED_STEPS)
         plan = make_plan(pulses(), zero, 0.0)
         if full:
             traj = run(plan, near=start_joints)
@@ -454,7 +455,10 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         wide = bracketed & (feasible_at > 1.01 * over_at)
         new = scale * alpha
         new = np.where(~feasible & np.isfinite(feasible_at), np.minimum(new, feasible_at), new)
-        new = np.where(wide, np.sqrt(feasible_at * over_at), np.where(bracketed, feasible_at, new))
+        if step < BISECT_STEPS:
+            new = np.where(wide, np.sqrt(feasible_at * over_at), np.where(bracketed, feasible_at, new))
+        else:  # late steps only slow down, as the plain Eqs. (14)-(15) iteration: it always ends
+            new = scale * alpha
         new = np.where(free_move, new, scale)
         changed = np.abs(new - scale) > 1e-12 * scale
         if not changed.any():
