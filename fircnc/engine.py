@@ -27,7 +27,7 @@ from fircnc.gcode import Program, join_programs, program_slice
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.planner import FixedPrefix, PlanOptions, WindowPlan, plan_window
-from fircnc.trajectory import Plan, Trajectory
+from fircnc.trajectory import Plan, Trajectory, first_tick_at
 
 LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start
 SEAM_REACH = 4  # a window may grow to this many times its size to put its seam clear of a singularity
@@ -159,13 +159,13 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         result: WindowPlan = plan_window(program_slice(buffer, 0, end), machine, options, fixed, progress,
                                          start_joints)
         plan = result.plan
-        tick_from = 0 if fixed is None else int(np.ceil(fixed.check_from * rate - 1e-9))
+        tick_from = 0 if fixed is None else first_tick_at(fixed.check_from, rate)
         next_from = np.inf if last else float(plan.start[end - 1] + plan.pulse[end - 1])
         traj = result.trajectory
         ticks = np.rint(traj.t * rate).astype(np.int64)
         keep = ticks >= tick_from
         if not last:
-            keep &= ticks < int(np.ceil(next_from * rate - 1e-9))
+            keep &= ticks < first_tick_at(next_from, rate)
         first_corner = max(frozen - 1, 0)
         block = Block(
             t=traj.t[keep], tip=traj.tip[keep], axis=traj.axis[keep], joints=traj.joints[keep],
@@ -184,7 +184,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         if last:
             return
         history = np.concatenate([history, block.joints])[-HISTORY_TICKS:]
-        first_tick = int(np.ceil(next_from * rate - 1e-9)) - len(history)
+        first_tick = first_tick_at(next_from, rate) - len(history)
         # the next window starts at the first move still under way at its first tick
         complete = np.maximum.accumulate(plan.end) <= first_tick / rate
         keep_from = min(int(complete[:end - 1].sum()), end - 1)

@@ -19,7 +19,7 @@ from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.measure import limit_ratio_series, path_errors
-from fircnc.trajectory import Plan, Trajectory, active_range, layout, sample, sample_times
+from fircnc.trajectory import Plan, Trajectory, active_range, first_tick_at, layout, sample, sample_times
 
 _TINY = 1e-9
 LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
@@ -372,7 +372,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     free_corner = np.arange(moves - 1) >= frozen - 1
     origin = 0.0 if fixed is None else fixed.origin
     history = None if fixed is None else fixed.history
-    first_tick = 0 if fixed is None else int(np.ceil(fixed.check_from * rate - 1e-9)) - len(history)
+    first_tick = 0 if fixed is None else first_tick_at(fixed.check_from, rate) - len(history)
     pos_tol = np.where(np.isnan(program.position_tolerance), options.position_tolerance, program.position_tolerance)
     ori_tol = np.where(np.isnan(program.orientation_tolerance), options.orientation_tolerance, program.orientation_tolerance)
     stop_at = program.exact_stop.copy()

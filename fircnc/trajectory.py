@@ -128,9 +128,14 @@ class Trajectory:
     rate: float
 
 
+def first_tick_at(time: float, rate: float) -> int:
+    """Index of the first servo tick at or after ``time`` (s), forgiving rounding."""
+    return int(np.ceil(time * rate - 1e-9))
+
+
 def sample_times(duration: float, rate: float, first_tick: int = 0) -> np.ndarray:
     """Servo ticks i / rate from ``first_tick`` through the first tick at or after ``duration``."""
-    count = int(np.ceil(duration * rate - 1e-9)) + 1
+    count = first_tick_at(duration, rate) + 1
     return np.arange(first_tick, max(count, first_tick + 1)) / rate
 
 
