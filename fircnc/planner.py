@@ -25,7 +25,6 @@ _TINY = 1e-9
 LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
 LIMIT_SHRINK = 0.7  # overlap factor per pass at a corner well over a joint limit
 FEED_STEPS, BISECT_STEPS = 80, 30  # exact-stop feed scaling: steps in all, and those that may speed up
-SLIGHT_EXCESS = 1.1  # limit ratios up to this are repaired by feed, above by shorter overlaps
 EXACT_STOP_TARGET = 1.0  # rest-to-rest profiles are scaled to this ratio: finite differences
 # at the servo rate depend on where the ticks fall on the pulses, which shifts once corners blend
 
@@ -108,14 +107,18 @@ def orientation_overlap(dv_p: np.ndarray, dv_q: np.ndarray, corner_axis: np.ndar
     return np.where(np.isfinite(e), fir.overlap_for_deviation_factor(np.where(np.isfinite(e), e, 0)), fir.total_delay)
 
 
+_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+GOLDEN_STEPS = 12  # the bracketed maximum's position to 0.618^12 = 0.3 % of two grid steps
+
+
 def contour_overlap(tip_disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarray, fir: FirChain,
-                    points: int = 32, iterations: int = 16) -> np.ndarray:
+                    points: int = 32, iterations: int = 6) -> np.ndarray:
     """T_k (K-1) at which the blend of two moves deviates from the programmed path by ``tolerance``.
 
     The local two-pulse blend around corner k, in the closed form, is
     P(t) = corner - D_k (1 - f_k(t)) + D_k+1 f_k+1(t); its largest distance to the two segments
-    over the blend window grows with T_k, and a bisection finds where it reaches the tolerance
-    (a 1-D root find per corner, all corners at once). ``tip_disp`` (K,3) mm, ``pulse`` (K) s.
+    over the blend window grows with T_k, and a bracketed root find (Illinois) gives the largest
+    T_k found within the tolerance (a 1-D root find per corner, all corners at once). ``tip_disp`` (K,3) mm, ``pulse`` (K) s.
     """
     td = fir.total_delay
     d1, d2 = tip_disp[:-1], tip_disp[1:]
@@ -138,27 +141,43 @@ def contour_overlap(tip_disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarr
 
     def deviation(tk: np.ndarray) -> np.ndarray:
         # the distance to a polyline has a cusp where the nearest segment changes: bracket the
-        # maximum on a grid, then close in on it by ternary search
+        # maximum on a grid, then close in on it by golden-section search (unimodal there)
         coarse = distance(tk, np.broadcast_to(u, (len(tk), points)))
         i = np.argmax(coarse, axis=1)
         a = u[np.maximum(i - 1, 0)]
         b = u[np.minimum(i + 1, points - 1)]
-        for _ in range(14):
-            m1, m2 = a + (b - a) / 3, b - (b - a) / 3
-            d = distance(tk, np.stack([m1, m2], axis=1))
-            left = d[:, 0] < d[:, 1]
+        m1, m2 = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
+        both = distance(tk, np.stack([m1, m2], axis=1))
+        f1, f2 = both[:, 0], both[:, 1]
+        for _ in range(GOLDEN_STEPS):
+            left = f1 < f2  # the maximum lies in [m1, b]: m2 becomes the new m1, and vice versa
             a = np.where(left, m1, a)
             b = np.where(left, b, m2)
-        return np.maximum(coarse.max(axis=1), distance(tk, (0.5 * (a + b))[:, None])[:, 0])
+            m1, m2 = np.where(left, m2, b - _GOLDEN * (b - a)), np.where(left, a + _GOLDEN * (b - a), m1)
+            fresh = distance(tk, np.where(left, m2, m1)[:, None])[:, 0]
+            f1, f2 = np.where(left, f2, fresh), np.where(left, fresh, f1)
+        return np.maximum(coarse.max(axis=1), np.maximum(f1, f2))
 
+    # Illinois (regula falsi with halving of the stale end's value) on the cube roots, which
+    # are nearly linear in T_k (the deviation grows as T_k^3 while T_k <= 2 T2, Eq. 9):
+    # lo stays within the tolerance, hi over it; both close in on the root, lo is returned
+    level = np.cbrt(np.asarray(tolerance, dtype=float) * np.ones(len(d1)))
     lo = np.zeros(len(d1))
     hi = np.full(len(d1), td)
-    fits = deviation(hi) <= tolerance
+    g_lo = -level
+    g_hi = np.cbrt(deviation(hi)) - level
+    fits = g_hi <= 0
+    side = np.zeros(len(d1))
     for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        ok = deviation(mid) <= tolerance
-        lo = np.where(ok, mid, lo)
-        hi = np.where(ok, hi, mid)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            mid = np.where(g_hi > g_lo, hi - g_hi * (hi - lo) / (g_hi - g_lo), 0.5 * (lo + hi))
+        width = hi - lo
+        mid = np.clip(mid, lo + 1e-3 * width, hi - 1e-3 * width)  # keep the bracket shrinking
+        g = np.cbrt(deviation(mid)) - level
+        ok = g <= 0
+        lo, g_lo = np.where(ok, mid, lo), np.where(ok, g, np.where(side < 0, 0.5 * g_lo, g_lo))
+        hi, g_hi = np.where(ok, hi, mid), np.where(ok, np.where(side > 0, 0.5 * g_hi, g_hi), g)
+        side = np.where(ok, 1.0, -1.0)
     return np.where(fits, td, lo)
 
 
@@ -507,7 +526,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         corner_shrink, tolerance_excess = _tolerance_shrink(tip_err, axis_err, first, stop, corner_pos,
                                                             corner_ori, moves)
         corner_shrink = np.where(free_corner, corner_shrink, 1.0)
-        limit_shrink, stuck = _limit_shrink(ratios, first, stop, moves, np.where(free_corner, shrink, 0.0))
+        limit_shrink, stuck = _limit_shrink(ratios, first, stop, np.where(free_move, pulse, np.inf),
+                                            np.where(free_corner, overlap, 0.0), np.where(free_corner, shrink, 0.0))
         limit_shrink = np.where(free_corner, limit_shrink, 1.0)
         over = move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves)
         over[~free_move] = 0.0
@@ -583,23 +603,40 @@ def _near_corners(first: np.ndarray, stop: np.ndarray, moves: int) -> tuple[np.n
     return lo, hi
 
 
-def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, moves: int,
-                  shrink: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse: np.ndarray,
+                  overlap: np.ndarray, shrink: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Overlap factor (<= 1) for the corners near a sample over a joint limit, and the mask of
-    over-limit samples that need a lower feed instead: slightly over (below ``SLIGHT_EXCESS``,
-    where a small feed cut costs less than a shorter blend), with no corner near, or with their
-    corners already close to an exact stop (``shrink`` < 0.05)."""
+    over-limit samples that need a lower feed instead.
+
+    Each over-limit sample (worst ratio r) is repaired the cheaper way: a feed cut by about r
+    (acceleration and jerk of blended moves follow the feed linearly, Eq. 15) costs about
+    (r - 1) times the pulses ``pulse`` (s) of the moves under way; shorter overlaps cost at most
+    the overlaps ``overlap`` (s) of the corners near it. On a smooth curve of short moves, where
+    the pulse train itself is too fast, the feed cut is cheap and the blends would not help; at
+    a sharp corner between long moves, the shorter blend is. A committed move (``pulse`` inf)
+    cannot be slowed: a sample it shapes takes the shorter blends. A sample with no free corner
+    near, or with its corners already close to an exact stop (``shrink`` < 0.05), takes the feed cut.
+    """
+    moves = len(pulse)
     worst = ratios.max(axis=(1, 2))
     over = worst > 1.0 - LIMIT_MARGIN
     lo, hi = _near_corners(first, stop, moves)
     factor = np.ones(max(moves - 1, 0))
-    slight = over & (worst < SLIGHT_EXCESS)
-    stuck = (over & (hi <= lo)) | slight
-    near = np.where(over & (hi > lo) & ~slight)[0]
+    stuck = over & (hi <= lo)
+    near = np.where(over & (hi > lo))[0]
     if len(near):
         sample, corner, group = _ranges_to_pairs(lo[near], hi[near])
-        np.minimum.at(factor, corner, LIMIT_SHRINK)
-        stuck[near] = np.maximum.reduceat(shrink[corner], group) < 0.05
+        blend_cost = np.add.reduceat(overlap[corner], group)
+        closed = np.maximum.reduceat(shrink[corner], group) < 0.05
+        committed = ~np.isfinite(pulse)
+        starts = np.concatenate([[0.0], np.cumsum(np.where(committed, 0.0, pulse))])
+        held = np.concatenate([[0], np.cumsum(committed)])
+        begin, last = first[near].clip(max=moves), np.maximum(stop[near], first[near] + 1).clip(max=moves)
+        feed_cost = np.where(held[last] > held[begin], np.inf, (worst[near] - 1.0) * (starts[last] - starts[begin]))
+        by_feed = closed | (feed_cost <= blend_cost)
+        stuck[near] = by_feed
+        shrink_corner = ~by_feed[sample]
+        np.minimum.at(factor, corner[shrink_corner], LIMIT_SHRINK)
     return factor, stuck
 
 

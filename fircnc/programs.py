@@ -29,18 +29,21 @@ def moves_to_gcode(tip: np.ndarray, axis: np.ndarray, feed_mm_min: float, header
 
 
 def wavy_raster(moves: int, step: float = 0.5, width: float = 60.0, pitch: float = 2.0,
-                amplitude: float = 3.0, tilt: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+                amplitude: float = 3.0, tilt: float = 0.25, rows: int = 50) -> tuple[np.ndarray, np.ndarray]:
     """A wavy raster of ``moves`` short moves (``step`` mm) with a tilting tool axis.
 
     Passes of ``width`` mm along X, stepping over by ``pitch`` mm in Y; Z follows a sine surface
-    and the tool axis leans along the surface normal by up to ``tilt`` rad.
+    and the tool axis leans along the surface normal by up to ``tilt`` rad. After ``rows`` passes
+    the step-over turns back (the raster folds over itself), so a program of any length stays
+    within ``rows * pitch`` mm of Y = 0 and inside the machine's travel.
     """
     per_pass = max(int(width / step), 2)
     i = np.arange(moves + 1)
     row = i // per_pass
     s = (i % per_pass) * step
     x = np.where(row % 2 == 0, s, width - s)
-    y = row * pitch + (i % per_pass == 0) * 0.0
+    fold = row % (2 * rows)
+    y = np.where(fold <= rows, fold, 2 * rows - fold) * pitch
     z = amplitude * np.sin(2 * np.pi * x / 40.0) * np.cos(2 * np.pi * y / 50.0)
     dzdx = amplitude * 2 * np.pi / 40.0 * np.cos(2 * np.pi * x / 40.0) * np.cos(2 * np.pi * y / 50.0)
     lean = np.clip(-dzdx, -1, 1) * tilt
