@@ -18,15 +18,17 @@ from fircnc.fir import FirChain
 from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
-from fircnc.measure import limit_ratio_series, path_errors
-from fircnc.trajectory import Plan, Trajectory, active_range, first_tick_at, layout, sample, sample_times
+from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
+from fircnc.trajectory import Plan, Trajectory, active_range, evaluate, first_tick_at, layout, sample, sample_times
 
 _TINY = 1e-9
 LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
 LIMIT_SHRINK = 0.7  # overlap factor per pass at a corner well over a joint limit
 FEED_STEPS, BISECT_STEPS = 80, 30  # exact-stop feed scaling: steps in all, and those that may speed up
-EXACT_STOP_TARGET = 1.0  # rest-to-rest profiles are scaled to this ratio: finite differences
-# at the servo rate depend on where the ticks fall on the pulses, which shifts once corners blend
+CLOSE_ENOUGH = 0.97  # a move measured feasible at this share of its limits is not sped up further
+BRACKET_WIDTH = 1.03  # nor one whose scale is known this closely (fastest over vs slowest within)
+EXACT_STOP_AIM = 0.997  # a rest-to-rest move over a limit is slowed to this ratio: finite differences
+# at the servo rate depend on where the ticks fall on the pulses, which shifts with earlier moves' feeds
 
 
 @dataclass(frozen=True)
@@ -292,18 +294,46 @@ def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, m
 REST_TICKS = 3  # samples at rest before and after a move measured alone
 
 
-def rest_to_rest_ratios(plan: Plan, move: int, machine: Machine, rate: float, cone: float,
+def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: float, cone: float,
                         start_joints: np.ndarray) -> np.ndarray:
-    """(3): worst joint velocity, acceleration and jerk ratio of one move of an exact-stop plan,
-    sampled alone from rest to rest (its own ticks, a few at rest on either side)."""
-    pulse = plan.pulse[move]
-    ticks = np.arange(-REST_TICKS, int(np.ceil((pulse + plan.fir.total_delay) * rate)) + REST_TICKS + 1) / rate
-    frac = plan.fir.pulse_fraction(ticks, pulse)
-    pq = plan.waypoints[move] + frac[:, None] * plan.displacement[move]
-    axis = pq[:, 3:] - pq[:, :3]
-    joints = inverse_kinematics(machine, pq[:, :3], axis / np.linalg.norm(axis, axis=1, keepdims=True),
-                                start=start_joints, singular_cone=cone)
-    return limit_ratio_series(machine, joints, rate).max(axis=(0, 2))
+    """(len(moves), 3): worst joint velocity, acceleration and jerk ratio of each listed move of
+    an exact-stop plan (no overlaps), each sampled on its own stretch of the plan's servo ticks
+    (from a few ticks before it starts until a few after it ends, at rest on both sides).
+
+    The stretches are solved in one inverse-kinematics call where no sample is near a
+    singularity (the motion is continuous within each; between them the solution continues
+    on the nearest branch and turn), else one by one from the joints ``start_joints[k]``
+    (mm, rad) where the move starts; differences never span two stretches.
+    """
+    moves = np.asarray(moves, dtype=int)
+    first = np.ceil(plan.start[moves] * rate - 1e-9).astype(int) - REST_TICKS
+    last = np.floor(plan.end[moves] * rate + 1e-9).astype(int) + REST_TICKS
+    counts = last - first + 1
+    segment = np.repeat(np.arange(len(moves)), counts)
+    begins = np.cumsum(counts) - counts
+    t = (np.repeat(first, counts) + np.arange(counts.sum()) - np.repeat(begins, counts)) / rate
+    pq = evaluate(plan, t)
+    tip, axis = pq[:, :3], pq[:, 3:] - pq[:, :3]
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    _, free, _ = rotary_solutions(machine, axis, cone)
+    singular = np.zeros(len(moves), dtype=bool)
+    np.logical_or.at(singular, segment, free.any(axis=(1, 2)))
+    joints = np.empty((len(t), len(machine.joints)))
+    plain = ~singular[segment]
+    if plain.any():
+        k0 = int(np.argmax(~singular))
+        joints[plain] = inverse_kinematics(machine, tip[plain], axis[plain], start=start_joints[k0], singular_cone=cone)
+    for k in np.where(singular)[0]:
+        rows = slice(begins[k], begins[k] + counts[k])
+        joints[rows] = inverse_kinematics(machine, tip[rows], axis[rows], start=start_joints[k], singular_cone=cone)
+    limits = machine.limit_table()
+    out = np.zeros((len(moves), 3))
+    for order, deriv in enumerate(joint_derivatives(joints, rate)):
+        span = order + 1  # a difference of this order spans span + 1 samples
+        same = segment[:-span] == segment[span:]
+        worst = np.where(same, (np.abs(deriv) / limits[:, order]).max(axis=1), 0.0)
+        np.maximum.at(out[:, order], segment[:-span], worst)
+    return out
 
 
 TIME_SCALING_ORDER = np.array([1.0, 2.0, 3.0])
@@ -322,6 +352,38 @@ def feed_scale_step(ratio: np.ndarray, order: np.ndarray, target: float = 1.0, m
     over = ratio > target * (1.0 - LIMIT_MARGIN)
     alpha = np.where(over, np.maximum((np.maximum(ratio, goal) / goal) ** (1.0 / order), min_step), 1.0)
     return alpha.max(axis=1)
+
+
+def rest_to_rest_step(ratio: np.ndarray, pulse: np.ndarray, delays: tuple[float, ...], aim: float = 1.0,
+                      min_step: float = 1.0) -> np.ndarray:
+    """alpha per move (K) over a limit that brings its rest-to-rest ratios (K, 3) to ``aim``, Eqs. (14)-(15).
+
+    A move's velocity pulse of ``pulse`` s (K) through the FIR chain is a chain of box filters
+    of widths {Tv, T1, ..., Tn}: on a straight joint motion its velocity, acceleration and jerk
+    peaks are L / w1, L / (w1 w2) and L / (w1 w2 w3) for the widths sorted w1 >= w2 >= w3. So
+    a ratio r at Tv becomes r P(Tv) / P(alpha Tv) at the feed / alpha, P the product of the
+    largest 1, 2 or 3 widths: exponent 1 for long moves (Eq. 15), 0 while the pulse is shorter
+    than the filters (a short move's peaks do not follow its feed until Tv reaches them). The
+    smallest alpha whose predicted ratios all meet the target is found by bisection (log scale);
+    curved joint motion answers a little differently, which the measured iteration corrects.
+    """
+    goal = aim * (1.0 - 2 * LIMIT_MARGIN)
+    over = (ratio > 1.0 - LIMIT_MARGIN).any(axis=1)
+    filters = np.array(delays, dtype=float)
+
+    def peaks_product(tv: np.ndarray) -> np.ndarray:  # (K, 3): P_1, P_2, P_3
+        widths = -np.sort(-np.column_stack([tv, np.broadcast_to(filters, (len(tv), len(filters)))]), axis=1)
+        products = np.cumprod(widths, axis=1)
+        return products[:, :3] if products.shape[1] >= 3 else np.pad(products, ((0, 0), (0, 3 - products.shape[1])), mode="edge")
+
+    base = peaks_product(pulse)
+    lo, hi = np.zeros(len(pulse)), np.full(len(pulse), np.log(1e6))
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        predicted = ratio * base / peaks_product(pulse * np.exp(mid))
+        meets = (predicted <= goal).all(axis=1)
+        lo, hi = np.where(meets, lo, mid), np.where(meets, mid, hi)
+    return np.where(over, np.maximum(np.exp(hi), min_step), 1.0)
 
 
 def observed_order(ratio_before: np.ndarray, ratio_after: np.ndarray, alpha: np.ndarray,
@@ -432,8 +494,6 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
 
     # Feed scaling on each move's own rest-to-rest profile (Eqs. 14-15), iterated to the limits.
     zero = np.zeros(moves - 1)
-    order = np.tile(TIME_SCALING_ORDER, (moves, 1))
-    previous = None
     if history is not None:
         start_joints = history[-1]
     redo, full = np.arange(moves), True
@@ -451,27 +511,27 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             move_start_joints = traj.joints[np.minimum(np.searchsorted(traj.t, plan.start), len(traj.t) - 1)]
         else:
             ratio = ratio.copy()
-            for k in redo:
-                try:
-                    ratio[k] = rest_to_rest_ratios(plan, int(k), machine, rate, cone, move_start_joints[k])
-                except UnreachableError as exc:
-                    raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source,
-                                      int(plan.lines[k])) from None
-        if previous is not None:
-            order = np.where((previous[1] > 1.0)[:, None], observed_order(previous[0], ratio, previous[1]), order)
+            try:
+                ratio[redo] = rest_to_rest_ratios(plan, redo, machine, rate, cone, move_start_joints[redo])
+            except UnreachableError as exc:
+                raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source,
+                                  int(plan.lines[redo[0]])) from None
         # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
-        alpha = np.where(free_move, feed_scale_step(ratio, order, EXACT_STOP_TARGET, 1.001 if step >= 3 else 1.0), 1.0)
+        alpha = np.where(free_move, rest_to_rest_step(ratio, plan.pulse, fir.delays, EXACT_STOP_AIM,
+                                                      1.001 if step >= 3 else 1.0), 1.0)
         # each move's scale is bracketed between the fastest known over its limits and the slowest
         # known within them; a step that overshot is bisected back up (log scale)
-        feasible = ratio.max(axis=1) <= EXACT_STOP_TARGET * (1.0 - LIMIT_MARGIN)
+        feasible = ratio.max(axis=1) <= 1.0 - LIMIT_MARGIN
         if full:  # measured in sequence: that overrides a move measured alone, which is then
             # measured in sequence from here on (a free axis bridged across its ends, say)
             in_sequence |= ~feasible & np.isfinite(feasible_at)
             feasible_at = np.where(feasible, feasible_at, np.inf)
         feasible_at = np.where(feasible, np.minimum(feasible_at, scale), feasible_at)
-        over_at = np.where(feasible, over_at, np.maximum(over_at, scale))
+        # a feasible move this close to its limits is done: a faster try would gain little
+        close = feasible & (ratio.max(axis=1) >= CLOSE_ENOUGH)
+        over_at = np.where(feasible & ~close, over_at, np.maximum(over_at, scale))
         bracketed = np.isfinite(feasible_at) & (over_at > 0) & (over_at < feasible_at)
-        wide = bracketed & (feasible_at > 1.01 * over_at)
+        wide = bracketed & (feasible_at > BRACKET_WIDTH * over_at)
         new = scale * alpha
         new = np.where(~feasible & np.isfinite(feasible_at), np.minimum(new, feasible_at), new)
         if step < BISECT_STEPS:
@@ -485,7 +545,6 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                 break
             full = True  # converged move by move: measured once more in sequence before it counts
             continue
-        previous = (ratio, new / scale)
         scale = new
         redo = np.where(changed)[0]
         full = bool(in_sequence[redo].any())
