@@ -27,7 +27,7 @@ LIMIT_SHRINK = 0.7  # overlap factor per pass at a corner well over a joint limi
 FEED_STEPS, BISECT_STEPS = 80, 30  # exact-stop feed scaling: steps in all, and those that may speed up
 CLOSE_ENOUGH = 0.97  # a move measured feasible at this share of its limits is not sped up further
 BRACKET_WIDTH = 1.03  # nor one whose scale is known this closely (fastest over vs slowest within)
-EXACT_STOP_AIM = 0.997  # a rest-to-rest move over a limit is slowed to this ratio: finite differences
+EXACT_STOP_AIM = 0.999  # a rest-to-rest move over a limit is slowed to this ratio: finite differences
 # at the servo rate depend on where the ticks fall on the pulses, which shifts with earlier moves' feeds
 
 
@@ -326,12 +326,15 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
     for k in np.where(singular)[0]:
         rows = slice(begins[k], begins[k] + counts[k])
         joints[rows] = inverse_kinematics(machine, tip[rows], axis[rows], start=start_joints[k], singular_cone=cone)
+    # a difference counts for the move if the sample it is assigned to (as in
+    # limit_ratio_series) is one where the move is under way (as in move_limit_ratios)
+    under_way = (t >= plan.start[moves][segment] - 1e-12) & (t < plan.end[moves][segment])
     limits = machine.limit_table()
     out = np.zeros((len(moves), 3))
     for order, deriv in enumerate(joint_derivatives(joints, rate)):
-        span = order + 1  # a difference of this order spans span + 1 samples
-        same = segment[:-span] == segment[span:]
-        worst = np.where(same, (np.abs(deriv) / limits[:, order]).max(axis=1), 0.0)
+        span, middle = order + 1, (order + 2) // 2  # a difference spans span + 1 samples
+        counts = (segment[:-span] == segment[span:]) & under_way[middle:middle + len(deriv)]
+        worst = np.where(counts, (np.abs(deriv) / limits[:, order]).max(axis=1), 0.0)
         np.maximum.at(out[:, order], segment[:-span], worst)
     return out
 
@@ -586,7 +589,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                                                             corner_ori, moves)
         corner_shrink = np.where(free_corner, corner_shrink, 1.0)
         limit_shrink, stuck = _limit_shrink(ratios, first, stop, np.where(free_move, pulse, np.inf),
-                                            np.where(free_corner, overlap, 0.0), np.where(free_corner, shrink, 0.0))
+                                            np.where(free_corner, overlap, 0.0), np.where(free_corner, shrink, 0.0),
+                                            repair_order.min(axis=1))
         limit_shrink = np.where(free_corner, limit_shrink, 1.0)
         over = move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves)
         over[~free_move] = 0.0
@@ -663,13 +667,14 @@ def _near_corners(first: np.ndarray, stop: np.ndarray, moves: int) -> tuple[np.n
 
 
 def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse: np.ndarray,
-                  overlap: np.ndarray, shrink: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                  overlap: np.ndarray, shrink: np.ndarray, order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Overlap factor (<= 1) for the corners near a sample over a joint limit, and the mask of
     over-limit samples that need a lower feed instead.
 
-    Each over-limit sample (worst ratio r) is repaired the cheaper way: a feed cut by about r
-    (acceleration and jerk of blended moves follow the feed linearly, Eq. 15) costs about
-    (r - 1) times the pulses ``pulse`` (s) of the moves under way; shorter overlaps cost at most
+    Each over-limit sample (worst ratio r) is repaired the cheaper way: a feed cut by r^(1/e)
+    costs about r^(1/e) - 1 times the pulses ``pulse`` (s) of the moves under way, e the lowest
+    exponent ``order`` (K) observed on them (1 at first: acceleration and jerk of blended moves
+    follow the feed linearly, Eq. 15; lower where the feed hardly helps); shorter overlaps cost at most
     the overlaps ``overlap`` (s) of the corners near it. On a smooth curve of short moves, where
     the pulse train itself is too fast, the feed cut is cheap and the blends would not help; at
     a sharp corner between long moves, the shorter blend is. A committed move (``pulse`` inf)
@@ -691,7 +696,9 @@ def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse
         starts = np.concatenate([[0.0], np.cumsum(np.where(committed, 0.0, pulse))])
         held = np.concatenate([[0], np.cumsum(committed)])
         begin, last = first[near].clip(max=moves), np.maximum(stop[near], first[near] + 1).clip(max=moves)
-        feed_cost = np.where(held[last] > held[begin], np.inf, (worst[near] - 1.0) * (starts[last] - starts[begin]))
+        exponent = np.minimum.reduceat(np.append(order, np.inf), np.column_stack([begin, last]).ravel())[::2]
+        feed_cost = np.where(held[last] > held[begin], np.inf,
+                             (worst[near] ** (1.0 / exponent) - 1.0) * (starts[last] - starts[begin]))
         by_feed = closed | (feed_cost <= blend_cost)
         stuck[near] = by_feed
         shrink_corner = ~by_feed[sample]
