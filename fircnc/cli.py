@@ -163,18 +163,19 @@ def expand_programs(paths: tuple[str, ...]) -> list[Path]:
 
 def _report_one(args: tuple) -> tuple[str, object, str | None]:
     """Plan (or read the log) and measure one program; errors come back as text."""
-    from fircnc.pipeline import interpolate as run, report_for, report_log
+    from fircnc.pipeline import interpolate as run, report_for, report_log, report_stream
 
     path, machine, log, tolerance, angle_tolerance, mode, figure = args
     try:
         if log is not None:
             return str(path), report_log(path, log, machine, tolerance, angle_tolerance), None
-        interp = run(path, machine, position_tolerance=tolerance, orientation_tolerance=angle_tolerance,
-                     tolerance_mode=mode)
-        if figure is not None:
-            from fircnc.plots import plot_interpolation
+        options = dict(position_tolerance=tolerance, orientation_tolerance=angle_tolerance, tolerance_mode=mode)
+        if figure is None:  # planned and measured window by window: memory bounded by the window
+            return str(path), report_stream(path, machine, **options), None
+        from fircnc.plots import plot_interpolation
 
-            plot_interpolation(interp, figure)
+        interp = run(path, machine, **options)
+        plot_interpolation(interp, figure)
         return str(path), report_for(interp), None
     except FircncError as exc:
         return str(path), None, str(exc)

@@ -27,7 +27,8 @@ from fircnc.gcode import Program, join_programs, program_slice
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.planner import FixedPrefix, PlanOptions, WindowPlan, plan_window
-from fircnc.trajectory import Plan, Trajectory, first_tick_at
+from fircnc.measure import angle_between
+from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 
 LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start
 SEAM_REACH = 4  # a window may grow to this many times its size to put its seam clear of a singularity
@@ -39,11 +40,14 @@ class Block:
     """What one window commits: its servo samples and its new moves.
 
     Samples: ``t`` (N) s, ``tip`` (N,3) mm, ``axis`` (N,3), ``joints`` (N,n) mm/rad, and the
-    measured ``tip_error`` mm and ``axis_error`` rad. Moves ``[first_move, first_move + M)``:
+    measured ``tip_error`` mm and ``axis_error`` rad, the move ``nearest`` each sample (index in
+    the program) and its program ``line``. Moves ``[first_move, first_move + M)``:
     ``pulse``, ``start`` s, ``feed_scale``, ``exact_stop_pulse`` s, tolerances mm/rad, program
     ``lines``, ``programmed_tip`` (M, 3) mm their end points (the first block also the start,
-    M + 1 rows); ``exact_stop_time`` s their share of the G61 cycle; corners
-    ``[first_corner, first_corner + C)``: ``overlap`` s. ``passes`` the window took.
+    M + 1 rows), ``programmed_feed`` (M) mm/s (nan: rapid or G93); ``exact_stop_time`` s their
+    share of the G61 cycle; corners ``[first_corner, first_corner + C)``: ``overlap`` s and the
+    paper's corner errors at each blend midpoint, ``corner_distance`` mm and ``corner_angle`` rad
+    (Eqs. 10-11). ``passes`` the window took.
     """
 
     t: np.ndarray
@@ -52,6 +56,8 @@ class Block:
     joints: np.ndarray
     tip_error: np.ndarray
     axis_error: np.ndarray
+    nearest: np.ndarray
+    line: np.ndarray
     first_move: int
     pulse: np.ndarray
     start: np.ndarray
@@ -65,6 +71,9 @@ class Block:
     lines: np.ndarray
     programmed_tip: np.ndarray
     exact_stop_time: float
+    programmed_feed: np.ndarray
+    corner_distance: np.ndarray
+    corner_angle: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -167,9 +176,12 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         if not last:
             keep &= ticks < first_tick_at(next_from, rate)
         first_corner = max(frozen - 1, 0)
+        corners = np.arange(first_corner, end - 1)
+        mid_tip, mid_axis = poses(plan, plan.start[corners + 1] + 0.5 * plan.overlap[corners])
         block = Block(
             t=traj.t[keep], tip=traj.tip[keep], axis=traj.axis[keep], joints=traj.joints[keep],
             tip_error=result.tip_error[keep], axis_error=result.axis_error[keep],
+            nearest=first_move + result.nearest[keep], line=buffer.move_lines[result.nearest[keep]],
             first_move=committed_moves, pulse=plan.pulse[frozen:end], start=plan.start[frozen:end],
             feed_scale=result.feed_scale[frozen:end], exact_stop_pulse=result.exact_stop_pulse,
             position_tolerance=result.position_tolerance[frozen:end],
@@ -178,7 +190,10 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             passes=result.passes, lines=buffer.move_lines[frozen:end],
             programmed_tip=buffer.tip[(frozen + 1 if fixed is not None else 0):end + 1],
             exact_stop_time=float((result.exact_stop_pulse + td).sum()
-                                  + buffer.dwell[frozen:end - 1 if last else end].sum()))
+                                  + buffer.dwell[frozen:end - 1 if last else end].sum()),
+            programmed_feed=buffer.feed[frozen:end],
+            corner_distance=np.linalg.norm(mid_tip - buffer.tip[corners + 1], axis=1),
+            corner_angle=angle_between(mid_axis, buffer.axis[corners + 1]))
         yield block
         committed_moves += end - frozen
         if last:
@@ -205,7 +220,8 @@ def collect(blocks: Iterable[Block], program: Program, machine: Machine, options
     traj = Trajectory(cat("t"), cat("tip"), cat("axis"), cat("joints"), machine.joint_names, options.servo_rate)
     return PlanResult(plan, traj, cat("feed_scale"), cat("position_tolerance"), cat("orientation_tolerance"),
                       max(b.passes for b in blocks), cat("exact_stop_pulse"), cat("tip_error"), cat("axis_error"),
-                      float(sum(b.exact_stop_time for b in blocks)), len(blocks))
+                      cat("nearest"), float(sum(b.exact_stop_time for b in blocks)),
+                      len(blocks))
 
 
 def plan_program(program: Program, machine: Machine, options: PlanOptions,

@@ -215,22 +215,46 @@ def corner_errors(interp: Interpolation) -> tuple[np.ndarray, np.ndarray]:
     return (np.linalg.norm(tip - corner.tip[1:-1], axis=1), angle_between(axis, corner.axis[1:-1]))
 
 
+def _report_totals(builder, position_tolerance: float, orientation_tolerance: float, feeds: np.ndarray,
+                   blended: int, corners: int):
+    programmed = feeds[np.isfinite(feeds)]
+    return builder.finish(position_tolerance, orientation_tolerance,
+                          float(programmed.max()) if len(programmed) else float("nan"), blended, corners)
+
+
 def report_for(interp: Interpolation):
-    """Measure an interpolation's own output (see :mod:`fircnc.report`)."""
-    from fircnc.measure import path_errors
-    from fircnc.report import measure
-    from fircnc.trajectory import active_range
+    """Measure an interpolation's own output in memory (see :mod:`fircnc.report`)."""
+    from fircnc.report import ReportBuilder
 
     r = interp.result
     traj = r.trajectory
-    first, stop = active_range(r.plan, traj.t)
-    tip_err, axis_err, seg = path_errors(traj.tip, traj.axis, interp.program.tip, interp.program.axis, first, stop)
-    dist, angle = corner_errors(interp)
-    return measure(interp.machine, interp.program, traj.t, traj.joints,
-                   float(np.max(r.position_tolerance)), float(np.max(r.orientation_tolerance)),
-                   tip_err, axis_err, seg,
-                   (float(dist.max()) if len(dist) else 0.0, float(angle.max()) if len(angle) else 0.0),
-                   blended=int((r.plan.overlap > 0).sum()))
+    builder = ReportBuilder(interp.machine, interp.program.source)
+    builder.add(traj.t, traj.joints, r.tip_error, r.axis_error, interp.program.move_lines[r.nearest])
+    builder.add_corners(*corner_errors(interp))
+    return _report_totals(builder, float(np.max(r.position_tolerance)), float(np.max(r.orientation_tolerance)),
+                          interp.program.feed, int((r.plan.overlap > 0).sum()), len(r.plan.overlap))
+
+
+def report_stream(program_path: str | Path, machine: str | Path | Machine | None = None, progress=None,
+                  **options):
+    """Plan a program window by window (:func:`stream`) and measure each block as it comes:
+    the report of :func:`report_for` in memory bounded by the window."""
+    from fircnc.report import ReportBuilder
+
+    planned = stream(program_path, machine, progress, **options)
+    builder = ReportBuilder(planned.machine, str(program_path))
+    tol_p = tol_o = 0.0
+    feed = -np.inf
+    blended = corners = 0
+    for block in planned:
+        builder.add(block.t, block.joints, block.tip_error, block.axis_error, block.line)
+        builder.add_corners(block.corner_distance, block.corner_angle)
+        tol_p = max(tol_p, float(np.max(block.position_tolerance, initial=0.0)))
+        tol_o = max(tol_o, float(np.max(block.orientation_tolerance, initial=0.0)))
+        feed = float(np.fmax.reduce(block.programmed_feed, initial=feed))
+        blended += int((block.overlap > 0).sum())
+        corners += len(block.overlap)
+    return _report_totals(builder, tol_p, tol_o, np.array([feed if np.isfinite(feed) else np.nan]), blended, corners)
 
 
 def report_log(program_path: str | Path, log_path: str | Path, machine: str | Path | Machine | None = None,

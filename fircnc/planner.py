@@ -418,7 +418,8 @@ class FixedPrefix:
 
 @dataclass(frozen=True)
 class WindowPlan:
-    """A window's plan (global times), its samples from the first tick it needs, and what it took."""
+    """A window's plan (global times), its samples from the first tick it needs, and what it took:
+    the measured errors of each sample (mm, rad) and the move ``nearest`` it (window index)."""
 
     plan: Plan
     trajectory: Trajectory
@@ -429,6 +430,7 @@ class WindowPlan:
     exact_stop_pulse: np.ndarray
     tip_error: np.ndarray = field(repr=False)
     axis_error: np.ndarray = field(repr=False)
+    nearest: np.ndarray = field(repr=False)
 
 
 def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None = None,
@@ -581,7 +583,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         plan = make_plan(pulse, overlap, origin)
         traj = run(plan, first_tick, history, start_joints)
         first, stop = active_range(plan, traj.t)
-        tip_err, axis_err, _ = path_errors(traj.tip, traj.axis, program.tip, program.axis, first, stop)
+        tip_err, axis_err, nearest = path_errors(traj.tip, traj.axis, program.tip, program.axis, first, stop)
         if not options.repair:
             break
         ratios = limit_ratio_series(machine, traj.joints, rate)
@@ -627,12 +629,14 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         if stopped.duration < plan.duration - 1e-9:
             stop_traj = run(stopped, first_tick, history, start_joints)
             first, stop = active_range(stopped, stop_traj.t)
-            stop_tip, stop_axis, _ = path_errors(stop_traj.tip, stop_traj.axis, program.tip, program.axis, first, stop)
+            stop_tip, stop_axis, stop_nearest = path_errors(stop_traj.tip, stop_traj.axis, program.tip, program.axis,
+                                                            first, stop)
             _, excess = _tolerance_shrink(stop_tip, stop_axis, first, stop, corner_pos, corner_ori, moves)
             if excess <= 1.0 and limit_ratio_series(machine, stop_traj.joints, rate).max() <= 1.0 - LIMIT_MARGIN:
-                plan, traj, scale, tip_err, axis_err = stopped, stop_traj, stop_scale, stop_tip, stop_axis
+                plan, traj, scale, tip_err, axis_err, nearest = (stopped, stop_traj, stop_scale, stop_tip, stop_axis,
+                                                                 stop_nearest)
     _check_ranges(machine, traj, plan, program)
-    return WindowPlan(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_pulse, tip_err, axis_err)
+    return WindowPlan(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_pulse, tip_err, axis_err, nearest)
 
 
 def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Program) -> None:

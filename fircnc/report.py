@@ -15,7 +15,7 @@ import numpy as np
 from fircnc.gcode import Program
 from fircnc.kinematics import forward_kinematics
 from fircnc.machine import Machine
-from fircnc.measure import QUANTITIES, angle_between, limit_peaks, segment_projection
+from fircnc.measure import QUANTITIES, angle_between, joint_derivatives, segment_projection
 
 UNIT_SUFFIX = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}
 
@@ -89,67 +89,157 @@ def nearest_on_path(tip: np.ndarray, axis: np.ndarray, program: Program, chunk: 
     return dist, ang, seg
 
 
-def measure(machine: Machine, program: Program, t: np.ndarray, joints: np.ndarray,
-            position_tolerance: float, orientation_tolerance: float,
-            tip_error: np.ndarray | None = None, axis_error: np.ndarray | None = None,
-            segment: np.ndarray | None = None, corner_errors: tuple[float, float] = (np.nan, np.nan),
-            blended: int | None = None) -> ProgramReport:
-    """Report on a trajectory: ``t`` (N) s and ``joints`` (N,5) in internal units (mm, rad).
+SPEED_BINS = np.geomspace(1e-6, 1e6, 24001)  # feed histogram edges, mm/s: percentiles to 0.06 % (log bins)
 
-    Path errors are measured here unless the caller passes them (the planner's own, which
-    searches the moves under way at each sample).
+
+class ReportBuilder:
+    """A :class:`ProgramReport` built chunk by chunk from consecutive samples of one trajectory
+    (the blocks of a stream, or a whole log): memory is bounded by a chunk.
+
+    Each chunk gives times ``t`` (s), ``joints`` (internal units: mm, rad), the tool-tip
+    deviation (mm) and tool-axis deviation (rad) of each sample, and the program ``line`` each
+    sample belongs to. Differences run across chunk seams; the 1st-percentile feed comes from
+    a fine log-spaced histogram.
     """
+
+    def __init__(self, machine: Machine, program: str) -> None:
+        self.machine, self.program = machine, program
+        n = len(machine.joints)
+        self.samples = 0
+        self.t_first = self.t_last = np.nan
+        self.tip = (-1.0, 0, 0.0)  # deviation, line, t
+        self.axis = (-1.0, 0, 0.0)
+        self.corner = (0.0, 0.0)
+        self.peak_ratio = np.full((n, 3), -1.0)
+        self.peak_t = np.zeros((n, 3))
+        self.peak_line = np.zeros((n, 3), dtype=int)
+        self.low, self.high = np.full(n, np.inf), np.full(n, -np.inf)
+        self.speed_sum, self.speed_count = 0.0, 0
+        self.speed_hist = np.zeros(len(SPEED_BINS) + 1, dtype=np.int64)
+        self._tail_joints = np.empty((0, n))
+        self._tail_tip = np.empty((0, 3))
+        self._tail_t = np.empty(0)
+        self._tail_line = np.empty(0, dtype=int)
+        self._rate = np.nan
+
+    def add(self, t: np.ndarray, joints: np.ndarray, tip_error: np.ndarray, axis_error: np.ndarray,
+            line: np.ndarray) -> None:
+        if len(t) == 0:
+            return
+        if self.samples == 0:
+            self.t_first = float(t[0])
+            self._rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+        self.samples += len(t)
+        self.t_last = float(t[-1])
+        i, j = int(np.argmax(tip_error)), int(np.argmax(axis_error))
+        if tip_error[i] > self.tip[0]:
+            self.tip = (float(tip_error[i]), int(line[i]), float(t[i]))
+        if axis_error[j] > self.axis[0]:
+            self.axis = (float(axis_error[j]), int(line[j]), float(t[j]))
+        self.low = np.minimum(self.low, joints.min(axis=0))
+        self.high = np.maximum(self.high, joints.max(axis=0))
+        h = len(self._tail_t)
+        all_joints = np.concatenate([self._tail_joints, joints])
+        all_t = np.concatenate([self._tail_t, t])
+        all_line = np.concatenate([self._tail_line, line])
+        limits = self.machine.limit_table()
+        cols = np.arange(len(self.machine.joints))
+        for q, deriv in enumerate(joint_derivatives(all_joints, self._rate)):
+            # differences not counted with the chunk before: those reaching a new sample; each is
+            # assigned to its middle sample, as in limit_ratio_series
+            begin = max(h - (q + 1), 0)
+            ratio = np.abs(deriv[begin:]) / limits[:, q]
+            if not len(ratio):
+                continue
+            best = np.argmax(ratio, axis=0)
+            value = ratio[best, cols]
+            at = begin + best + (q + 2) // 2
+            better = value > self.peak_ratio[:, q]
+            self.peak_ratio[:, q] = np.where(better, value, self.peak_ratio[:, q])
+            self.peak_t[:, q] = np.where(better, all_t[at], self.peak_t[:, q])
+            self.peak_line[:, q] = np.where(better, all_line[at], self.peak_line[:, q])
+        tip, _ = forward_kinematics(self.machine, joints)
+        all_tip = np.concatenate([self._tail_tip[-1:], tip])
+        speed = np.linalg.norm(np.diff(all_tip, axis=0), axis=1) * self._rate
+        moving = speed[speed > 1e-6]
+        self.speed_sum += float(moving.sum())
+        self.speed_count += len(moving)
+        self.speed_hist += np.bincount(np.searchsorted(SPEED_BINS, moving), minlength=len(self.speed_hist))
+        self._tail_joints, self._tail_t, self._tail_line = all_joints[-3:], all_t[-3:], all_line[-3:]
+        self._tail_tip = tip[-1:]
+
+    def add_corners(self, distance: np.ndarray, angle: np.ndarray) -> None:
+        """The paper's corner errors (mm, rad) at blend midpoints, Eqs. (10)-(11)."""
+        if len(distance):
+            self.corner = (max(self.corner[0], float(distance.max())), max(self.corner[1], float(angle.max())))
+
+    def finish(self, position_tolerance: float, orientation_tolerance: float, feed_programmed: float,
+               blended: int, corners: int, corner_errors: bool = True) -> ProgramReport:
+        """The report: violations of the tolerances (mm, rad), the joint limits and ranges."""
+        machine = self.machine
+        violations: list[str] = []
+        tip_dev, tip_line, tip_t = self.tip
+        axis_dev, axis_line, axis_t = self.axis
+        if tip_dev > position_tolerance + 1e-9:
+            violations.append(f"line {tip_line}: tool tip {tip_dev:.4f} mm from the path "
+                              f"(tolerance {position_tolerance:g} mm) at t = {tip_t:.3f} s")
+        if axis_dev > orientation_tolerance + 1e-9:
+            violations.append(f"line {axis_line}: tool axis {axis_dev:.5f} rad off "
+                              f"(tolerance {orientation_tolerance:g} rad) at t = {axis_t:.3f} s")
+        limits = machine.limit_table()
+        low, high = machine.ranges()
+        joint_reports = []
+        for j, joint in enumerate(machine.joints):
+            scale = joint.user_scale
+            table = {}
+            for q, quantity in enumerate(QUANTITIES):
+                ratio = max(float(self.peak_ratio[j, q]), 0.0)
+                peak, line, t = ratio * limits[j, q] * scale, int(self.peak_line[j, q]), float(self.peak_t[j, q])
+                table[quantity] = {"peak": peak, "ratio": ratio, "t": t, "line": line}
+                if ratio > 1.0 + 1e-9:
+                    violations.append(f"line {line}: joint {joint.name} {quantity} {peak:.6g} "
+                                      f"{joint.unit}{UNIT_SUFFIX[quantity]} is {100 * ratio:.1f} % of its limit "
+                                      f"at t = {t:.3f} s")
+            used = (float(self.low[j] * scale), float(self.high[j] * scale))
+            limit = (None if not np.isfinite(low[j]) else float(low[j] * scale),
+                     None if not np.isfinite(high[j]) else float(high[j] * scale))
+            if (limit[0] is not None and used[0] < limit[0] - 1e-9) or (limit[1] is not None and used[1] > limit[1] + 1e-9):
+                violations.append(f"joint {joint.name} leaves its range {limit[0]:g}..{limit[1]:g} {joint.unit}")
+            joint_reports.append(JointReport(joint.name, joint.unit, table, used, limit))
+        feed_min = 0.0
+        if self.speed_count:  # numpy's percentile: between the order statistics around rank 0.01 (n - 1)
+            rank = 0.01 * (self.speed_count - 1)
+            cumulative = np.cumsum(self.speed_hist)
+            below, above = np.searchsorted(cumulative, [np.floor(rank) + 1, np.floor(rank) + 2])
+            centre = np.sqrt(SPEED_BINS[np.maximum(np.array([below, above]) - 1, 0)]
+                             * SPEED_BINS[np.minimum([below, above], len(SPEED_BINS) - 1)])
+            feed_min = float(centre[0] + (rank - np.floor(rank)) * (centre[1] - centre[0]))
+        nan = float("nan")
+        return ProgramReport(
+            program=self.program, machine=machine.name, samples=self.samples,
+            cycle_time=float(self.t_last - self.t_first) if self.samples else 0.0,
+            tip_deviation=max(tip_dev, 0.0), tip_deviation_line=tip_line,
+            axis_deviation=max(axis_dev, 0.0), axis_deviation_line=axis_line,
+            corner_distance=self.corner[0] if corner_errors else nan,
+            corner_angle=self.corner[1] if corner_errors else nan,
+            position_tolerance=position_tolerance, orientation_tolerance=orientation_tolerance,
+            feed_mean=self.speed_sum / self.speed_count if self.speed_count else 0.0, feed_min=feed_min,
+            feed_programmed=feed_programmed, blended_corners=blended, exact_stops=corners - blended,
+            joints=joint_reports, violations=violations)
+
+
+def measure(machine: Machine, program: Program, t: np.ndarray, joints: np.ndarray,
+            position_tolerance: float, orientation_tolerance: float) -> ProgramReport:
+    """Report on a whole trajectory not planned here (a log): ``t`` (N) s and ``joints`` (N,5)
+    in internal units (mm, rad); each sample's deviations are searched over every move."""
+    builder = ReportBuilder(machine, program.source)
     tip, axis = forward_kinematics(machine, joints)
-    if tip_error is None or axis_error is None or segment is None:
-        tip_error, axis_error, segment = nearest_on_path(tip, axis, program)
-    rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
-    lines = program.move_lines
-    violations: list[str] = []
-    i_tip, i_axis = int(np.argmax(tip_error)), int(np.argmax(axis_error))
-    if tip_error[i_tip] > position_tolerance + 1e-9:
-        violations.append(f"line {lines[segment[i_tip]]}: tool tip {tip_error[i_tip]:.4f} mm from the path "
-                          f"(tolerance {position_tolerance:g} mm) at t = {t[i_tip]:.3f} s")
-    if axis_error[i_axis] > orientation_tolerance + 1e-9:
-        violations.append(f"line {lines[segment[i_axis]]}: tool axis {axis_error[i_axis]:.5f} rad off "
-                          f"(tolerance {orientation_tolerance:g} rad) at t = {t[i_axis]:.3f} s")
-    joint_reports = []
-    low, high = machine.ranges()
-    peaks = limit_peaks(machine, joints, rate)
-    for j, joint in enumerate(machine.joints):
-        scale = joint.user_scale
-        mine = {pk.quantity: pk for pk in peaks if pk.joint == joint.name}
-        table = {}
-        for quantity in QUANTITIES:
-            pk = mine[quantity]
-            idx = min(pk.index, len(t) - 1)
-            line = int(lines[segment[idx]])
-            table[quantity] = {"peak": pk.value * scale, "ratio": pk.ratio, "t": float(t[idx]), "line": line}
-            if pk.ratio > 1.0 + 1e-9:
-                violations.append(f"line {line}: joint {joint.name} {quantity} {pk.value * scale:.6g} "
-                                  f"{joint.unit}{UNIT_SUFFIX[quantity]} is {100 * pk.ratio:.1f} % of its limit "
-                                  f"at t = {t[idx]:.3f} s")
-        used = (float(joints[:, j].min() * scale), float(joints[:, j].max() * scale))
-        limit = (None if not np.isfinite(low[j]) else float(low[j] * scale),
-                 None if not np.isfinite(high[j]) else float(high[j] * scale))
-        if (limit[0] is not None and used[0] < limit[0] - 1e-9) or (limit[1] is not None and used[1] > limit[1] + 1e-9):
-            violations.append(f"joint {joint.name} leaves its range {limit[0]:g}..{limit[1]:g} {joint.unit}")
-        joint_reports.append(JointReport(joint.name, joint.unit, table, used, limit))
-    speed = np.linalg.norm(np.diff(tip, axis=0), axis=1) * rate
-    moving = speed > 1e-6
+    tip_error, axis_error, segment = nearest_on_path(tip, axis, program)
+    builder.add(t, joints, tip_error, axis_error, program.move_lines[segment])
     programmed = program.feed[np.isfinite(program.feed)]
-    if blended is None:
-        blended = int((~program.exact_stop[:-1]).sum())
-    return ProgramReport(
-        program=program.source, machine=machine.name, samples=len(t), cycle_time=float(t[-1] - t[0]),
-        tip_deviation=float(tip_error[i_tip]), tip_deviation_line=int(lines[segment[i_tip]]),
-        axis_deviation=float(axis_error[i_axis]), axis_deviation_line=int(lines[segment[i_axis]]),
-        corner_distance=float(corner_errors[0]), corner_angle=float(corner_errors[1]),
-        position_tolerance=position_tolerance, orientation_tolerance=orientation_tolerance,
-        feed_mean=float(speed[moving].mean()) if moving.any() else 0.0,
-        feed_min=float(np.percentile(speed[moving], 1)) if moving.any() else 0.0,
-        feed_programmed=float(programmed.max()) if len(programmed) else float("nan"),
-        blended_corners=blended, exact_stops=program.move_count - 1 - blended,
-        joints=joint_reports, violations=violations)
+    return builder.finish(position_tolerance, orientation_tolerance,
+                          float(programmed.max()) if len(programmed) else float("nan"),
+                          int((~program.exact_stop[:-1]).sum()), program.move_count - 1, corner_errors=False)
 
 
 def format_report(report: ProgramReport) -> list[str]:

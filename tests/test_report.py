@@ -88,3 +88,46 @@ def test_project_samples_are_within_tolerance():
     result = CliRunner().invoke(main, ["report", str(SAMPLES), "--exclude", "*_fails.nc", "--jobs", "1"])
     assert result.exit_code == 0, result.output
     assert " 0 not, 0 bad input" in result.output
+
+
+@pytest.mark.parametrize("window", [10, 400])
+def test_streamed_report_measures_the_blocks_as_one_trajectory(window):
+    """`fircnc report` plans and measures window by window; its peaks, deviations and feeds are
+    those of the whole output measured at once (differences across the block seams included)."""
+    import fircnc
+    from fircnc.machine import load_machine
+    from fircnc.pipeline import report_stream
+
+    sample = SAMPLES / "wavy-raster.nc"
+    machine = load_machine("trunnion-ac")
+    blocks = list(fircnc.stream(sample, machine, window=window))
+    assert len(blocks) > (1 if window == 10 else 0)
+    joints = np.concatenate([b.joints for b in blocks])
+    tip = np.concatenate([b.tip for b in blocks])
+    rep = report_stream(sample, machine, window=window)
+    ratios = fd_ratios(joints * machine.user_scale, 1000.0, machine)
+    for j, jr in enumerate(rep.joints):
+        for q, quantity in enumerate(("velocity", "acceleration", "jerk")):
+            assert jr.peaks[quantity]["ratio"] == pytest.approx(ratios[q, j], rel=1e-9)
+        assert jr.range_used[0] == pytest.approx(joints[:, j].min() * machine.user_scale[j])
+    program = fircnc.pipeline.parse_program(sample, machine)
+    assert rep.tip_deviation == pytest.approx(brute_force_tip_deviation(tip, program.tip).max(), abs=1e-9)
+    assert rep.samples == len(joints)
+    speed = np.linalg.norm(np.diff(tip, axis=0), axis=1) * 1000.0
+    moving = speed[speed > 1e-6]
+    assert rep.feed_mean == pytest.approx(moving.mean(), rel=1e-9)
+    assert rep.feed_min == pytest.approx(np.percentile(moving, 1), rel=1e-3)  # histogram bins 0.12 % wide
+    assert rep.blended_corners == sum(int((b.overlap > 0).sum()) for b in blocks)
+
+
+def test_report_command_is_the_in_memory_report():
+    from fircnc.pipeline import report_for
+
+    result = CliRunner().invoke(main, ["report", str(SAMPLES / "wavy-raster.nc"), "--json", "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    streamed = json.loads(result.output)
+    streamed = streamed[0] if isinstance(streamed, list) else streamed.get("programs", [streamed])[0]
+    memory = report_for(interpolate(SAMPLES / "wavy-raster.nc")).to_dict()
+    for key in ("samples", "cycle_time", "tip_deviation", "axis_deviation", "corner_distance", "feed_min",
+                "blended_corners", "tip_deviation_line"):
+        assert streamed[key] == pytest.approx(memory[key], rel=1e-12), key
