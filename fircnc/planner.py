@@ -29,6 +29,8 @@ CLOSE_ENOUGH = 0.97  # a move measured feasible at this share of its limits is n
 BRACKET_WIDTH = 1.03  # nor one whose scale is known this closely (fastest over vs slowest within)
 EXACT_STOP_AIM = 0.999  # a rest-to-rest move over a limit is slowed to this ratio: finite differences
 # at the servo rate depend on where the ticks fall on the pulses, which shifts with earlier moves' feeds
+SEQUENCE_AIM = 0.995  # the aim of a move once measured over in sequence though within on its own
+STALL_STEP = 1.05  # the largest step of a move whose ratios do not answer its slow-downs
 
 
 @dataclass(frozen=True)
@@ -357,7 +359,7 @@ def feed_scale_step(ratio: np.ndarray, order: np.ndarray, target: float = 1.0, m
     return alpha.max(axis=1)
 
 
-def rest_to_rest_step(ratio: np.ndarray, pulse: np.ndarray, delays: tuple[float, ...], aim: float = 1.0,
+def rest_to_rest_step(ratio: np.ndarray, pulse: np.ndarray, delays: tuple[float, ...], aim: float | np.ndarray = 1.0,
                       min_step: float = 1.0) -> np.ndarray:
     """alpha per move (K) over a limit that brings its rest-to-rest ratios (K, 3) to ``aim``, Eqs. (14)-(15).
 
@@ -370,7 +372,7 @@ def rest_to_rest_step(ratio: np.ndarray, pulse: np.ndarray, delays: tuple[float,
     smallest alpha whose predicted ratios all meet the target is found by bisection (log scale);
     curved joint motion answers a little differently, which the measured iteration corrects.
     """
-    goal = aim * (1.0 - 2 * LIMIT_MARGIN)
+    goal = np.reshape(aim * (1.0 - 2 * LIMIT_MARGIN), (-1, 1))
     over = (ratio > 1.0 - LIMIT_MARGIN).any(axis=1)
     filters = np.array(delays, dtype=float)
 
@@ -504,6 +506,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     redo, full = np.arange(moves), True
     feasible_at, over_at = np.full(moves, np.inf), np.zeros(moves)
     in_sequence = np.zeros(moves, dtype=bool)
+    last_step, last_worst = np.ones(moves), np.zeros(moves)
     for step in range(FEED_STEPS):
         if progress:
             progress("feed scaling", step + 1, FEED_STEPS)
@@ -522,11 +525,21 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                 raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source,
                                   int(plan.lines[redo[0]])) from None
         # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
-        alpha = np.where(free_move, rest_to_rest_step(ratio, plan.pulse, fir.delays, EXACT_STOP_AIM,
+        # moves once found over in sequence (the ticks fell differently on them) aim lower
+        aim = np.where(in_sequence, SEQUENCE_AIM, EXACT_STOP_AIM)
+        alpha = np.where(free_move, rest_to_rest_step(ratio, plan.pulse, fir.delays, aim,
                                                       1.001 if step >= 3 else 1.0), 1.0)
+        worst = ratio.max(axis=1)
+        feasible = worst <= 1.0 - LIMIT_MARGIN
+        # a move still over whose ratio did not fall with its last slow-down (a bridged free axis
+        # that holds and ramps whatever the feed, say) takes twice that step (log scale) next
+        measured = np.zeros(moves, dtype=bool)
+        measured[redo] = True
+        stalled = (measured | full) & (last_step > 1.0) & ~feasible & (worst >= (1.0 - 1e-4) * last_worst)
+        alpha = np.where(stalled & free_move, np.maximum(alpha, np.minimum(last_step**2, STALL_STEP)), alpha)
+        last_worst = np.where(measured | full, worst, last_worst)
         # each move's scale is bracketed between the fastest known over its limits and the slowest
         # known within them; a step that overshot is bisected back up (log scale)
-        feasible = ratio.max(axis=1) <= 1.0 - LIMIT_MARGIN
         if full:  # measured in sequence: that overrides a move measured alone, which is then
             # measured in sequence from here on (a free axis bridged across its ends, say)
             in_sequence |= ~feasible & np.isfinite(feasible_at)
@@ -550,12 +563,14 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                 break
             full = True  # converged move by move: measured once more in sequence before it counts
             continue
+        last_step = np.where(changed, new / scale, 1.0)
         scale = new
         redo = np.where(changed)[0]
         full = bool(in_sequence[redo].any())
     else:
         raise FircncError("feed scaling to the joint limits did not converge", program.source)
-    exact_stop_pulse = pulses()[free_move]
+    exact_stop_full = pulses()
+    exact_stop_pulse = exact_stop_full[free_move]
     exact_stop_scale = scale.copy()
 
     # Corners timed on the scaled feeds, then measured and repaired locally: a sample out of
@@ -624,8 +639,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         # never slower than the exact stop: where the repairs cost more than the blends gain,
         # stop at every new corner (the rest-to-rest feeds were measured feasible), if it measures so
         stop_scale = np.where(free_move, exact_stop_scale, scale)
-        stopped = make_plan(np.where(free_move, base_pulse * stop_scale, pulse), np.where(free_corner, 0.0, timed),
-                            origin)
+        stopped = make_plan(np.where(free_move, exact_stop_full, pulse), np.where(free_corner, 0.0, timed), origin)
         if stopped.duration < plan.duration - 1e-9:
             stop_traj = run(stopped, first_tick, history, start_joints)
             first, stop = active_range(stopped, stop_traj.t)

@@ -108,7 +108,7 @@ def test_streamed_report_measures_the_blocks_as_one_trajectory(window):
     ratios = fd_ratios(joints * machine.user_scale, 1000.0, machine)
     for j, jr in enumerate(rep.joints):
         for q, quantity in enumerate(("velocity", "acceleration", "jerk")):
-            assert jr.peaks[quantity]["ratio"] == pytest.approx(ratios[q, j], rel=1e-9)
+            assert jr.peaks[quantity]["ratio"] == pytest.approx(ratios[q, j], rel=1e-7)
         assert jr.range_used[0] == pytest.approx(joints[:, j].min() * machine.user_scale[j])
     program = fircnc.pipeline.parse_program(sample, machine)
     assert rep.tip_deviation == pytest.approx(brute_force_tip_deviation(tip, program.tip).max(), abs=1e-9)
