@@ -111,7 +111,7 @@ class Interpolation:
         return self.summary.lines()
 
 
-FIR_TRIAL_MOVES = 100  # moves of the program's start planned with each candidate for fir: auto
+FIR_TRIAL_MOVES = 1000  # moves of the program's start planned with each candidate for fir: auto
 
 
 def fir_candidates(program: Program, machine: Machine) -> list[tuple[float, float]]:
