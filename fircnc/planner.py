@@ -22,6 +22,7 @@ from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
 from fircnc.trajectory import Plan, Trajectory, active_range, evaluate, first_tick_at, layout, sample, sample_times
 
 _TINY = 1e-9
+SINGULAR_CONE_SHARE = 0.5  # of the orientation tolerance: the cone where a free axis is bridged
 LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
 LIMIT_SHRINK = 0.7  # overlap factor per pass at a corner well over a joint limit
 FEED_STEPS, BISECT_STEPS = 80, 30  # exact-stop feed scaling: steps in all, and those that may speed up
@@ -57,12 +58,16 @@ class PlanOptions:
     window: int = 400
 
     def cone(self, orientation_tolerances: np.ndarray) -> float:
-        """Cone (rad) around a singularity where the free rotary axis is bridged: a quarter of
-        the tightest positive orientation tolerance, so the axis error it adds stays below half."""
+        """Cone (rad) around a singularity where the free rotary axis is bridged: half the
+        tightest positive orientation tolerance, so the axis error it adds (at most about twice
+        the cone, far less where the path passes near the pole) stays within the tolerance. A
+        blend brings the tool axis past a pole it programmed through by up to the tolerance:
+        a wider cone carries more of those near misses smoothly instead of swinging the free
+        axis round at the feed (which the feed scaling would have to slow down for)."""
         if self.singular_cone is not None:
             return self.singular_cone
         positive = orientation_tolerances[orientation_tolerances > 0]
-        return 0.25 * float(positive.min()) if len(positive) else 1e-4
+        return SINGULAR_CONE_SHARE * float(positive.min()) if len(positive) else 1e-4
 
     @classmethod
     def for_machine(cls, machine: Machine, **overrides) -> "PlanOptions":

@@ -64,7 +64,8 @@ def test_feed_scaling_slows_no_move_more_than_its_limits_need(tmp_path):
     a move passing close to the singularity once ended at a tenth of the feed it could have."""
     from fircnc.fir import FirChain
     from fircnc.measure import limit_ratio_series
-    from fircnc.planner import PlanOptions, move_limit_ratios, plan_window, programmed_pulses, waypoints_pq
+    from fircnc.planner import (BRACKET_WIDTH, PlanOptions, move_limit_ratios, plan_window, programmed_pulses,
+                                waypoints_pq)
     from fircnc.trajectory import Plan, active_range, layout, sample
 
     machine = load_machine("mixed-bc")
@@ -81,7 +82,8 @@ def test_feed_scaling_slows_no_move_more_than_its_limits_need(tmp_path):
     pulse = result.exact_stop_pulse
     plan = Plan(way, layout(pulse, np.zeros(len(pulse) - 1), program.dwell, fir.total_delay), pulse,
                 np.zeros(len(pulse) - 1), fir, options.tool_offset, program.move_lines, program.feed)
-    slowed = pulse > programmed_pulses(program, machine, way) * 1.02  # (the bisection stops within 1 %)
+    # (the bisection stops once the scale is known within BRACKET_WIDTH)
+    slowed = pulse > programmed_pulses(program, machine, way) * BRACKET_WIDTH * 1.001
     assert slowed.any()
     traj = sample(plan, machine, options.servo_rate, singular_cone=options.cone(np.array([0.02])))
     first, stop = active_range(plan, traj.t)
