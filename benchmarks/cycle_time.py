@@ -6,7 +6,9 @@ jerk-limited exact stop in joint space as the reference.
 
 Prints a Markdown table. Errors and limit ratios are measured on the servo samples. Ruckig
 (`pip install ruckig`, a benchmark-only extra) plans each move rest to rest between the joint
-values of its end points, phase-synchronised (all joints on one straight line in joint space).
+values of its end points, phase-synchronised (all joints on one straight line in joint space);
+"Ruckig path off the line" is how far that joint-space line takes the tool tip from the
+programmed line (forward kinematics of the joint-linear path), the tolerance it does not keep.
 """
 
 from __future__ import annotations
@@ -26,6 +28,23 @@ from fircnc.errors import FircncError  # noqa: E402
 from fircnc.kinematics import inverse_kinematics  # noqa: E402
 from fircnc.machine import load_machine  # noqa: E402
 from fircnc.pipeline import interpolate  # noqa: E402
+
+
+def joint_line_deviation(machine, program) -> float:
+    """Largest tool-tip distance (mm) from the programmed polyline of the path a phase-synchronised
+    joint-space planner follows: each move a straight line in joint space (whatever its timing)."""
+    from fircnc.kinematics import forward_kinematics
+    from fircnc.measure import segment_projection
+
+    q = inverse_kinematics(machine, program.tip, program.axis)
+    s = np.linspace(0.0, 1.0, 201)[:, None]
+    worst = 0.0
+    for k, (a, b) in enumerate(zip(q[:-1], q[1:])):
+        tip, _ = forward_kinematics(machine, (1 - s) * a + s * b)
+        n = len(tip)
+        _, d = segment_projection(tip, np.repeat(program.tip[k:k + 1], n, 0), np.repeat(program.tip[k + 1:k + 2], n, 0))
+        worst = max(worst, float(d.max()))
+    return worst
 
 
 def ruckig_exact_stop(machine, program) -> float | None:
@@ -70,8 +89,8 @@ def main() -> None:
     print()
     print("| program | moves | exact stop s | corner s | corner tip mm / axis rad / limit | contour s "
           "| contour tip mm / axis rad / limit | auto s (FIR ms) | auto tip mm / axis rad / limit "
-          "| Ruckig exact stop s | auto vs G61 | auto vs corner | auto vs Ruckig |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| Ruckig exact stop s | Ruckig path off the line mm | auto vs G61 | auto vs corner | auto vs Ruckig |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for path in sorted((ROOT / "samples").glob("*.nc")):
         if path.stem.endswith("_fails"):
             continue
@@ -86,7 +105,7 @@ def main() -> None:
             continue
         interp = interpolate(path, machine, position_tolerance=0.0)
         ruck = ruckig_exact_stop(machine, interp.program)
-        ruck_text = "n/a" if ruck is None else f"{ruck:.3f}"
+        ruck_text = "n/a | n/a" if ruck is None else f"{ruck:.3f} | {joint_line_deviation(machine, interp.program):.3f}"
         versus = "n/a" if ruck is None else f"{100 * (1 - auto[0] / ruck):+.0f} %"
         fir = "/".join(f"{d * 1e3:.0f}" for d in delays)
         print(f"| {path.name} | {interp.program.move_count} | {exact[0]:.3f} | {corner[0]:.3f} | "
