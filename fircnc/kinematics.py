@@ -357,23 +357,32 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         raise UnreachableError(f"tool axis {np.round(axis[i], 6).tolist()} is outside the reach of the rotary axes", i)
     branches = _continuous_branches(angles, free)
     low, high = machine.ranges()
-    best, best_key = None, None
+    home = np.zeros(len(machine.joints)) if start is None else np.asarray(start)
+    ref = None if start is None else np.asarray(start)[rot]
     bridged = np.zeros(len(tip), dtype=bool)
+    candidates = []
     for b in range(2):
         q = np.zeros((len(tip), len(machine.joints)))
-        ref = None if start is None else np.asarray(start)[rot]
         q[:, rot] = _shift_into_range(branches[:, b], low[rot], high[rot], ref)
         if singular_cone > 0 and free.any():
             q = _bridge_singular_runs(machine, q, axis, _free_in_factor_order(machine, free[:, 0]))
             bridged = free[:, 0].any(axis=1)
+        if h:
+            q[:h, rot] = history[:, rot]
+        rot_excess = (np.maximum(low[rot] - q[:, rot], 0) + np.maximum(q[:, rot] - high[rot], 0)).max()
+        # after a history both labels share it: the branch that continues it has no jump
+        jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
+        candidates.append(((rot_excess > 1e-9, jump > 0.5, rot_excess, float(np.abs(q[0, rot] - home[rot]).sum())), q))
+    candidates.sort(key=lambda c: c[0])
+    best, best_key = None, None
+    for rotary_key, q in candidates:
         q = _linear_solve(machine, q, tip)
         if h:
             q[:h] = history
         excess = (np.maximum(low - q, 0) + np.maximum(q - high, 0)).max()
-        home = np.zeros(len(machine.joints)) if start is None else np.asarray(start)
-        # after a history both labels share it: the branch that continues it has no jump
-        jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
-        key = (excess > 1e-9, jump > 0.5, excess, float(np.abs(q[0, rot] - home[rot]).sum()))
+        key = (excess > 1e-9, rotary_key[1], excess, rotary_key[3])
         if best_key is None or key < best_key:
             best, best_key = q, key
+        if excess <= 1e-9:  # in range and first by the rotary key: the other cannot beat it
+            break
     return (best, bridged) if return_bridged else best
