@@ -440,74 +440,65 @@ class WindowPlan:
     nearest: np.ndarray = field(repr=False)
 
 
-def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None = None,
-                progress: Callable[[str, int, int], None] | None = None,
-                start_joints: np.ndarray | None = None) -> WindowPlan:
-    """Plan consecutive moves (a whole program, or one window of it after ``fixed``).
+@dataclass(frozen=True)
+class _Window:
+    """What the planning steps of one window share: its program and machine, FIR chain, P/Q
+    waypoints, programmed pulses (s), committed prefix, free-move mask and singular cone (rad)."""
 
-    The window ends at rest on its last waypoint. Without ``fixed`` the joint solution starts
-    nearest ``start_joints`` (mm, rad). Raises FircncError for bad input.
-    ``progress(stage, step, of)`` is called once per pass when given.
-    """
-    if options.tolerance_mode not in ("corner", "contour"):
-        raise ValueError(f"unknown tolerance mode {options.tolerance_mode!r}")
-    bad = _first_unreachable(machine, program)
-    if bad is not None:
-        raise FircncError(f"tool axis {np.round(program.axis[bad], 4).tolist()} is outside the reach "
-                          f"of the rotary axes within their ranges", program.source, int(program.lines[bad]))
-    fir = FirChain(options.fir_delays)
-    td = fir.total_delay
-    rate = options.servo_rate
-    way = waypoints_pq(program, options.tool_offset)
-    moves = program.move_count
-    frozen = 0 if fixed is None else len(fixed.pulse)
-    free_move = np.arange(moves) >= frozen
-    free_corner = np.arange(moves - 1) >= frozen - 1
-    origin = 0.0 if fixed is None else fixed.origin
-    history = None if fixed is None else fixed.history
-    first_tick = 0 if fixed is None else first_tick_at(fixed.check_from, rate) - len(history)
-    pos_tol = np.where(np.isnan(program.position_tolerance), options.position_tolerance, program.position_tolerance)
-    ori_tol = np.where(np.isnan(program.orientation_tolerance), options.orientation_tolerance, program.orientation_tolerance)
-    stop_at = program.exact_stop.copy()
-    stop_at[-1] = True
-    corner_pos = np.where(stop_at[:-1], 0.0, pos_tol[:-1])
-    corner_ori = np.where(stop_at[:-1], 0.0, ori_tol[:-1])
-    base_pulse = programmed_pulses(program, machine, way)
-    scale = np.ones(moves)
-    if fixed is not None:
-        scale[:frozen] = fixed.scale
+    program: Program
+    machine: Machine
+    options: PlanOptions
+    fir: FirChain
+    way: np.ndarray
+    base_pulse: np.ndarray
+    fixed: FixedPrefix | None
+    free_move: np.ndarray
+    cone: float
 
-    def pulses() -> np.ndarray:
-        out = base_pulse * scale
-        if fixed is not None:
-            out[:frozen] = fixed.pulse
+    def pulses(self, scale: np.ndarray) -> np.ndarray:
+        """Pulse durations (s) at feed scale ``scale``; committed moves keep theirs."""
+        out = self.base_pulse * scale
+        if self.fixed is not None:
+            out[:len(self.fixed.pulse)] = self.fixed.pulse
         return out
 
-    def make_plan(pulse: np.ndarray, overlap: np.ndarray, at: float) -> Plan:
-        return Plan(way, at + layout(pulse, overlap, program.dwell, td), pulse, overlap, fir,
-                    options.tool_offset, program.move_lines, program.feed)
+    def make_plan(self, pulse: np.ndarray, overlap: np.ndarray, at: float) -> Plan:
+        program = self.program
+        return Plan(self.way, at + layout(pulse, overlap, program.dwell, self.fir.total_delay), pulse, overlap,
+                    self.fir, self.options.tool_offset, program.move_lines, program.feed)
 
-    cone = options.cone(np.append(ori_tol, options.orientation_tolerance))
-
-    def run(plan: Plan, tick: int = 0, past: np.ndarray | None = None, near: np.ndarray | None = None) -> Trajectory:
+    def run(self, plan: Plan, scale: np.ndarray, tick: int = 0, past: np.ndarray | None = None,
+            near: np.ndarray | None = None) -> Trajectory:
+        """Sample ``plan`` with inverse kinematics; a plan too slow to sample, or one leaving the
+        rotary axes' reach, is a one-line error naming the program line."""
+        program, rate = self.program, self.options.servo_rate
         if (plan.duration - plan.start[0]) * rate > 2e8:
             slow = int(np.argmax(scale))
             raise FircncError(f"the joint limits would need the feed cut to {100 / scale[slow]:.2g} % of programmed "
                               f"(a singularity or a move the machine cannot follow)", program.source,
                               int(plan.lines[slow]))
         try:
-            return sample(plan, machine, rate, singular_cone=cone, first_tick=tick, history=past,
+            return sample(plan, self.machine, rate, singular_cone=self.cone, first_tick=tick, history=past,
                           start_joints=near)
         except UnreachableError as exc:
             when = sample_times(plan.duration, rate, tick)[exc.index:exc.index + 1]
             first, _ = active_range(plan, when)
-            line = int(plan.lines[min(int(first[0]), moves - 1)])
+            line = int(plan.lines[min(int(first[0]), program.move_count - 1)])
             raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source, line) from None
 
-    # Feed scaling on each move's own rest-to-rest profile (Eqs. 14-15), iterated to the limits.
+
+def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray | None,
+                      progress: Callable[[str, int, int], None] | None) -> np.ndarray:
+    """Feed scale per move (>= 1) at which each move, from rest to rest, meets the joint limits:
+    Eqs. (14)-(15) iterated on the measured samples of the exact-stop plan. The first step
+    samples the whole plan; later steps re-measure only the moves they changed, each on its
+    own stretch of ticks (:func:`rest_to_rest_ratios`), then the whole plan once more.
+    Each move's scale is bracketed between the fastest known over its limits and the slowest
+    known within them, so a step that overshot is bisected back.
+    """
+    program, machine, fir, free_move = win.program, win.machine, win.fir, win.free_move
+    rate, moves = win.options.servo_rate, program.move_count
     zero = np.zeros(moves - 1)
-    if history is not None:
-        start_joints = history[-1]
     redo, full = np.arange(moves), True
     feasible_at, over_at = np.full(moves, np.inf), np.zeros(moves)
     in_sequence = np.zeros(moves, dtype=bool)
@@ -515,9 +506,9 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     for step in range(FEED_STEPS):
         if progress:
             progress("feed scaling", step + 1, FEED_STEPS)
-        plan = make_plan(pulses(), zero, 0.0)
+        plan = win.make_plan(win.pulses(scale), zero, 0.0)
         if full:
-            traj = run(plan, near=start_joints)
+            traj = win.run(plan, scale, near=start_joints)
             first, stop = active_range(plan, traj.t)
             ratio = move_limit_ratios(limit_ratio_series(machine, traj.joints, rate), first, stop, moves)
             # each move's joints where it starts: later passes re-measure only the moves they slowed
@@ -525,7 +516,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         else:
             ratio = ratio.copy()
             try:
-                ratio[redo] = rest_to_rest_ratios(plan, redo, machine, rate, cone, move_start_joints[redo])
+                ratio[redo] = rest_to_rest_ratios(plan, redo, machine, rate, win.cone, move_start_joints[redo])
             except UnreachableError as exc:
                 raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source,
                                   int(plan.lines[redo[0]])) from None
@@ -574,7 +565,48 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         full = bool(in_sequence[redo].any())
     else:
         raise FircncError("feed scaling to the joint limits did not converge", program.source)
-    exact_stop_full = pulses()
+    return scale
+
+
+def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None = None,
+                progress: Callable[[str, int, int], None] | None = None,
+                start_joints: np.ndarray | None = None) -> WindowPlan:
+    """Plan consecutive moves (a whole program, or one window of it after ``fixed``).
+
+    The window ends at rest on its last waypoint. Without ``fixed`` the joint solution starts
+    nearest ``start_joints`` (mm, rad). Raises FircncError for bad input.
+    ``progress(stage, step, of)`` is called once per pass when given.
+    """
+    if options.tolerance_mode not in ("corner", "contour"):
+        raise ValueError(f"unknown tolerance mode {options.tolerance_mode!r}")
+    bad = _first_unreachable(machine, program)
+    if bad is not None:
+        raise FircncError(f"tool axis {np.round(program.axis[bad], 4).tolist()} is outside the reach "
+                          f"of the rotary axes within their ranges", program.source, int(program.lines[bad]))
+    fir = FirChain(options.fir_delays)
+    rate = options.servo_rate
+    way = waypoints_pq(program, options.tool_offset)
+    moves = program.move_count
+    frozen = 0 if fixed is None else len(fixed.pulse)
+    free_move = np.arange(moves) >= frozen
+    free_corner = np.arange(moves - 1) >= frozen - 1
+    origin = 0.0 if fixed is None else fixed.origin
+    history = None if fixed is None else fixed.history
+    first_tick = 0 if fixed is None else first_tick_at(fixed.check_from, rate) - len(history)
+    pos_tol = np.where(np.isnan(program.position_tolerance), options.position_tolerance, program.position_tolerance)
+    ori_tol = np.where(np.isnan(program.orientation_tolerance), options.orientation_tolerance, program.orientation_tolerance)
+    stop_at = program.exact_stop.copy()
+    stop_at[-1] = True
+    corner_pos = np.where(stop_at[:-1], 0.0, pos_tol[:-1])
+    corner_ori = np.where(stop_at[:-1], 0.0, ori_tol[:-1])
+    base_pulse = programmed_pulses(program, machine, way)
+    scale = np.ones(moves)
+    if fixed is not None:
+        scale[:frozen] = fixed.scale
+    win = _Window(program, machine, options, fir, way, base_pulse, fixed, free_move,
+                  options.cone(np.append(ori_tol, options.orientation_tolerance)))
+    scale = _exact_stop_scale(win, scale, start_joints if history is None else history[-1], progress)
+    exact_stop_full = win.pulses(scale)
     exact_stop_pulse = exact_stop_full[free_move]
     exact_stop_scale = scale.copy()
 
@@ -592,7 +624,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     for passes in range(1, options.max_passes + 1):
         if progress:
             progress("blending", passes, options.max_passes)
-        pulse = pulses()
+        pulse = win.pulses(scale)
         # re-time only the free corners whose moves changed feed since the last pass
         changed = pulse != timed_pulse
         redo = np.where((changed[:-1] | changed[1:]) & free_corner)[0]
@@ -600,8 +632,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             timed[redo] = corner_overlaps(way, pulse, program.axis, corner_pos, corner_ori, options, fir, redo)
             timed_pulse = pulse.copy()
         overlap = np.where(free_corner, timed * shrink, timed)
-        plan = make_plan(pulse, overlap, origin)
-        traj = run(plan, first_tick, history, start_joints)
+        plan = win.make_plan(pulse, overlap, origin)
+        traj = win.run(plan, scale, first_tick, history, start_joints)
         first, stop = active_range(plan, traj.t)
         tip_err, axis_err, nearest = path_errors(traj.tip, traj.axis, program.tip, program.axis, first, stop)
         if not options.repair:
@@ -644,9 +676,9 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         # never slower than the exact stop: where the repairs cost more than the blends gain,
         # stop at every new corner (the rest-to-rest feeds were measured feasible), if it measures so
         stop_scale = np.where(free_move, exact_stop_scale, scale)
-        stopped = make_plan(np.where(free_move, exact_stop_full, pulse), np.where(free_corner, 0.0, timed), origin)
+        stopped = win.make_plan(np.where(free_move, exact_stop_full, pulse), np.where(free_corner, 0.0, timed), origin)
         if stopped.duration < plan.duration - 1e-9:
-            stop_traj = run(stopped, first_tick, history, start_joints)
+            stop_traj = win.run(stopped, scale, first_tick, history, start_joints)
             first, stop = active_range(stopped, stop_traj.t)
             stop_tip, stop_axis, stop_nearest = path_errors(stop_traj.tip, stop_traj.axis, program.tip, program.axis,
                                                             first, stop)
