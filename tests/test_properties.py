@@ -1,12 +1,13 @@
-"""Property-based: random programs on every bundled machine stay within tolerances and limits,
-measured by the brute-force checker of the tests (not the planner's own error functions)."""
+"""Property-based: random programs on every bundled machine stay within tolerances (tool tip
+and tool axis) and joint limits, measured by the brute-force checkers of the tests (not the
+planner's own error functions)."""
 
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import MACHINE_FILES, brute_force_tip_deviation, fd_ratios
+from conftest import MACHINE_FILES, brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios
 from fircnc.gcode import parse_program
 from fircnc.machine import load_machine
 from fircnc.engine import plan_program
@@ -51,6 +52,8 @@ def test_random_programs_within_bounds(tmp_path, name, text, mode, window):
     user = traj.joints * machine.user_scale
     assert fd_ratios(user, options.servo_rate, machine).max() <= 1.0 + 1e-6
     assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
+    assert axis_error.max() <= options.orientation_tolerance + 1e-6, axis_error.max()
     np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-9)
     # the windows' samples join into one servo-rate sequence: every tick once, none missing
     np.testing.assert_array_equal(np.rint(traj.t * options.servo_rate), np.arange(len(traj.t)))
