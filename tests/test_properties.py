@@ -26,9 +26,9 @@ def programs(draw):
         heading += turn * draw(st.sampled_from([-1, 1]))
         climb = draw(st.floats(-0.3, 0.3))
         tip = tip + length * np.array([np.cos(heading), np.sin(heading), climb])
-        # exactly at the singularity (vertical tool) or clear of it: a near miss (under 0.02 rad)
-        # collapses the feed (issue 4, open), which makes an example take minutes
-        tilt = draw(st.one_of(st.just(0.0), st.floats(0.02, 0.4)))
+        # exactly at the singularity (vertical tool) or at least 5 mrad clear of it: near misses
+        # outside the bridged cone still slow the feed a lot (issue 4), and make examples slow
+        tilt = draw(st.one_of(st.just(0.0), st.floats(0.005, 0.4)))
         azimuth = draw(st.floats(-np.pi, np.pi))
         rows.append((tip.copy(), [np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)]))
     feed = draw(st.sampled_from([300, 1200, 3000]))
