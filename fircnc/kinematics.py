@@ -299,8 +299,6 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
     """
     f = _rotary_factor(machine)
     out = q.copy()
-    n = len(q)
-    idx = np.arange(n)
     for free_col, other_col, u_free, sign_free, u_other, sign_other, first in (
             (f.col1, f.col2, f.u1, f.sign1, f.u2, f.sign2, True),
             (f.col2, f.col1, f.u2, f.sign2, f.u1, f.sign1, False)):

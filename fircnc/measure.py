@@ -55,6 +55,44 @@ class LimitPeak:
 QUANTITIES = ("velocity", "acceleration", "jerk")
 
 
+class JointPeaks:
+    """Peak |velocity|, |acceleration|, |jerk| ratio to its limit of every joint over a trajectory
+    fed in consecutive chunks (memory bounded by a chunk): finite differences run across the
+    chunk seams, each assigned to its middle sample (as :func:`limit_ratio_series`), so the
+    peaks equal those of the whole trajectory at once. ``ratio``, ``t`` (s) and ``line`` are
+    (n_joints, 3) arrays: the worst ratio of each joint and quantity, when and on which line.
+    """
+
+    def __init__(self, machine: Machine, rate: float) -> None:
+        n = len(machine.joints)
+        self.limits, self.rate = machine.limit_table(), rate
+        self.ratio = np.full((n, 3), -1.0)
+        self.t = np.zeros((n, 3))
+        self.line = np.zeros((n, 3), dtype=int)
+        self._joints, self._t, self._line = np.empty((0, n)), np.empty(0), np.empty(0, dtype=int)
+
+    def add(self, t: np.ndarray, joints: np.ndarray, line: np.ndarray | None = None) -> None:
+        """Consecutive samples: times (s), joints (internal units) and program lines (optional)."""
+        line = np.zeros(len(t), dtype=int) if line is None else line
+        h = len(self._t)
+        all_joints = np.concatenate([self._joints, joints])
+        all_t, all_line = np.concatenate([self._t, t]), np.concatenate([self._line, line])
+        cols = np.arange(all_joints.shape[1])
+        for q, deriv in enumerate(joint_derivatives(all_joints, self.rate)):
+            begin = max(h - (q + 1), 0)  # the differences that reach a new sample
+            ratio = np.abs(deriv[begin:]) / self.limits[:, q]
+            if not len(ratio):
+                continue
+            best = np.argmax(ratio, axis=0)
+            value = ratio[best, cols]
+            at = begin + best + (q + 2) // 2
+            better = value > self.ratio[:, q]
+            self.ratio[:, q] = np.where(better, value, self.ratio[:, q])
+            self.t[:, q] = np.where(better, all_t[at], self.t[:, q])
+            self.line[:, q] = np.where(better, all_line[at], self.line[:, q])
+        self._joints, self._t, self._line = all_joints[-3:], all_t[-3:], all_line[-3:]
+
+
 def limit_peaks(machine: Machine, joints: np.ndarray, rate: float) -> list[LimitPeak]:
     """Peak |velocity|, |acceleration|, |jerk| of every joint with its ratio to the limit."""
     series = limit_ratio_series(machine, joints, rate)

@@ -14,7 +14,7 @@ from fircnc.engine import Block, PlanResult, collect, stream_plan
 from fircnc.fir import FirChain
 from fircnc.gcode import Program, iter_program, parse_program, program_slice
 from fircnc.machine import Machine, load_machine
-from fircnc.measure import QUANTITIES, LimitPeak, limit_peaks, limit_ratio_series
+from fircnc.measure import QUANTITIES, JointPeaks, LimitPeak, limit_peaks
 from fircnc.errors import FircncError
 from fircnc.planner import PlanOptions, matched_fir_delays, plan_window
 
@@ -30,8 +30,7 @@ class StreamSummary:
         self.max_scale = 1.0
         self.passes = self.windows = 0
         self.counts: dict[str, int] = {}
-        self.worst: tuple[float, int, int, float] = (-1.0, 0, 0, 0.0)  # ratio, joint, quantity, value
-        self._tail = np.empty((0, len(machine.joints)))
+        self._peaks = JointPeaks(machine, options.servo_rate)
         self._td = FirChain(options.fir_delays).total_delay
 
     def add(self, block: Block) -> None:
@@ -49,14 +48,15 @@ class StreamSummary:
             self.axis_error = max(self.axis_error, float(block.axis_error.max()))
         self.passes = max(self.passes, block.passes)
         self.windows += 1
-        joints = np.concatenate([self._tail, block.joints])
-        ratios = limit_ratio_series(self.machine, joints, self.options.servo_rate)[len(self._tail):]
-        if len(ratios):
-            i, q, j = np.unravel_index(int(np.argmax(ratios)), ratios.shape)
-            if ratios[i, q, j] > self.worst[0]:
-                self.worst = (float(ratios[i, q, j]), int(j), int(q),
-                              float(ratios[i, q, j] * self.machine.limit_table()[j, q]))
-        self._tail = joints[-3:]
+        self._peaks.add(block.t, block.joints)
+
+    @property
+    def worst(self) -> tuple[float, int, int, float]:
+        """The worst joint limit ratio measured so far: ratio, joint, quantity, value (internal units)."""
+        peaks = self._peaks
+        j, q = np.unravel_index(int(np.argmax(peaks.ratio)), peaks.ratio.shape)
+        ratio = max(float(peaks.ratio[j, q]), 0.0)
+        return ratio, int(j), int(q), ratio * float(peaks.limits[j, q])
 
     def add_counts(self, counts: dict[str, int]) -> None:
         for key, value in counts.items():

@@ -15,7 +15,7 @@ import numpy as np
 from fircnc.gcode import Program
 from fircnc.kinematics import forward_kinematics
 from fircnc.machine import Machine
-from fircnc.measure import QUANTITIES, angle_between, joint_derivatives, segment_projection
+from fircnc.measure import QUANTITIES, JointPeaks, angle_between, segment_projection
 
 UNIT_SUFFIX = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}
 
@@ -110,17 +110,12 @@ class ReportBuilder:
         self.tip = (-1.0, 0, 0.0)  # deviation, line, t
         self.axis = (-1.0, 0, 0.0)
         self.corner = (0.0, 0.0)
-        self.peak_ratio = np.full((n, 3), -1.0)
-        self.peak_t = np.zeros((n, 3))
-        self.peak_line = np.zeros((n, 3), dtype=int)
         self.low, self.high = np.full(n, np.inf), np.full(n, -np.inf)
         self.speed_sum, self.speed_count = 0.0, 0
         self.speed_hist = np.zeros(len(SPEED_BINS) + 1, dtype=np.int64)
-        self._tail_joints = np.empty((0, n))
         self._tail_tip = np.empty((0, 3))
-        self._tail_t = np.empty(0)
-        self._tail_line = np.empty(0, dtype=int)
         self._rate = np.nan
+        self.peaks: JointPeaks | None = None
 
     def add(self, t: np.ndarray, joints: np.ndarray, tip_error: np.ndarray, axis_error: np.ndarray,
             line: np.ndarray) -> None:
@@ -129,6 +124,7 @@ class ReportBuilder:
         if self.samples == 0:
             self.t_first = float(t[0])
             self._rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+            self.peaks = JointPeaks(self.machine, self._rate)
         self.samples += len(t)
         self.t_last = float(t[-1])
         i, j = int(np.argmax(tip_error)), int(np.argmax(axis_error))
@@ -138,26 +134,7 @@ class ReportBuilder:
             self.axis = (float(axis_error[j]), int(line[j]), float(t[j]))
         self.low = np.minimum(self.low, joints.min(axis=0))
         self.high = np.maximum(self.high, joints.max(axis=0))
-        h = len(self._tail_t)
-        all_joints = np.concatenate([self._tail_joints, joints])
-        all_t = np.concatenate([self._tail_t, t])
-        all_line = np.concatenate([self._tail_line, line])
-        limits = self.machine.limit_table()
-        cols = np.arange(len(self.machine.joints))
-        for q, deriv in enumerate(joint_derivatives(all_joints, self._rate)):
-            # differences not counted with the chunk before: those reaching a new sample; each is
-            # assigned to its middle sample, as in limit_ratio_series
-            begin = max(h - (q + 1), 0)
-            ratio = np.abs(deriv[begin:]) / limits[:, q]
-            if not len(ratio):
-                continue
-            best = np.argmax(ratio, axis=0)
-            value = ratio[best, cols]
-            at = begin + best + (q + 2) // 2
-            better = value > self.peak_ratio[:, q]
-            self.peak_ratio[:, q] = np.where(better, value, self.peak_ratio[:, q])
-            self.peak_t[:, q] = np.where(better, all_t[at], self.peak_t[:, q])
-            self.peak_line[:, q] = np.where(better, all_line[at], self.peak_line[:, q])
+        self.peaks.add(t, joints, line)
         tip, _ = forward_kinematics(self.machine, joints)
         all_tip = np.concatenate([self._tail_tip[-1:], tip])
         speed = np.linalg.norm(np.diff(all_tip, axis=0), axis=1) * self._rate
@@ -165,7 +142,6 @@ class ReportBuilder:
         self.speed_sum += float(moving.sum())
         self.speed_count += len(moving)
         self.speed_hist += np.bincount(np.searchsorted(SPEED_BINS, moving), minlength=len(self.speed_hist))
-        self._tail_joints, self._tail_t, self._tail_line = all_joints[-3:], all_t[-3:], all_line[-3:]
         self._tail_tip = tip[-1:]
 
     def add_corners(self, distance: np.ndarray, angle: np.ndarray) -> None:
@@ -188,13 +164,14 @@ class ReportBuilder:
                               f"(tolerance {orientation_tolerance:g} rad) at t = {axis_t:.3f} s")
         limits = machine.limit_table()
         low, high = machine.ranges()
+        peaks = self.peaks if self.peaks is not None else JointPeaks(machine, 1.0)
         joint_reports = []
         for j, joint in enumerate(machine.joints):
             scale = joint.user_scale
             table = {}
             for q, quantity in enumerate(QUANTITIES):
-                ratio = max(float(self.peak_ratio[j, q]), 0.0)
-                peak, line, t = ratio * limits[j, q] * scale, int(self.peak_line[j, q]), float(self.peak_t[j, q])
+                ratio = max(float(peaks.ratio[j, q]), 0.0)
+                peak, line, t = ratio * limits[j, q] * scale, int(peaks.line[j, q]), float(peaks.t[j, q])
                 table[quantity] = {"peak": peak, "ratio": ratio, "t": t, "line": line}
                 if ratio > 1.0 + 1e-9:
                     violations.append(f"line {line}: joint {joint.name} {quantity} {peak:.6g} "
