@@ -207,8 +207,10 @@ def report(programs: tuple[str, ...], machine: str, log: Path | None, tolerance:
            jobs: int | None, exclude: tuple[str, ...], plot_dir: Path | None) -> None:
     """Check programs (files, directories, globs) against tolerances and joint limits.
 
-    Every servo sample is measured. Exit code 0: all within tolerances and limits; 1: some
-    are not; 2: bad input (bad files are reported and the batch goes on).
+    Each program is planned window by window (as interpolate does) and every servo sample is
+    measured as it comes, in memory bounded by the window (--plot plans in memory). Exit code
+    0: all within tolerances and limits; 1: some are not; 2: bad input (bad files are
+    reported and the batch goes on).
     """
     import json
     import os
