@@ -310,7 +310,8 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
     The stretches are solved in one inverse-kinematics call where no sample is near a
     singularity (the motion is continuous within each; between them the solution continues
     on the nearest branch and turn), else one by one from the joints ``start_joints[k]``
-    (mm, rad) where the move starts; differences never span two stretches.
+    (mm, rad) where the move starts; differences never span two stretches. Raises
+    :class:`UnreachableError` whose ``index`` is the place in ``moves`` of the move that fails.
     """
     moves = np.asarray(moves, dtype=int)
     first = np.ceil(plan.start[moves] * rate - 1e-9).astype(int) - REST_TICKS
@@ -326,13 +327,17 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
     singular = np.zeros(len(moves), dtype=bool)
     np.logical_or.at(singular, segment, free.any(axis=(1, 2)))
     joints = np.empty((len(t), len(machine.joints)))
-    plain = ~singular[segment]
-    if plain.any():
-        k0 = int(np.argmax(~singular))
-        joints[plain] = inverse_kinematics(machine, tip[plain], axis[plain], start=start_joints[k0], singular_cone=cone)
+    def solve(rows: np.ndarray, start: np.ndarray) -> None:
+        try:
+            joints[rows] = inverse_kinematics(machine, tip[rows], axis[rows], start=start, singular_cone=cone)
+        except UnreachableError as exc:  # named by the move (its place in ``moves``), not the sample
+            raise UnreachableError(str(exc), int(segment[rows[exc.index]])) from None
+
+    plain = np.where(~singular[segment])[0]
+    if len(plain):
+        solve(plain, start_joints[int(np.argmax(~singular))])
     for k in np.where(singular)[0]:
-        rows = slice(begins[k], begins[k] + counts[k])
-        joints[rows] = inverse_kinematics(machine, tip[rows], axis[rows], start=start_joints[k], singular_cone=cone)
+        solve(np.arange(begins[k], begins[k] + counts[k]), start_joints[k])
     # a difference counts for the move if the sample it is assigned to (as in
     # limit_ratio_series) is one where the move is under way (as in move_limit_ratios)
     under_way = (t >= plan.start[moves][segment] - 1e-12) & (t < plan.end[moves][segment])
@@ -519,7 +524,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
                 ratio[redo] = rest_to_rest_ratios(plan, redo, machine, rate, win.cone, move_start_joints[redo])
             except UnreachableError as exc:
                 raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source,
-                                  int(plan.lines[redo[0]])) from None
+                                  int(plan.lines[redo[exc.index]])) from None
         # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
         # moves once found over in sequence (the ticks fell differently on them) aim lower
         aim = np.where(in_sequence, SEQUENCE_AIM, EXACT_STOP_AIM)
