@@ -302,7 +302,7 @@ REST_TICKS = 3  # samples at rest before and after a move measured alone
 
 
 def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: float, cone: float,
-                        start_joints: np.ndarray) -> np.ndarray:
+                        start_joints: np.ndarray) -> tuple[np.ndarray, bool]:
     """(len(moves), 3): worst joint velocity, acceleration and jerk ratio of each listed move of
     an exact-stop plan (no overlaps), each sampled on its own stretch of the plan's servo ticks
     (from a few ticks before it starts until a few after it ends, at rest on both sides).
@@ -312,6 +312,7 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
     on the nearest branch and turn), else one by one from the joints ``start_joints[k]``
     (mm, rad) where the move starts; differences never span two stretches. Raises
     :class:`UnreachableError` whose ``index`` is the place in ``moves`` of the move that fails.
+    Also returns whether any stretch came near a singularity.
     """
     moves = np.asarray(moves, dtype=int)
     first = np.ceil(plan.start[moves] * rate - 1e-9).astype(int) - REST_TICKS
@@ -348,7 +349,7 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
         counts = (segment[:-span] == segment[span:]) & under_way[middle:middle + len(deriv)]
         worst = np.where(counts, (np.abs(deriv) / limits[:, order]).max(axis=1), 0.0)
         np.maximum.at(out[:, order], segment[:-span], worst)
-    return out
+    return out, bool(singular.any())
 
 
 TIME_SCALING_ORDER = np.array([1.0, 2.0, 3.0])
@@ -508,12 +509,14 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
     feasible_at, over_at = np.full(moves, np.inf), np.zeros(moves)
     in_sequence = np.zeros(moves, dtype=bool)
     last_step, last_worst = np.ones(moves), np.zeros(moves)
+    singular_since = False  # a stretch measured since the last whole-plan run came near a singularity
     for step in range(FEED_STEPS):
         if progress:
             progress("feed scaling", step + 1, FEED_STEPS)
         plan = win.make_plan(win.pulses(scale), zero, 0.0)
         if full:
             traj = win.run(plan, scale, near=start_joints)
+            singular_since = False
             first, stop = active_range(plan, traj.t)
             ratio = move_limit_ratios(limit_ratio_series(machine, traj.joints, rate), first, stop, moves)
             # each move's joints where it starts: later passes re-measure only the moves they slowed
@@ -521,7 +524,9 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         else:
             ratio = ratio.copy()
             try:
-                ratio[redo] = rest_to_rest_ratios(plan, redo, machine, rate, win.cone, move_start_joints[redo])
+                ratio[redo], near_singular = rest_to_rest_ratios(plan, redo, machine, rate, win.cone,
+                                                                 move_start_joints[redo])
+                singular_since |= near_singular
             except UnreachableError as exc:
                 raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source,
                                   int(plan.lines[redo[exc.index]])) from None
@@ -560,7 +565,9 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         new = np.where(free_move, new, scale)
         changed = np.abs(new - scale) > 1e-12 * scale
         if not changed.any():
-            if full:
+            if full or not singular_since:
+                # stretches clear of singularities sample the plan's own ticks with the same
+                # inverse kinematics as in sequence: only a bridged free axis can differ there
                 break
             full = True  # converged move by move: measured once more in sequence before it counts
             continue
