@@ -55,6 +55,30 @@ class LimitPeak:
 QUANTITIES = ("velocity", "acceleration", "jerk")
 
 
+class BackwardDifferences:
+    """Backward differences of joint samples fed in consecutive blocks, at the servo rate: for
+    each new sample its velocity, acceleration and jerk (per s^k, the joints' own units), NaN
+    where no earlier sample exists; a tail of the last samples carries them across block seams."""
+
+    def __init__(self, n_joints: int, rate: float, orders: int = 3) -> None:
+        self.rate, self.orders = rate, orders
+        self._tail = np.empty((0, n_joints))
+
+    def add(self, joints: np.ndarray) -> list[np.ndarray]:
+        """[(N, n) first difference, second, ...] for the N new samples of ``joints``."""
+        both = np.concatenate([self._tail, joints])
+        h, out, d = len(self._tail), [], both
+        for order in range(1, self.orders + 1):
+            d = np.diff(d, axis=0) * self.rate
+            values = np.full(joints.shape, np.nan)
+            keep = d[max(h - order, 0):]  # differences ending at a new sample
+            if len(keep):
+                values[len(joints) - len(keep):] = keep
+            out.append(values)
+        self._tail = both[-self.orders:]
+        return out
+
+
 class JointPeaks:
     """Peak |velocity|, |acceleration|, |jerk| ratio to its limit of every joint over a trajectory
     fed in consecutive chunks (memory bounded by a chunk): finite differences run across the

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from fircnc.machine import Machine
+from fircnc.measure import BackwardDifferences
 from fircnc.trajectory import Trajectory
 from fircnc.writers.atomic import atomic_path
 
@@ -57,18 +58,6 @@ def quaternions_from_z_to(axis: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q, axis=1, keepdims=True)
 
 
-def si_joint_values(joints: np.ndarray, machine: Machine, rate: float, tail: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Positions, velocities, accelerations in m and rad: backward differences at the servo rate
-    (zero where no earlier sample exists); ``tail`` holds up to two earlier samples (internal units)."""
-    si = np.where(machine.rotary_mask, 1.0, 1e-3)
-    both = np.concatenate([tail, joints]) * si
-    vel = np.zeros_like(both)
-    vel[1:] = np.diff(both, axis=0) * rate
-    acc = np.zeros_like(both)
-    acc[2:] = np.diff(both, 2, axis=0) * rate * rate
-    return both[len(tail):], vel[len(tail):], acc[len(tail):]
-
-
 def _scene(points_mm: np.ndarray) -> dict:
     points = [{"x": p[0] * 1e-3, "y": p[1] * 1e-3, "z": p[2] * 1e-3} for p in points_mm.tolist()]
     return {"deletions": [], "entities": [{
@@ -102,12 +91,14 @@ class McapSink:
         meta = {"machine": machine.name, "fircnc_version": __version__, "servo_rate_hz": repr(rate)}
         meta.update({k: str(v) for k, v in (metadata or {}).items()})
         writer.add_metadata("fircnc", meta)
-        self.tail = np.empty((0, len(machine.joints)))
+        self.differences = BackwardDifferences(len(machine.joints), rate, orders=2)
+        self.si = np.where(machine.rotary_mask, 1.0, 1e-3)  # mm -> m, rad stays
         self.path: list[np.ndarray] = []
 
     def write(self, samples) -> None:
-        pos, vel, acc = si_joint_values(samples.joints, self.machine, self.rate, self.tail)
-        self.tail = np.concatenate([self.tail, samples.joints])[-2:]
+        # backward differences in m and rad, zero where no earlier sample exists
+        pos = samples.joints * self.si
+        vel, acc = (np.nan_to_num(d * self.si) for d in self.differences.add(samples.joints))
         if getattr(samples, "programmed_tip", None) is not None:
             self.path.append(samples.programmed_tip)
         quat = quaternions_from_z_to(samples.axis)

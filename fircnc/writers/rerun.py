@@ -16,6 +16,7 @@ import numpy as np
 
 from fircnc.errors import FircncError
 from fircnc.machine import Machine
+from fircnc.measure import BackwardDifferences
 from fircnc.trajectory import Trajectory
 from fircnc.writers.atomic import atomic_path
 
@@ -38,7 +39,7 @@ class RerunSink:
 
     def __init__(self, rec, machine: Machine, rate: float) -> None:
         self.rec, self.machine, self.rate = rec, machine, rate
-        self.tail = np.empty((0, len(machine.joints)))
+        self.differences = BackwardDifferences(len(machine.joints), rate)
         self.last_tip: np.ndarray | None = None
         self.last_programmed: np.ndarray | None = None
         self.count = self.blocks = 0
@@ -69,23 +70,18 @@ class RerunSink:
                     static=True)
         rec.send_columns("tool", indexes=[_time_column(t)], columns=rr.Transform3D.columns(translation=samples.tip))
         scale = self.machine.user_scale
-        joints = np.concatenate([self.tail, samples.joints])
-        h = len(self.tail)
-        d = joints
-        for order, name in enumerate(("position", "velocity", "acceleration", "jerk")):
-            if order:
-                d = np.diff(d, axis=0) * self.rate
-            first = max(h - order, 0)  # rows of d that end inside this block
-            if first >= len(d):
+        series = [samples.joints] + self.differences.add(samples.joints)
+        for name, values in zip(("position", "velocity", "acceleration", "jerk"), series):
+            defined = ~np.isnan(values[:, 0])  # the first samples have no earlier ones to differ from
+            if not defined.any():
                 continue
-            times = t[first + order - h:]
+            times = t[defined]
             for j, joint in enumerate(self.machine.joints):
                 rec.send_columns(f"joints/{joint.name}/{name}", indexes=[_time_column(times)],
-                                 columns=rr.Scalars.columns(scalars=d[first:, j] * scale[j]))
+                                 columns=rr.Scalars.columns(scalars=values[defined, j] * scale[j]))
         for name, values in (("tool_tip", tip_error), ("tool_axis", axis_error)):
             if values is not None:
                 rec.send_columns(f"errors/{name}", indexes=[_time_column(t)], columns=rr.Scalars.columns(scalars=values))
-        self.tail = joints[-3:]
         self.count += n
         self.blocks += 1
         self.t_end = float(t[-1])
