@@ -127,11 +127,18 @@ def contour_overlap(tip_disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarr
     The local two-pulse blend around corner k, in the closed form, is
     P(t) = corner - D_k (1 - f_k(t)) + D_k+1 f_k+1(t); its largest distance to the two segments
     over the blend window grows with T_k, and a bracketed root find (Illinois) gives the largest
-    T_k found within the tolerance (a 1-D root find per corner, all corners at once). ``tip_disp`` (K,3) mm, ``pulse`` (K) s.
+    T_k found within the tolerance (a 1-D root find per corner, all corners at once).
+    ``tip_disp`` (K,3) mm, ``pulse`` (K) s, ``tolerance`` (K-1) mm.
     """
+    return contour_pair_overlap(tip_disp[:-1], tip_disp[1:], pulse[:-1], pulse[1:], tolerance, fir, points,
+                                iterations)
+
+
+def _blend_deviation(d1: np.ndarray, d2: np.ndarray, tv1: np.ndarray, tv2: np.ndarray, fir: FirChain,
+                     points: int) -> Callable[[np.ndarray], np.ndarray]:
+    """The function T_k -> largest distance (mm) of the two-pulse blend of moves ``d1``, ``d2``
+    (n,3 mm; pulses ``tv1``, ``tv2`` s) from the two segments, for n corners at once."""
     td = fir.total_delay
-    d1, d2 = tip_disp[:-1], tip_disp[1:]
-    tv1, tv2 = pulse[:-1], pulse[1:]
     u = np.linspace(0.0, 1.0, points)
 
     def distance(tk: np.ndarray, uu: np.ndarray) -> np.ndarray:
@@ -167,16 +174,31 @@ def contour_overlap(tip_disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarr
             f1, f2 = np.where(left, f2, fresh), np.where(left, fresh, f1)
         return np.maximum(coarse.max(axis=1), np.maximum(f1, f2))
 
+    return deviation
+
+
+def contour_pair_overlap(d1: np.ndarray, d2: np.ndarray, tv1: np.ndarray, tv2: np.ndarray, tolerance: np.ndarray,
+                         fir: FirChain, points: int = 32, iterations: int = 6) -> np.ndarray:
+    """:func:`contour_overlap` for independent corners, each given by its two moves ``d1``,
+    ``d2`` (n,3 mm) and pulses ``tv1``, ``tv2`` (n, s). A corner whose full overlap (T_k = Td)
+    stays within its tolerance takes it; only the others are root-found."""
+    td = fir.total_delay
+    tolerance = np.asarray(tolerance, dtype=float) * np.ones(len(d1))
+    out = np.full(len(d1), td)
+    full = _blend_deviation(d1, d2, tv1, tv2, fir, points)(out)
+    todo = np.where(full > tolerance)[0]
+    if not len(todo):
+        return out
+    deviation = _blend_deviation(d1[todo], d2[todo], tv1[todo], tv2[todo], fir, points)
     # Illinois (regula falsi with halving of the stale end's value) on the cube roots, which
     # are nearly linear in T_k (the deviation grows as T_k^3 while T_k <= 2 T2, Eq. 9):
     # lo stays within the tolerance, hi over it; both close in on the root, lo is returned
-    level = np.cbrt(np.asarray(tolerance, dtype=float) * np.ones(len(d1)))
-    lo = np.zeros(len(d1))
-    hi = np.full(len(d1), td)
+    level = np.cbrt(tolerance[todo])
+    lo = np.zeros(len(todo))
+    hi = np.full(len(todo), td)
     g_lo = -level
-    g_hi = np.cbrt(deviation(hi)) - level
-    fits = g_hi <= 0
-    side = np.zeros(len(d1))
+    g_hi = np.cbrt(full[todo]) - level
+    side = np.zeros(len(todo))
     for _ in range(iterations):
         with np.errstate(divide="ignore", invalid="ignore"):
             mid = np.where(g_hi > g_lo, hi - g_hi * (hi - lo) / (g_hi - g_lo), 0.5 * (lo + hi))
@@ -187,7 +209,8 @@ def contour_overlap(tip_disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarr
         lo, g_lo = np.where(ok, mid, lo), np.where(ok, g, np.where(side < 0, 0.5 * g_lo, g_lo))
         hi, g_hi = np.where(ok, hi, mid), np.where(ok, np.where(side > 0, 0.5 * g_hi, g_hi), g)
         side = np.where(ok, 1.0, -1.0)
-    return np.where(fits, td, lo)
+    out[todo] = lo
+    return out
 
 
 def corner_overlaps(way: np.ndarray, pulse: np.ndarray, axis: np.ndarray, corner_pos: np.ndarray,
@@ -210,21 +233,12 @@ def corner_overlaps(way: np.ndarray, pulse: np.ndarray, axis: np.ndarray, corner
         vel = disp / p[..., None]
         dv = vel[:, 1] - vel[:, 0]
         if options.tolerance_mode == "contour":
-            t_p = _contour_pairs(disp[:, :, :3], p, corner_pos[c], fir)
+            t_p = contour_pair_overlap(disp[:, 0, :3], disp[:, 1, :3], p[:, 0], p[:, 1], corner_pos[c], fir)
         else:
             t_p = tool_tip_overlap(dv[:, :3], corner_pos[c], fir)
         t_o = orientation_overlap(dv[:, :3], dv[:, 3:], axis[c + 1], corner_ori[c], options.tool_offset, fir)
         out[lo:lo + 4096] = np.where((corner_pos[c] <= 0) | (corner_ori[c] <= 0), 0.0, np.minimum(t_p, t_o))
     return out
-
-
-def _contour_pairs(disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarray, fir: FirChain) -> np.ndarray:
-    """:func:`contour_overlap` for independent corners given as (n, 2, 3) move pairs."""
-    n = len(disp)
-    tips = disp.reshape(2 * n, 3)
-    pulses = pulse.reshape(2 * n)
-    # corners 0, 2, 4, ... of the interleaved list are the wanted ones (odd ones are fillers)
-    return contour_overlap(tips, pulses, np.repeat(tolerance, 2)[:-1], fir)[::2]
 
 
 def _first_unreachable(machine: Machine, program: Program) -> int | None:
