@@ -102,3 +102,60 @@ def test_an_axis_no_rotary_setting_reaches_is_a_one_line_error(tmp_path):
     result = CliRunner().invoke(main, ["interpolate", str(path), "-m", "nutating-45", "-o", str(tmp_path / "o.csv")])
     assert result.exit_code == 2 and result.output.startswith(f"{path}:3: ") and "Traceback" not in result.output
     assert not (tmp_path / "o.csv").exists()
+
+
+def test_an_over_limit_sample_takes_the_cheaper_repair():
+    """A sample 50 % over a limit while short moves are under way is repaired by feed (a cut of
+    1.5 costs 0.5 x their 40 ms of pulses, less than their corners' overlaps); the same sample
+    between long moves shortens the corner's overlap instead; a committed move cannot be slowed."""
+    from fircnc.planner import LIMIT_SHRINK, _limit_shrink
+
+    ratios = np.zeros((1, 3, 5))
+    ratios[0, 2, 0] = 1.5  # jerk of the first joint
+    first, stop = np.array([1]), np.array([3])  # moves 1 and 2 under way, corners 0..2 near
+    overlap = np.full(3, 0.15)
+    order = np.ones(4)
+    short = np.array([0.02, 0.02, 0.02, 0.02])
+    factor, by_feed = _limit_shrink(ratios, first, stop, short, overlap, np.ones(3), order)
+    assert by_feed[0] and np.all(factor == 1.0)
+    long = np.array([2.0, 2.0, 2.0, 2.0])
+    factor, by_feed = _limit_shrink(ratios, first, stop, long, overlap, np.ones(3), order)
+    assert not by_feed[0] and np.all(factor[:3] == LIMIT_SHRINK)
+    committed = np.array([0.02, np.inf, 0.02, 0.02])
+    factor, by_feed = _limit_shrink(ratios, first, stop, committed, overlap, np.ones(3), order)
+    assert not by_feed[0]
+    # a move whose feed cuts have hardly helped (exponent 0.25): the feed cut costs 1.5^4 - 1
+    factor, by_feed = _limit_shrink(ratios, first, stop, np.full(4, 0.1), overlap, np.ones(3), np.full(4, 0.25))
+    assert not by_feed[0]
+    factor, by_feed = _limit_shrink(ratios, first, stop, np.full(4, 0.1), overlap, np.ones(3), order)
+    assert by_feed[0]  # 0.5 x 0.2 s = 0.1 s < 0.45 s of overlaps
+
+
+def test_the_fir_width_model_brings_a_straight_move_to_its_limit_in_one_step(tmp_path):
+    """For straight joint motion the box-chain model of rest_to_rest_step is exact: from the
+    ratios measured at the programmed feed, one step lands the measured peak at the aim, both for
+    a long move (its pulse the widest box) and a short one (shorter than the filters, but several
+    servo periods long: the finite differences of a pulse of one or two periods read low)."""
+    from fircnc.fir import FirChain
+    from fircnc.gcode import parse_program
+    from fircnc.planner import rest_to_rest_ratios, rest_to_rest_step, waypoints_pq, programmed_pulses
+    from fircnc.trajectory import Plan, layout
+
+    machine = load_machine("trunnion-ac")
+    fir = FirChain((0.1, 0.06))
+    for length in (40.0, 3.0):
+        path = write_program(tmp_path, f"G21 G90 G94\nG1 X0 Y0 Z0 I0 J0 K1 F12000\nX{length}\n")
+        program = parse_program(path, machine)
+        way = waypoints_pq(program, 1.0)
+
+        def ratios(pulse):
+            plan = Plan(way, layout(pulse, np.zeros(0), program.dwell, fir.total_delay), pulse, np.zeros(0), fir, 1.0,
+                        program.move_lines, program.feed)
+            return rest_to_rest_ratios(plan, np.array([0]), machine, 1000.0, 0.0, np.zeros((1, 5)))[0]
+
+        pulse = programmed_pulses(program, machine, way)
+        before = ratios(pulse)
+        assert before.max() > 1.5  # 200 mm/s programmed against 30 mm/s
+        alpha = rest_to_rest_step(before, pulse, fir.delays, aim=0.98)
+        after = ratios(pulse * alpha).max()
+        assert 0.98 * 0.99 <= after <= 0.98 * 1.01, (length, before, alpha, after)
