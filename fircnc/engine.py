@@ -17,7 +17,7 @@ by the window, not the program. No I/O: input is an iterable of program pieces.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Iterable, Iterator
 
 import numpy as np
@@ -80,10 +80,13 @@ class Block:
 class PlanResult(WindowPlan):
     """A whole program's plan, its samples, and what it took (the fields of a
     :class:`~fircnc.planner.WindowPlan` for all its windows): ``feed_scale`` is alpha per move
-    (>= 1); ``exact_stop_duration`` the G61 cycle of the same feeds, s."""
+    (>= 1); ``exact_stop_duration`` the G61 cycle of the same feeds, s; the paper's corner
+    errors at each blend midpoint, ``corner_distance`` mm and ``corner_angle`` rad (Eqs. 10-11)."""
 
     exact_stop_duration: float = 0.0
     windows: int = 1
+    corner_distance: np.ndarray = field(default_factory=lambda: np.empty(0), repr=False)
+    corner_angle: np.ndarray = field(default_factory=lambda: np.empty(0), repr=False)
 
 
 def _clear_of_singularity(machine: Machine, program: Program, margin: float) -> np.ndarray:
@@ -221,7 +224,7 @@ def collect(blocks: Iterable[Block], program: Program, machine: Machine, options
     return PlanResult(plan, traj, cat("feed_scale"), cat("position_tolerance"), cat("orientation_tolerance"),
                       max(b.passes for b in blocks), cat("exact_stop_pulse"), cat("tip_error"), cat("axis_error"),
                       cat("nearest"), float(sum(b.exact_stop_time for b in blocks)),
-                      len(blocks))
+                      len(blocks), cat("corner_distance"), cat("corner_angle"))
 
 
 def plan_program(program: Program, machine: Machine, options: PlanOptions,

@@ -14,46 +14,71 @@ from fircnc.engine import Block, PlanResult, collect, stream_plan
 from fircnc.fir import FirChain
 from fircnc.gcode import Program, iter_program, parse_program, program_slice
 from fircnc.machine import Machine, load_machine
-from fircnc.measure import QUANTITIES, JointPeaks, LimitPeak, limit_peaks
+from fircnc.measure import QUANTITIES, LimitPeak, limit_peaks
+from fircnc.report import ProgramReport, ReportBuilder
 from fircnc.errors import FircncError
 from fircnc.planner import PlanOptions, matched_fir_delays, plan_window
 
 
 class StreamSummary:
     """Running totals of a planned program, fed one :class:`~fircnc.engine.Block` at a time:
-    what ``fircnc interpolate`` prints. Joint peaks are finite differences across block seams."""
+    what ``fircnc interpolate`` prints, and the measured :class:`~fircnc.report.ProgramReport`
+    of ``fircnc report`` (a :class:`~fircnc.report.ReportBuilder` fed the same blocks: joint
+    peaks are finite differences across block seams)."""
 
     def __init__(self, machine: Machine, options: PlanOptions, source: str) -> None:
         self.machine, self.options, self.source = machine, options, source
-        self.moves = self.blended = self.corners = self.samples = self.scaled = 0
-        self.exact_stop_duration = self.duration = self.tip_error = self.axis_error = 0.0
+        self.moves = self.blended = self.corners = self.scaled = 0
+        self.exact_stop_duration = self.duration = 0.0
         self.max_scale = 1.0
         self.passes = self.windows = 0
         self.counts: dict[str, int] = {}
-        self._peaks = JointPeaks(machine, options.servo_rate)
+        self.measured = ReportBuilder(machine, source, options.servo_rate)
+        self._tolerance = np.zeros(2)  # the loosest position (mm) and orientation (rad) tolerance
+        self._feed = -np.inf  # the highest programmed feed, mm/s
         self._td = FirChain(options.fir_delays).total_delay
 
     def add(self, block: Block) -> None:
         self.moves += len(block.pulse)
         self.blended += int((block.overlap > 0).sum())
         self.corners += len(block.overlap)
-        self.samples += len(block.t)
         self.scaled += int((block.feed_scale > 1.0 + 1e-9).sum())
         if len(block.feed_scale):
             self.max_scale = max(self.max_scale, float(block.feed_scale.max()))
             self.duration = max(self.duration, float((block.start + block.pulse).max()) + self._td)
         self.exact_stop_duration += block.exact_stop_time
-        if len(block.t):
-            self.tip_error = max(self.tip_error, float(block.tip_error.max()))
-            self.axis_error = max(self.axis_error, float(block.axis_error.max()))
         self.passes = max(self.passes, block.passes)
         self.windows += 1
-        self._peaks.add(block.t, block.joints)
+        self.measured.add(block.t, block.joints, block.tip, block.tip_error, block.axis_error, block.line)
+        self.measured.add_corners(block.corner_distance, block.corner_angle)
+        self._tolerance = np.maximum(self._tolerance, [np.max(block.position_tolerance, initial=0.0),
+                                                       np.max(block.orientation_tolerance, initial=0.0)])
+        self._feed = float(np.fmax.reduce(block.programmed_feed, initial=self._feed))
+
+    @property
+    def samples(self) -> int:
+        return self.measured.samples
+
+    @property
+    def tip_error(self) -> float:
+        """The worst measured tool-tip deviation so far, mm."""
+        return max(self.measured.tip[0], 0.0)
+
+    @property
+    def axis_error(self) -> float:
+        """The worst measured tool-axis deviation so far, rad."""
+        return max(self.measured.axis[0], 0.0)
+
+    def report(self) -> ProgramReport:
+        """The measured report of everything fed so far (see :mod:`fircnc.report`)."""
+        feed = self._feed if np.isfinite(self._feed) else float("nan")
+        return self.measured.finish(float(self._tolerance[0]), float(self._tolerance[1]), feed, self.blended,
+                                    self.corners)
 
     @property
     def worst(self) -> tuple[float, int, int, float]:
         """The worst joint limit ratio measured so far: ratio, joint, quantity, value (internal units)."""
-        peaks = self._peaks
+        peaks = self.measured.joint_peaks
         j, q = np.unravel_index(int(np.argmax(peaks.ratio)), peaks.ratio.shape)
         ratio = max(float(peaks.ratio[j, q]), 0.0)
         return ratio, int(j), int(q), ratio * float(peaks.limits[j, q])
@@ -204,57 +229,19 @@ def stream(program_path: str | Path, machine: str | Path | Machine | None = None
     return Stream(mach, opts, summary, _summarised(stream_plan(pieces(), mach, opts, progress), summary))
 
 
-def corner_errors(interp: Interpolation) -> tuple[np.ndarray, np.ndarray]:
-    """The paper's corner errors at every blend midpoint: distance (mm) and angle (rad), Eqs. (10)-(11)."""
-    from fircnc.measure import angle_between
-    from fircnc.trajectory import poses
-
-    plan = interp.result.plan
-    tip, axis = poses(plan, plan.blend_midpoints())
-    corner = interp.program
-    return (np.linalg.norm(tip - corner.tip[1:-1], axis=1), angle_between(axis, corner.axis[1:-1]))
-
-
-def _report_totals(builder, position_tolerance: float, orientation_tolerance: float, feeds: np.ndarray,
-                   blended: int, corners: int):
-    programmed = feeds[np.isfinite(feeds)]
-    return builder.finish(position_tolerance, orientation_tolerance,
-                          float(programmed.max()) if len(programmed) else float("nan"), blended, corners)
-
-
-def report_for(interp: Interpolation):
-    """Measure an interpolation's own output in memory (see :mod:`fircnc.report`)."""
-    from fircnc.report import ReportBuilder
-
-    r = interp.result
-    traj = r.trajectory
-    builder = ReportBuilder(interp.machine, interp.program.source)
-    builder.add(traj.t, traj.joints, r.tip_error, r.axis_error, interp.program.move_lines[r.nearest])
-    builder.add_corners(*corner_errors(interp))
-    return _report_totals(builder, float(np.max(r.position_tolerance)), float(np.max(r.orientation_tolerance)),
-                          interp.program.feed, int((r.plan.overlap > 0).sum()), len(r.plan.overlap))
+def report_for(interp: Interpolation) -> ProgramReport:
+    """Measure an interpolation's own output (see :mod:`fircnc.report`): its summary's report."""
+    return interp.summary.report()
 
 
 def report_stream(program_path: str | Path, machine: str | Path | Machine | None = None, progress=None,
-                  **options):
+                  **options) -> ProgramReport:
     """Plan a program window by window (:func:`stream`) and measure each block as it comes:
     the report of :func:`report_for` in memory bounded by the window."""
-    from fircnc.report import ReportBuilder
-
     planned = stream(program_path, machine, progress, **options)
-    builder = ReportBuilder(planned.machine, str(program_path))
-    tol_p = tol_o = 0.0
-    feed = -np.inf
-    blended = corners = 0
-    for block in planned:
-        builder.add(block.t, block.joints, block.tip_error, block.axis_error, block.line)
-        builder.add_corners(block.corner_distance, block.corner_angle)
-        tol_p = max(tol_p, float(np.max(block.position_tolerance, initial=0.0)))
-        tol_o = max(tol_o, float(np.max(block.orientation_tolerance, initial=0.0)))
-        feed = float(np.fmax.reduce(block.programmed_feed, initial=feed))
-        blended += int((block.overlap > 0).sum())
-        corners += len(block.overlap)
-    return _report_totals(builder, tol_p, tol_o, np.array([feed if np.isfinite(feed) else np.nan]), blended, corners)
+    for _ in planned:
+        pass
+    return planned.summary.report()
 
 
 def report_log(program_path: str | Path, log_path: str | Path, machine: str | Path | Machine | None = None,

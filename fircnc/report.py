@@ -102,7 +102,7 @@ class ReportBuilder:
     a fine log-spaced histogram.
     """
 
-    def __init__(self, machine: Machine, program: str) -> None:
+    def __init__(self, machine: Machine, program: str, rate: float | None = None) -> None:
         self.machine, self.program = machine, program
         n = len(machine.joints)
         self.samples = 0
@@ -114,15 +114,18 @@ class ReportBuilder:
         self.speed_sum, self.speed_count = 0.0, 0
         self.speed_hist = np.zeros(len(SPEED_BINS) + 1, dtype=np.int64)
         self._tail_tip = np.empty((0, 3))
-        self._rate = np.nan
-        self.peaks: JointPeaks | None = None
+        self._rate = np.nan if rate is None else float(rate)
+        self.peaks: JointPeaks | None = None if rate is None else JointPeaks(machine, float(rate))
 
-    def add(self, t: np.ndarray, joints: np.ndarray, tip_error: np.ndarray, axis_error: np.ndarray,
-            line: np.ndarray) -> None:
+
+    def add(self, t: np.ndarray, joints: np.ndarray, tip: np.ndarray, tip_error: np.ndarray,
+            axis_error: np.ndarray, line: np.ndarray) -> None:
+        """Consecutive samples: ``tip`` (N,3) mm is the tool tip the ``joints`` put in the workpiece."""
         if len(t) == 0:
             return
         if self.samples == 0:
             self.t_first = float(t[0])
+        if self.peaks is None:  # a log: its rate from its own times
             self._rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else 1.0
             self.peaks = JointPeaks(self.machine, self._rate)
         self.samples += len(t)
@@ -135,7 +138,6 @@ class ReportBuilder:
         self.low = np.minimum(self.low, joints.min(axis=0))
         self.high = np.maximum(self.high, joints.max(axis=0))
         self.peaks.add(t, joints, line)
-        tip, _ = forward_kinematics(self.machine, joints)
         all_tip = np.concatenate([self._tail_tip[-1:], tip])
         speed = np.linalg.norm(np.diff(all_tip, axis=0), axis=1) * self._rate
         moving = speed[speed > 1e-6]
@@ -143,6 +145,11 @@ class ReportBuilder:
         self.speed_count += len(moving)
         self.speed_hist += np.bincount(np.searchsorted(SPEED_BINS, moving), minlength=len(self.speed_hist))
         self._tail_tip = tip[-1:]
+
+    @property
+    def joint_peaks(self) -> JointPeaks:
+        """The joint peaks measured so far (none yet: all ratios -1)."""
+        return self.peaks if self.peaks is not None else JointPeaks(self.machine, 1.0)
 
     def add_corners(self, distance: np.ndarray, angle: np.ndarray) -> None:
         """The paper's corner errors (mm, rad) at blend midpoints, Eqs. (10)-(11)."""
@@ -164,7 +171,7 @@ class ReportBuilder:
                               f"(tolerance {orientation_tolerance:g} rad) at t = {axis_t:.3f} s")
         limits = machine.limit_table()
         low, high = machine.ranges()
-        peaks = self.peaks if self.peaks is not None else JointPeaks(machine, 1.0)
+        peaks = self.joint_peaks
         joint_reports = []
         for j, joint in enumerate(machine.joints):
             scale = joint.user_scale
@@ -212,7 +219,7 @@ def measure(machine: Machine, program: Program, t: np.ndarray, joints: np.ndarra
     builder = ReportBuilder(machine, program.source)
     tip, axis = forward_kinematics(machine, joints)
     tip_error, axis_error, segment = nearest_on_path(tip, axis, program)
-    builder.add(t, joints, tip_error, axis_error, program.move_lines[segment])
+    builder.add(t, joints, tip, tip_error, axis_error, program.move_lines[segment])
     programmed = program.feed[np.isfinite(program.feed)]
     return builder.finish(position_tolerance, orientation_tolerance,
                           float(programmed.max()) if len(programmed) else float("nan"),

@@ -6,7 +6,7 @@ import pytest
 from conftest import SAMPLES, fd_ratios, unlimited, write_program
 from fircnc.fir import FirChain
 from fircnc.gcode import parse_program
-from fircnc.pipeline import corner_errors, interpolate
+from fircnc.pipeline import interpolate
 from fircnc.planner import orientation_overlap
 from fircnc.writers.csv import read_csv, write_csv
 
@@ -36,7 +36,7 @@ def test_overlap_time_is_125_9_ms(reduced):
 
 
 def test_corner_errors_at_blend_midpoint(reduced):
-    dist, angle = corner_errors(reduced)
+    dist, angle = reduced.result.corner_distance, reduced.result.corner_angle
     assert dist[0] == pytest.approx(0.300, abs=5e-4)  # exactly the tolerance, Eq. (9)
     assert angle[0] == pytest.approx(0.0154, abs=5e-5)  # 15.4 mrad, Eqs. (10)-(11)
 
