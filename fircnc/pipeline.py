@@ -151,20 +151,45 @@ def fir_candidates(program: Program, machine: Machine) -> list[tuple[float, floa
     return [tuple(sorted(p, reverse=True)) for p in pairs if min(p) >= floor - 1e-12]
 
 
+REFINE_STEP = 0.9  # fir: auto then shortens one delay at a time by this factor ...
+REFINE_TRIALS = 4  # ... in up to this many more trials, while that finishes sooner
+
+
 def choose_fir(program: Program, machine: Machine, options: dict) -> tuple[float, ...]:
     """``fir: auto``: of :func:`fir_candidates`, the delays that finish the program's first
-    ``FIR_TRIAL_MOVES`` moves soonest within the tolerances and limits (each fully planned)."""
+    ``FIR_TRIAL_MOVES`` moves soonest within the tolerances and limits (each fully planned),
+    then shortened one delay at a time (by ``REFINE_STEP``, none below the machine's
+    ``fir_min_delay``) while the trial finishes sooner."""
     trial = program_slice(program, 0, min(program.move_count, FIR_TRIAL_MOVES))
-    best, best_time = None, np.inf
-    for delays in fir_candidates(program, machine):
-        opts = PlanOptions.for_machine(machine, **{**options, "fir_delays": delays})
-        try:
-            duration = plan_window(trial, machine, opts).plan.duration
-        except FircncError:
+    floor = machine.controller.fir_min_delay
+    tried: dict[tuple[float, ...], float] = {}
+
+    def duration(delays: tuple[float, ...]) -> float:
+        if delays not in tried:
+            opts = PlanOptions.for_machine(machine, **{**options, "fir_delays": delays})
+            try:
+                tried[delays] = plan_window(trial, machine, opts).plan.duration
+            except FircncError:
+                tried[delays] = np.inf
+        return tried[delays]
+
+    best = min(fir_candidates(program, machine), key=duration, default=None)
+    if best is None or not np.isfinite(duration(best)):
+        return machine.controller.fir_delays
+    trials, which = 0, 0
+    while trials < REFINE_TRIALS and which < len(best):
+        shorter = list(best)
+        shorter[which] *= REFINE_STEP
+        candidate = tuple(sorted(shorter, reverse=True))
+        if shorter[which] < floor - 1e-12 or candidate in tried:
+            which += 1
             continue
-        if duration < best_time:
-            best, best_time = delays, duration
-    return best if best is not None else machine.controller.fir_delays
+        trials += 1
+        if duration(candidate) < duration(best):
+            best = candidate  # and shorten the same delay again
+        else:
+            which += 1
+    return best
 
 
 def _with_fir(machine: Machine, program: Program, options: dict) -> dict:

@@ -58,6 +58,18 @@ def test_auto_is_never_slower_than_the_fixed_delays(name):
     assert max(p.ratio for p in limit_peaks(machine, auto.trajectory.joints, 1000.0)) <= 1.0 + 1e-6
 
 
+def test_auto_refines_the_best_candidate():
+    """The dense spiral runs at its programmed feed with the paper's delays (100/60 ms), so
+    only a shorter filter delay finishes it sooner; no listed candidate does within the limits,
+    but shortening one delay of the best does: auto must find that and beat the fixed delays."""
+    machine = load_machine("trunnion-ac")
+    fixed = interpolate(SAMPLES / "dense-spiral.nc", machine)
+    auto = interpolate(SAMPLES / "dense-spiral.nc", machine, fir_delays="auto")
+    assert sum(auto.options.fir_delays) < sum(fixed.options.fir_delays)
+    assert auto.result.plan.duration < fixed.result.plan.duration - 1e-3
+    assert max(p.ratio for p in limit_peaks(machine, auto.trajectory.joints, 1000.0)) <= 1.0 + 1e-6
+
+
 def test_fir_option_on_the_command_line(tmp_path):
     out = tmp_path / "p.csv"
     ok = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "--fir", "0.08,0.04", "-o", str(out)])
