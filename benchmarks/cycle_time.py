@@ -6,9 +6,16 @@ jerk-limited exact stop in joint space as the reference.
 
 Prints a Markdown table. Errors and limit ratios are measured on the servo samples. Ruckig
 (`pip install ruckig`, a benchmark-only extra) plans each move rest to rest between the joint
-values of its end points, phase-synchronised (all joints on one straight line in joint space);
+values of its end points, phase-synchronised (all joints on one straight line in joint space),
+twice: at the joint limits alone, which lets the tool tip run faster than the programmed feed
+F ("tip speed / F", its peak relative to the workpiece), and at F (each joint's velocity
+limit lowered so the tip's speed on that joint-space line never exceeds F, as fircnc's does).
 "Ruckig path off the line" is how far that joint-space line takes the tool tip from the
 programmed line (forward kinematics of the joint-linear path), the tolerance it does not keep.
+"Velocity bound on the lines" is the time of the programmed lines at the joint velocity limits
+and programmed feeds alone, each point of the path as fast as the slowest joint allows
+(no acceleration, jerk or stops): no plan that follows the lines (any tolerance-sized
+blend aside) can be faster than it, fircnc's and a Cartesian-line exact stop included.
 """
 
 from __future__ import annotations
@@ -47,7 +54,46 @@ def joint_line_deviation(machine, program) -> float:
     return worst
 
 
-def ruckig_exact_stop(machine, program) -> float | None:
+def line_velocity_bound(machine, program, cone: float, points: int = 400) -> float:
+    """Time (s) to run the programmed lines with every joint velocity within its limit and the
+    tool tip within the programmed feed: the integral over the path of the largest of
+    |dq_j/ds| / V_j and 1 / F, on ``points`` steps per move (tip and Q = P + O linear, as
+    the planner interpolates; the free axis bridged within ``cone`` rad of a singularity)."""
+    s = np.arange(points) / points  # each move from its start point; the program's end appended
+    q_way = program.tip + program.axis
+
+    def along(way: np.ndarray) -> np.ndarray:
+        inner = way[:-1, None, :] + np.diff(way, axis=0)[:, None, :] * s[:, None]
+        return np.concatenate([inner.reshape(-1, 3), way[-1:]])
+
+    tip = along(program.tip)
+    axis = along(q_way) - tip
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    q = inverse_kinematics(machine, tip, axis, singular_cone=cone)
+    step_time = np.abs(np.diff(q, axis=0)) / machine.limit_table()[:, 0]
+    length = np.linalg.norm(np.diff(tip, axis=0), axis=1)
+    feed = np.repeat(np.where(program.rapid | ~np.isfinite(program.feed), np.inf, program.feed), points)
+    return float(np.maximum(step_time.max(axis=1), length / feed).sum())
+
+
+def joint_line_tip_speed(machine, a: np.ndarray, b: np.ndarray, points: int = 201) -> float:
+    """Largest |dP/du| (mm) of the tool tip in the workpiece along the joint-space line
+    q = a + u (b - a), u from 0 to 1: the tip speed is this times du/dt."""
+    from fircnc.kinematics import forward_kinematics
+
+    u = np.linspace(0.0, 1.0, points)[:, None]
+    tip, _ = forward_kinematics(machine, (1 - u) * a + u * b)
+    return float(np.linalg.norm(np.diff(tip, axis=0), axis=1).max() * (points - 1))
+
+
+def ruckig_exact_stop(machine, program, obey_feed: bool) -> tuple[float, float] | None:
+    """Cycle time (s) of Ruckig's time-optimal jerk-limited rest-to-rest moves in joint space,
+    phase-synchronised, at the joint limits; with ``obey_feed`` also at no more than the
+    programmed feed F (tool tip relative to the workpiece, as G94 means it): each joint's
+    velocity limit becomes min(V_j, |dq_j| F / max |dP/du|), which caps du/dt on the line.
+    Also returns the largest ratio of the tool tip's speed (sampled at 1 kHz) to F."""
+    from fircnc.kinematics import forward_kinematics
+
     try:
         from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
     except ImportError:
@@ -56,19 +102,31 @@ def ruckig_exact_stop(machine, program) -> float | None:
     limits = machine.limit_table()
     dofs = q.shape[1]
     otg = Ruckig(dofs)
-    total = 0.0
-    for a, b in zip(q[:-1], q[1:]):
+    total, speed_ratio = 0.0, 0.0
+    for k, (a, b) in enumerate(zip(q[:-1], q[1:])):
+        velocity = limits[:, 0].copy()
+        feed = program.feed[k]
+        if obey_feed and not program.rapid[k] and np.isfinite(feed):
+            tip_speed = joint_line_tip_speed(machine, a, b)
+            if tip_speed > 1e-9:
+                velocity = np.minimum(velocity, np.maximum(np.abs(b - a) * feed / tip_speed, 1e-9))
         inp = InputParameter(dofs)
         inp.current_position, inp.target_position = a.tolist(), b.tolist()
         inp.current_velocity = inp.current_acceleration = [0.0] * dofs
         inp.target_velocity = inp.target_acceleration = [0.0] * dofs
-        inp.max_velocity, inp.max_acceleration, inp.max_jerk = (limits[:, i].tolist() for i in range(3))
+        inp.max_velocity = velocity.tolist()
+        inp.max_acceleration, inp.max_jerk = limits[:, 1].tolist(), limits[:, 2].tolist()
         inp.synchronization = Synchronization.Phase
         traj = Trajectory(dofs)
         if otg.calculate(inp, traj) not in (Result.Working, Result.Finished):
-            return float("nan")
+            return float("nan"), float("nan")
         total += traj.duration
-    return total
+        if not program.rapid[k] and np.isfinite(feed) and traj.duration > 0:
+            times = np.linspace(0.0, traj.duration, max(int(traj.duration * 1000), 2) + 1)
+            tip, _ = forward_kinematics(machine, np.array([traj.at_time(t)[0] for t in times]))
+            speed = np.linalg.norm(np.diff(tip, axis=0), axis=1) / np.diff(times)
+            speed_ratio = max(speed_ratio, float(speed.max()) / feed)
+    return total, speed_ratio
 
 
 def run(path: Path, machine, mode: str, tolerance: float | None = None, fir=None):
@@ -89,8 +147,9 @@ def main() -> None:
     print()
     print("| program | moves | exact stop s | corner s | corner tip mm / axis rad / limit | contour s "
           "| contour tip mm / axis rad / limit | auto s (FIR ms) | auto tip mm / axis rad / limit "
-          "| Ruckig exact stop s | Ruckig path off the line mm | auto vs G61 | auto vs corner | auto vs Ruckig |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| velocity bound on the lines s | Ruckig exact stop s (tip speed / F) | Ruckig at F s "
+          "| Ruckig path off the line mm | auto vs G61 | auto vs corner | auto vs Ruckig | auto vs Ruckig at F |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for path in sorted((ROOT / "samples").glob("*.nc")):
         if path.stem.endswith("_fails"):
             continue
@@ -104,14 +163,18 @@ def main() -> None:
             print(f"| {path.name} | {exc} |")
             continue
         interp = interpolate(path, machine, position_tolerance=0.0)
-        ruck = ruckig_exact_stop(machine, interp.program)
-        ruck_text = "n/a | n/a" if ruck is None else f"{ruck:.3f} | {joint_line_deviation(machine, interp.program):.3f}"
-        versus = "n/a" if ruck is None else f"{100 * (1 - auto[0] / ruck):+.0f} %"
+        ruck = ruckig_exact_stop(machine, interp.program, obey_feed=False)
+        at_feed = ruckig_exact_stop(machine, interp.program, obey_feed=True)
+        ruck_text = ("n/a | n/a | n/a" if ruck is None else
+                     f"{ruck[0]:.3f} ({ruck[1]:.2f}) | {at_feed[0]:.3f} | {joint_line_deviation(machine, interp.program):.3f}")
+        versus = ("n/a | n/a" if ruck is None else
+                  f"{100 * (1 - auto[0] / ruck[0]):+.0f} % | {100 * (1 - auto[0] / at_feed[0]):+.0f} %")
         fir = "/".join(f"{d * 1e3:.0f}" for d in delays)
+        bound = line_velocity_bound(machine, interp.program, interp.options.cone(np.array([interp.options.orientation_tolerance])))
         print(f"| {path.name} | {interp.program.move_count} | {exact[0]:.3f} | {corner[0]:.3f} | "
               f"{corner[1]:.3f} / {corner[2]:.4f} / {corner[3]:.3f} | {contour[0]:.3f} | "
               f"{contour[1]:.3f} / {contour[2]:.4f} / {contour[3]:.3f} | {auto[0]:.3f} ({fir}) | "
-              f"{auto[1]:.3f} / {auto[2]:.4f} / {auto[3]:.3f} | {ruck_text} | "
+              f"{auto[1]:.3f} / {auto[2]:.4f} / {auto[3]:.3f} | {bound:.3f} | {ruck_text} | "
               f"{100 * (1 - auto[0] / exact[0]):+.0f} % | {100 * (1 - auto[0] / corner[0]):+.1f} % | {versus} |",
               flush=True)
 
