@@ -47,7 +47,7 @@ class Block:
     M + 1 rows), ``programmed_feed`` (M) mm/s (nan: rapid or G93); ``exact_stop_time`` s their
     share of the G61 cycle; corners ``[first_corner, first_corner + C)``: ``overlap`` s and the
     paper's corner errors at each blend midpoint, ``corner_distance`` mm and ``corner_angle`` rad
-    (Eqs. 10-11). ``passes`` the window took.
+    (Eqs. 10-11); ``delays`` (M, n) s the filters of each new move. ``passes`` the window took.
     """
 
     t: np.ndarray
@@ -74,6 +74,12 @@ class Block:
     programmed_feed: np.ndarray
     corner_distance: np.ndarray
     corner_angle: np.ndarray
+    delays: np.ndarray
+
+    @property
+    def end(self) -> np.ndarray:
+        """(M) time each new move's filtered motion is complete, s."""
+        return self.start + self.pulse + self.delays.sum(axis=1)
 
 
 @dataclass(frozen=True)
@@ -134,7 +140,6 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
     first_move = 0  # global index of the buffer's first move
     committed_moves = 0
     cone = options.cone(np.array([options.orientation_tolerance]))
-    td = FirChain(options.fir_delays).total_delay
 
     def fill(need: int) -> None:
         nonlocal buffer, exhausted
@@ -169,7 +174,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             except UnreachableError:
                 pass  # plan_window names the line
         result: WindowPlan = plan_window(program_slice(buffer, 0, end), machine, options, fixed, progress,
-                                         start_joints)
+                                         start_joints, ends_program=last)
         plan = result.plan
         tick_from = 0 if fixed is None else first_tick_at(fixed.check_from, rate)
         next_from = np.inf if last else float(plan.start[end - 1] + plan.pulse[end - 1])
@@ -180,6 +185,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             keep &= ticks < first_tick_at(next_from, rate)
         first_corner = max(frozen - 1, 0)
         corners = np.arange(first_corner, end - 1)
+        move_delays = np.tile(np.array(plan.fir.delays), (end, 1)) if plan.delays is None else plan.delays
         mid_tip, mid_axis = poses(plan, plan.start[corners + 1] + 0.5 * plan.overlap[corners])
         block = Block(
             t=traj.t[keep], tip=traj.tip[keep], axis=traj.axis[keep], joints=traj.joints[keep],
@@ -192,8 +198,9 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             first_corner=first_move + first_corner, overlap=plan.overlap[first_corner:end - 1],
             passes=result.passes, lines=buffer.move_lines[frozen:end],
             programmed_tip=buffer.tip[(frozen + 1 if fixed is not None else 0):end + 1],
-            exact_stop_time=float((result.exact_stop_pulse + td).sum()
+            exact_stop_time=float((result.exact_stop_pulse + result.exact_stop_delay).sum()
                                   + buffer.dwell[frozen:end - 1 if last else end].sum()),
+            delays=move_delays[frozen:end],
             programmed_feed=buffer.feed[frozen:end],
             corner_distance=np.linalg.norm(mid_tip - buffer.tip[corners + 1], axis=1),
             corner_angle=angle_between(mid_axis, buffer.axis[corners + 1]))
@@ -208,7 +215,8 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         keep_from = min(int(complete[:end - 1].sum()), end - 1)
         fixed = FixedPrefix(pulse=plan.pulse[keep_from:end], overlap=plan.overlap[keep_from:end - 1],
                             scale=result.feed_scale[keep_from:end], origin=float(plan.start[keep_from]),
-                            check_from=next_from, history=history)
+                            check_from=next_from, history=history,
+                            delays=None if plan.delays is None else plan.delays[keep_from:end])
         buffer = program_slice(buffer, keep_from, buffer.move_count)
         first_move += keep_from
 
@@ -218,13 +226,15 @@ def collect(blocks: Iterable[Block], program: Program, machine: Machine, options
     blocks = list(blocks)
     fir = FirChain(options.fir_delays)
     cat = lambda name: np.concatenate([getattr(b, name) for b in blocks])  # noqa: E731
+    delays = cat("delays")
     plan = Plan(np.hstack([program.tip, program.tip + options.tool_offset * program.axis]), cat("start"),
-                cat("pulse"), cat("overlap"), fir, options.tool_offset, program.move_lines, program.feed)
+                cat("pulse"), cat("overlap"), fir, options.tool_offset, program.move_lines, program.feed,
+                None if np.all(delays == np.array(fir.delays)) else delays)
     traj = Trajectory(cat("t"), cat("tip"), cat("axis"), cat("joints"), machine.joint_names, options.servo_rate)
     return PlanResult(plan, traj, cat("feed_scale"), cat("position_tolerance"), cat("orientation_tolerance"),
                       max(b.passes for b in blocks), cat("exact_stop_pulse"), cat("tip_error"), cat("axis_error"),
-                      cat("nearest"), float(sum(b.exact_stop_time for b in blocks)),
-                      len(blocks), cat("corner_distance"), cat("corner_angle"))
+                      cat("nearest"), exact_stop_duration=float(sum(b.exact_stop_time for b in blocks)),
+                      windows=len(blocks), corner_distance=cat("corner_distance"), corner_angle=cat("corner_angle"))
 
 
 def plan_program(program: Program, machine: Machine, options: PlanOptions,

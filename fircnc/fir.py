@@ -16,10 +16,80 @@ Units: seconds throughout. No I/O.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from functools import lru_cache
+from dataclasses import dataclass
 from itertools import combinations
 
 import numpy as np
+
+
+@lru_cache(maxsize=8)
+def _subsets(n: int) -> np.ndarray:
+    """(2^n, n) 0/1 rows: every subset S of n filters."""
+    return np.array([[1.0 if i in subset else 0.0 for i in range(n)]
+                     for size in range(n + 1) for subset in combinations(range(n), size)]).reshape(-1, n)
+
+
+def chain_step(t: np.ndarray, delays: np.ndarray, derivative: int = 0) -> np.ndarray:
+    """Response at times ``t`` (s, shape N) of a chain of box filters with ``delays`` (s): one
+    chain (n,) for all times, or one per time (N, n). See :meth:`FirChain.step`."""
+    t = np.asarray(t, dtype=float)
+    delays = np.asarray(delays, dtype=float)
+    n = delays.shape[-1]
+    power = n + 1 - derivative
+    if power < 0:
+        raise ValueError(f"a chain of {n} filters has no derivative {derivative} of its displacement")
+    subsets = _subsets(n)
+    shifted = t[..., None] - delays @ subsets.T
+    terms = (shifted >= 0).astype(float) if power == 0 else np.maximum(shifted, 0.0) ** power
+    value = (terms * (-1.0) ** subsets.sum(axis=1)).sum(axis=-1) / (math.factorial(power) * delays.prod(axis=-1))
+    td = delays.sum(axis=-1)
+    if derivative == 0:  # the exact linear form once the step response is complete
+        return np.where(t >= td, t - 0.5 * td, value)
+    return np.where(t >= td, 1.0 if derivative == 1 else 0.0, value)
+
+
+def chain_pulse_fraction(tau: np.ndarray, pulse: np.ndarray, delays: np.ndarray, derivative: int = 0) -> np.ndarray:
+    """Fraction of a move done ``tau`` s after its velocity pulse of ``pulse`` s starts, through
+    filters ``delays`` (s: (n,) for all, or (N, n) one chain per time). See :meth:`FirChain.pulse_fraction`."""
+    tau = np.asarray(tau, dtype=float)
+    pulse = np.asarray(pulse, dtype=float)
+    value = (chain_step(tau, delays, derivative) - chain_step(tau - pulse, delays, derivative)) / pulse
+    if derivative == 0:
+        value = np.where(tau >= pulse + np.asarray(delays).sum(axis=-1), 1.0, np.clip(value, 0.0, 1.0))
+    return value
+
+
+def rest_to_rest_widths(need_v: np.ndarray, need_a: np.ndarray, need_j: np.ndarray) -> np.ndarray:
+    """(K, 3) box widths w1 >= w2 >= w3 (s) of the shortest rest-to-rest motion of a chain of a
+    velocity pulse and two filters whose peaks meet the limits.
+
+    The chain of boxes of widths w1 >= w2 >= w3 moving a distance L peaks at velocity L / w1,
+    acceleration L / (w1 w2) and jerk L / (w1 w2 w3) (the double-S profile: w1 = L / V,
+    w2 = V / A, w3 = A / J when all three limits are reached). ``need_v`` = L / V (s),
+    ``need_a`` = L / A (s^2), ``need_j`` = L / J (s^3) per move (K). Minimises w1 + w2 + w3,
+    the move's duration Tv + T1 + T2 (Eq. 5), over the active sets of the constraints
+    w1 >= need_v, w1 w2 >= need_a, w1 w2 w3 >= need_j.
+    """
+    cv, ca, cj = (np.maximum(np.asarray(x, dtype=float), 1e-300) for x in (need_v, need_a, need_j))
+    candidates = [
+        (cv, ca / cv, cj / ca),  # velocity, acceleration and jerk all reached
+        (np.sqrt(ca), np.sqrt(ca), cj / ca),  # too short to reach the velocity
+        (cv, np.sqrt(cj / cv), np.sqrt(cj / cv)),  # the acceleration not reached
+        (np.cbrt(cj), np.cbrt(cj), np.cbrt(cj)),  # only the jerk binds
+    ]
+    safe = np.maximum(np.maximum(cv, np.sqrt(ca)), np.cbrt(cj))  # always feasible
+    best = np.tile(safe[:, None], (1, 3))
+    best_sum = 3.0 * safe
+    for w1, w2, w3 in candidates:
+        tol = 1 + 1e-9
+        ok = ((w1 * tol >= w2) & (w2 * tol >= w3) & (w1 * tol >= cv) & (w1 * w2 * tol >= ca)
+              & (w1 * w2 * w3 * tol >= cj))
+        total = w1 + w2 + w3
+        better = ok & (total < best_sum)
+        best = np.where(better[:, None], np.column_stack([w1, w2, w3]), best)
+        best_sum = np.where(better, total, best_sum)
+    return best
 
 
 @dataclass(frozen=True)
@@ -27,21 +97,12 @@ class FirChain:
     """A chain of box filters, delays in seconds, sorted longest first."""
 
     delays: tuple[float, ...]
-    _subset_shift: np.ndarray = field(init=False, repr=False, compare=False)
-    _subset_sign: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         delays = tuple(sorted((float(d) for d in self.delays), reverse=True))
         if not delays or any(d <= 0 for d in delays):
             raise ValueError("FIR delays must be a non-empty list of positive seconds")
         object.__setattr__(self, "delays", delays)
-        shifts, signs = [], []
-        for size in range(len(delays) + 1):
-            for subset in combinations(delays, size):
-                shifts.append(sum(subset))
-                signs.append((-1.0) ** size)
-        object.__setattr__(self, "_subset_shift", np.array(shifts))
-        object.__setattr__(self, "_subset_sign", np.array(signs))
 
     @property
     def order(self) -> int:
@@ -61,26 +122,7 @@ class FirChain:
         form ``t - Td/2`` once the step response is complete, which keeps long pulses free of
         cancellation error.
         """
-        t = np.asarray(t, dtype=float)
-        n = self.order
-        power = n + 1 - derivative
-        if power < 0:
-            raise ValueError(f"a chain of {n} filters has no derivative {derivative} of its displacement")
-        scale = math.factorial(power) * math.prod(self.delays)
-        shifted = t[..., None] - self._subset_shift
-        if power == 0:
-            terms = (shifted >= 0).astype(float)
-        else:
-            terms = np.maximum(shifted, 0.0) ** power
-        value = (terms * self._subset_sign).sum(axis=-1) / scale
-        td = self.total_delay
-        if derivative == 0:
-            value = np.where(t >= td, t - 0.5 * td, value)
-        elif derivative == 1:
-            value = np.where(t >= td, 1.0, value)
-        else:
-            value = np.where(t >= td, 0.0, value)
-        return value
+        return chain_step(t, np.array(self.delays), derivative)
 
     def pulse_fraction(self, tau: np.ndarray, pulse: np.ndarray, derivative: int = 0) -> np.ndarray:
         """Fraction of a move done ``tau`` s after its velocity pulse of ``pulse`` s starts.
@@ -88,12 +130,7 @@ class FirChain:
         Derivative 0 is in [0, 1]: 0 before the pulse, exactly 1 from ``pulse + Td`` on.
         Higher derivatives are per s^derivative; multiply by the move's displacement.
         """
-        tau = np.asarray(tau, dtype=float)
-        pulse = np.asarray(pulse, dtype=float)
-        value = (self.step(tau, derivative) - self.step(tau - pulse, derivative)) / pulse
-        if derivative == 0:
-            value = np.where(tau >= pulse + self.total_delay, 1.0, np.clip(value, 0.0, 1.0))
-        return value
+        return chain_pulse_fraction(tau, pulse, np.array(self.delays), derivative)
 
     def corner_deviation_factor(self, overlap: np.ndarray) -> np.ndarray:
         """e(T_k) = R(T_k / 2), in s: the corner-to-blend-midpoint vector is e * (F2 t2 - F1 t1).

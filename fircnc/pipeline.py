@@ -11,7 +11,6 @@ import numpy as np
 from typing import Iterable, Iterator
 
 from fircnc.engine import Block, PlanResult, collect, stream_plan
-from fircnc.fir import FirChain
 from fircnc.gcode import Program, iter_program, parse_program, program_slice
 from fircnc.machine import Machine, load_machine
 from fircnc.measure import QUANTITIES, LimitPeak, limit_peaks
@@ -36,7 +35,6 @@ class StreamSummary:
         self.measured = ReportBuilder(machine, source, options.servo_rate)
         self._tolerance = np.zeros(2)  # the loosest position (mm) and orientation (rad) tolerance
         self._feed = -np.inf  # the highest programmed feed, mm/s
-        self._td = FirChain(options.fir_delays).total_delay
 
     def add(self, block: Block) -> None:
         self.moves += len(block.pulse)
@@ -45,7 +43,7 @@ class StreamSummary:
         self.scaled += int((block.feed_scale > 1.0 + 1e-9).sum())
         if len(block.feed_scale):
             self.max_scale = max(self.max_scale, float(block.feed_scale.max()))
-            self.duration = max(self.duration, float((block.start + block.pulse).max()) + self._td)
+            self.duration = max(self.duration, float(block.end.max()))
         self.exact_stop_duration += block.exact_stop_time
         self.passes = max(self.passes, block.passes)
         self.windows += 1

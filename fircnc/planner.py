@@ -8,13 +8,13 @@ tolerances and the joint limits. Units: mm, s, rad. No I/O.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
 
 from fircnc.errors import FircncError
-from fircnc.fir import FirChain
+from fircnc.fir import FirChain, rest_to_rest_widths
 from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
@@ -32,6 +32,9 @@ EXACT_STOP_AIM = 0.999  # a rest-to-rest move over a limit is slowed to this rat
 # at the servo rate depend on where the ticks fall on the pulses, which shifts with earlier moves' feeds
 SEQUENCE_AIM = 0.995  # the aim of a move once measured over in sequence though within on its own
 STALL_STEP = 1.05  # the largest step of a move whose ratios do not answer its slow-downs
+SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters are chosen again
+OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its model estimate is this close
+STOP_TRIES = 4  # measurements of that exact stop in sequence, each stretching the moves over a limit
 
 
 @dataclass(frozen=True)
@@ -42,7 +45,9 @@ class PlanOptions:
     program gives none); ``tolerance_mode`` is ``"corner"`` (the paper: distance from the corner
     point to the blend) or ``"contour"`` (deviation from the programmed path). ``fir_delays``
     in s, ``servo_rate`` Hz, ``tool_offset`` H mm. ``repair`` runs the measured guarantee;
-    ``window`` is the number of moves planned at once (see :mod:`fircnc.engine`).
+    ``window`` is the number of moves planned at once (see :mod:`fircnc.engine`);
+    ``own_filters``: a move with exact stops on both sides takes the shortest filters its
+    limits allow (off: every move on ``fir_delays``, the paper's scheme).
     The default is contour: what a machinist measures and what LinuxCNC's G64 P bounds.
     """
 
@@ -56,6 +61,7 @@ class PlanOptions:
     max_passes: int = 60
     singular_cone: float | None = None
     window: int = 400
+    own_filters: bool = True
 
     def cone(self, orientation_tolerances: np.ndarray) -> float:
         """Cone (rad) around a singularity where the free rotary axis is bridged: half the
@@ -384,8 +390,9 @@ def feed_scale_step(ratio: np.ndarray, order: np.ndarray, target: float = 1.0, m
     return alpha.max(axis=1)
 
 
-def rest_to_rest_step(ratio: np.ndarray, pulse: np.ndarray, delays: tuple[float, ...], aim: float | np.ndarray = 1.0,
-                      min_step: float = 1.0) -> np.ndarray:
+def rest_to_rest_step(ratio: np.ndarray, pulse: np.ndarray, delays: tuple[float, ...] | np.ndarray,
+                      aim: float | np.ndarray = 1.0, min_step: float = 1.0,
+                      time_scaled: np.ndarray | None = None) -> np.ndarray:
     """alpha per move (K) over a limit that brings its rest-to-rest ratios (K, 3) to ``aim``, Eqs. (14)-(15).
 
     A move's velocity pulse of ``pulse`` s (K) through the FIR chain is a chain of box filters
@@ -396,13 +403,17 @@ def rest_to_rest_step(ratio: np.ndarray, pulse: np.ndarray, delays: tuple[float,
     than the filters (a short move's peaks do not follow its feed until Tv reaches them). The
     smallest alpha whose predicted ratios all meet the target is found by bisection (log scale);
     curved joint motion answers a little differently, which the measured iteration corrects.
+    ``delays`` (s) are the chain's (n,) or each move's (K, n); the filters of the moves in
+    ``time_scaled`` (K) stretch with their pulse (exponents 1, 2, 3: Eq. 14).
     """
     goal = np.reshape(aim * (1.0 - 2 * LIMIT_MARGIN), (-1, 1))
     over = (ratio > 1.0 - LIMIT_MARGIN).any(axis=1)
-    filters = np.array(delays, dtype=float)
+    filters = np.broadcast_to(np.asarray(delays, dtype=float), (len(pulse), np.shape(delays)[-1]))
+    stretch = np.zeros(len(pulse), dtype=bool) if time_scaled is None else time_scaled
 
     def peaks_product(tv: np.ndarray) -> np.ndarray:  # (K, 3): P_1, P_2, P_3
-        widths = -np.sort(-np.column_stack([tv, np.broadcast_to(filters, (len(tv), len(filters)))]), axis=1)
+        own = np.where(stretch[:, None], filters * (tv / pulse)[:, None], filters)
+        widths = -np.sort(-np.column_stack([tv, own]), axis=1)
         products = np.cumprod(widths, axis=1)
         return products[:, :3] if products.shape[1] >= 3 else np.pad(products, ((0, 0), (0, 3 - products.shape[1])), mode="edge")
 
@@ -432,7 +443,8 @@ class FixedPrefix:
     Its first L >= 1 moves keep ``pulse`` (L, s), ``scale`` (L) and the corners between them
     ``overlap`` (L-1, s); corner L-1, to the first new move, is free. ``origin`` is the global
     start time of the first move (s); samples from ``check_from`` (s) on are the window's own;
-    ``history`` (h, n_joints) holds the joints already emitted at the h ticks just before it.
+    ``history`` (h, n_joints) holds the joints already emitted at the h ticks just before it;
+    ``delays`` (L, n) s the filters of each committed move (None: the chain's for all).
     """
 
     pulse: np.ndarray
@@ -441,12 +453,14 @@ class FixedPrefix:
     origin: float
     check_from: float
     history: np.ndarray
+    delays: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
 class WindowPlan:
     """A window's plan (global times), its samples from the first tick it needs, and what it took:
-    the measured errors of each sample (mm, rad) and the move ``nearest`` it (window index)."""
+    the measured errors of each sample (mm, rad) and the move ``nearest`` it (window index);
+    ``exact_stop_delay`` the filter delay Td (s) of each new move in the exact-stop plan."""
 
     plan: Plan
     trajectory: Trajectory
@@ -458,12 +472,19 @@ class WindowPlan:
     tip_error: np.ndarray = field(repr=False)
     axis_error: np.ndarray = field(repr=False)
     nearest: np.ndarray = field(repr=False)
+    exact_stop_delay: np.ndarray = field(default_factory=lambda: np.empty(0), repr=False)
 
 
 @dataclass(frozen=True)
 class _Window:
     """What the planning steps of one window share: its program and machine, FIR chain, P/Q
-    waypoints, programmed pulses (s), committed prefix, free-move mask and singular cone (rad)."""
+    waypoints, programmed pulses (s), committed prefix, free-move mask and singular cone (rad).
+
+    ``filter_share`` (K, n): for a move with its own filters (rest to rest, see
+    :func:`~fircnc.fir.rest_to_rest_widths`) their delays per second of its pulse, so that a
+    feed scale stretches the whole motion in time (Eq. 14); NaN rows use the chain ``fir``.
+    Own filters are never shorter than ``min_delay`` s.
+    """
 
     program: Program
     machine: Machine
@@ -474,6 +495,21 @@ class _Window:
     fixed: FixedPrefix | None
     free_move: np.ndarray
     cone: float
+    filter_share: np.ndarray | None = None
+    min_delay: float = 0.0
+
+    def delays(self, pulse: np.ndarray) -> np.ndarray | None:
+        """(K, n) filter delays (s) of each move at pulses ``pulse`` (s); None: the chain's for all."""
+        committed = None if self.fixed is None else self.fixed.delays
+        if self.filter_share is None and committed is None:
+            return None
+        out = np.tile(np.array(self.fir.delays), (len(pulse), 1))
+        if self.filter_share is not None:
+            own = ~np.isnan(self.filter_share[:, 0])
+            out[own] = np.maximum(self.filter_share[own] * pulse[own, None], self.min_delay)
+        if committed is not None:
+            out[:len(committed)] = committed
+        return out
 
     def pulses(self, scale: np.ndarray) -> np.ndarray:
         """Pulse durations (s) at feed scale ``scale``; committed moves keep theirs."""
@@ -484,8 +520,12 @@ class _Window:
 
     def make_plan(self, pulse: np.ndarray, overlap: np.ndarray, at: float) -> Plan:
         program = self.program
-        return Plan(self.way, at + layout(pulse, overlap, program.dwell, self.fir.total_delay), pulse, overlap,
-                    self.fir, self.options.tool_offset, program.move_lines, program.feed)
+        delays = self.delays(pulse)
+        td = self.fir.total_delay if delays is None else delays.sum(axis=1)
+        if delays is not None:  # a blend never starts the next pulse before the earlier one ends
+            overlap = np.minimum(overlap, td[:-1])
+        return Plan(self.way, at + layout(pulse, overlap, program.dwell, td), pulse, overlap,
+                    self.fir, self.options.tool_offset, program.move_lines, program.feed, delays)
 
     def run(self, plan: Plan, scale: np.ndarray, tick: int = 0, past: np.ndarray | None = None,
             near: np.ndarray | None = None) -> Trajectory:
@@ -507,14 +547,60 @@ class _Window:
             raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source, line) from None
 
 
+@dataclass(frozen=True)
+class _ExactStop:
+    """Where :func:`_exact_stop_scale` ended: feed ``scale`` (K) and ``window`` (own filter
+    shares), each move's last measured ``ratio`` (K, 3) and the joints where it starts."""
+
+    scale: np.ndarray
+    window: _Window
+    ratio: np.ndarray
+    start_joints: np.ndarray
+
+    @property
+    def move_time(self) -> np.ndarray:
+        """(K) pulse plus filter delays of each move, s: its share of the exact-stop cycle."""
+        pulse = self.window.pulses(self.scale)
+        delays = self.window.delays(pulse)
+        return pulse + (self.window.fir.total_delay if delays is None else delays.sum(axis=1))
+
+
+def _move_delays(win: _Window, plan: Plan) -> np.ndarray:
+    """(K, n) filter delays (s) of each move of a plan of the window."""
+    return np.tile(np.array(win.fir.delays), (len(plan.pulse), 1)) if plan.delays is None else plan.delays
+
+
+def _own_filters(win: _Window, ratio: np.ndarray, pulse: np.ndarray, delays: np.ndarray,
+                 moves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Filter shares (len(moves), n) and pulses (s) of the listed rest-to-rest moves, measured
+    at ``ratio`` (K, 3) with pulses ``pulse`` (K, s) and filters ``delays`` (K, n, s): the
+    shortest box chain of :func:`~fircnc.fir.rest_to_rest_widths` for the limits those ratios
+    imply (the model of :func:`rest_to_rest_step`), its peak tool-tip speed L / w1 within the
+    programmed feed. Curved joint motion answers the model only roughly; chosen again on each
+    measurement, the shape settles where the measured peaks meet the limits."""
+    widths = -np.sort(-np.column_stack([pulse[moves], delays[moves]]), axis=1)
+    products = np.cumprod(widths, axis=1)[:, :3]
+    goal = EXACT_STOP_AIM * (1.0 - 2 * LIMIT_MARGIN)
+    need = ratio[moves] * products / goal
+    need[:, 0] = np.maximum(need[:, 0], win.base_pulse[moves])  # L / w1 <= F
+    best = rest_to_rest_widths(need[:, 0], need[:, 1], need[:, 2])
+    return best[:, 1:] / best[:, :1], best[:, 0]
+
+
 def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray | None,
-                      progress: Callable[[str, int, int], None] | None) -> np.ndarray:
+                      progress: Callable[[str, int, int], None] | None,
+                      rest_moves: np.ndarray | None = None, resume: _ExactStop | None = None) -> _ExactStop:
     """Feed scale per move (>= 1) at which each move, from rest to rest, meets the joint limits:
     Eqs. (14)-(15) iterated on the measured samples of the exact-stop plan. The first step
     samples the whole plan; later steps re-measure only the moves they changed, each on its
     own stretch of ticks (:func:`rest_to_rest_ratios`), then the whole plan once more.
     Each move's scale is bracketed between the fastest known over its limits and the slowest
     known within them, so a step that overshot is bisected back.
+
+    With ``resume`` (an earlier result: no first whole-plan measurement) the moves
+    ``rest_moves`` (a mask: exact stops on both sides) take their own filters
+    (:func:`_own_filters`, chosen again on each measurement for ``SHAPE_STEPS`` steps), scaled
+    in time with their pulse; one that becomes slower than in ``resume`` goes back to that.
     """
     program, machine, fir, free_move = win.program, win.machine, win.fir, win.free_move
     rate, moves = win.options.servo_rate, program.move_count
@@ -524,11 +610,19 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
     in_sequence = np.zeros(moves, dtype=bool)
     last_step, last_worst = np.ones(moves), np.zeros(moves)
     singular_since = False  # a stretch measured since the last whole-plan run came near a singularity
+    own = np.zeros(moves, dtype=bool) if rest_moves is None else rest_moves & free_move
+    if own.any() and resume is None:
+        raise ValueError("own filters are chosen from an earlier result (resume)")
+    if resume is not None:
+        scale, full = resume.scale.copy(), False
+        base_time = resume.move_time
     for step in range(FEED_STEPS):
         if progress:
             progress("feed scaling", step + 1, FEED_STEPS)
         plan = win.make_plan(win.pulses(scale), zero, 0.0)
-        if full:
+        if step == 0 and resume is not None:
+            ratio, move_start_joints = resume.ratio.copy(), resume.start_joints
+        elif full:
             traj = win.run(plan, scale, near=start_joints)
             singular_since = False
             first, stop = active_range(plan, traj.t)
@@ -547,8 +641,10 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
         # moves once found over in sequence (the ticks fell differently on them) aim lower
         aim = np.where(in_sequence, SEQUENCE_AIM, EXACT_STOP_AIM)
-        alpha = np.where(free_move, rest_to_rest_step(ratio, plan.pulse, fir.delays, aim,
-                                                      1.001 if step >= 3 else 1.0), 1.0)
+        delays = fir.delays if plan.delays is None else plan.delays
+        stretched = None if win.filter_share is None else ~np.isnan(win.filter_share[:, 0])
+        alpha = np.where(free_move, rest_to_rest_step(ratio, plan.pulse, delays, aim, 1.001 if step >= 3 else 1.0,
+                                                      time_scaled=stretched), 1.0)
         worst = ratio.max(axis=1)
         feasible = worst <= 1.0 - LIMIT_MARGIN
         # a move still over whose ratio did not fall with its last slow-down (a bridged free axis
@@ -577,7 +673,29 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         else:  # late steps only slow down, as the plain Eqs. (14)-(15) iteration: it always ends
             new = scale * alpha
         new = np.where(free_move, new, scale)
+        if own.any() and win.filter_share is not None:  # a move slower on its own filters goes back
+            trial = win.pulses(new)
+            give_up = own & (trial + win.delays(trial).sum(axis=1) > base_time * (1 + 1e-9))
+            if give_up.any():
+                share = win.filter_share.copy()
+                share[give_up] = np.nan if resume.window.filter_share is None else resume.window.filter_share[give_up]
+                win = replace(win, filter_share=share)
+                new[give_up], ratio[give_up], own = resume.scale[give_up], resume.ratio[give_up], own & ~give_up
+                scale = np.where(give_up, new, scale)  # as measured before: nothing to re-measure
         changed = np.abs(new - scale) > 1e-12 * scale
+        reshape = own & (measured | full) if step < SHAPE_STEPS else np.zeros(moves, dtype=bool)
+        if reshape.any():  # the rest-to-rest moves take their own filters, chosen on each measurement
+            share = np.full((moves, fir.order), np.nan) if win.filter_share is None else win.filter_share.copy()
+            now = _move_delays(win, plan)
+            share[reshape], pulse_own = _own_filters(win, ratio, plan.pulse, now, np.where(reshape)[0])
+            settled = np.zeros(moves, dtype=bool)
+            settled[reshape] = np.abs(pulse_own / plan.pulse[reshape] - 1.0) < 1e-3
+            settled &= np.all(np.abs(share - (now / plan.pulse[:, None])) < 1e-3 * np.abs(share), axis=1)
+            win = replace(win, filter_share=share)
+            new[reshape] = pulse_own / win.base_pulse[reshape]
+            changed = np.abs(new - scale) > 1e-12 * scale
+            changed |= reshape & ~settled
+            feasible_at[reshape], over_at[reshape] = np.inf, 0.0
         if not changed.any():
             if full or not singular_since:
                 # stretches clear of singularities sample the plan's own ticks with the same
@@ -585,21 +703,36 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
                 break
             full = True  # converged move by move: measured once more in sequence before it counts
             continue
-        last_step = np.where(changed, new / scale, 1.0)
+        last_step = np.where(changed & ~reshape, new / scale, 1.0)  # a new shape is not a slow-down
         scale = new
         redo = np.where(changed)[0]
         full = bool(in_sequence[redo].any())
     else:
         raise FircncError("feed scaling to the joint limits did not converge", program.source)
-    return scale
+    return _ExactStop(scale, win, ratio, move_start_joints)
+
+
+def _with_own_filters(base: _ExactStop, moves: np.ndarray, start_joints: np.ndarray | None,
+                      progress: Callable[[str, int, int], None] | None) -> _ExactStop:
+    """``base`` with the moves of the mask ``moves`` (exact stops on both sides) on their own
+    filters where that measures faster from rest to rest than ``base`` has them; the others kept."""
+    own = _exact_stop_scale(base.window, base.scale, start_joints, progress, moves, resume=base)
+    slower = moves & (own.move_time >= base.move_time)
+    if not slower.any():
+        return own
+    order = base.window.fir.order
+    share = own.window.filter_share.copy()
+    share[slower] = np.nan if base.window.filter_share is None else base.window.filter_share[slower]
+    return _ExactStop(np.where(slower, base.scale, own.scale), replace(own.window, filter_share=share.reshape(-1, order)),
+                      np.where(slower[:, None], base.ratio, own.ratio), base.start_joints)
 
 
 def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None = None,
                 progress: Callable[[str, int, int], None] | None = None,
-                start_joints: np.ndarray | None = None) -> WindowPlan:
+                start_joints: np.ndarray | None = None, ends_program: bool = True) -> WindowPlan:
     """Plan consecutive moves (a whole program, or one window of it after ``fixed``).
 
-    The window ends at rest on its last waypoint. Without ``fixed`` the joint solution starts
+    The window ends at rest on its last waypoint (the program's end if ``ends_program``). Without ``fixed`` the joint solution starts
     nearest ``start_joints`` (mm, rad). Raises FircncError for bad input.
     ``progress(stage, step, of)`` is called once per pass when given.
     """
@@ -630,8 +763,18 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     if fixed is not None:
         scale[:frozen] = fixed.scale
     win = _Window(program, machine, options, fir, way, base_pulse, fixed, free_move,
-                  options.cone(np.append(ori_tol, options.orientation_tolerance)))
-    scale = _exact_stop_scale(win, scale, start_joints if history is None else history[-1], progress)
+                  options.cone(np.append(ori_tol, options.orientation_tolerance)),
+                  min_delay=max(machine.controller.fir_min_delay, 2.0 / rate))
+    # a move with exact stops on both sides (G61, G9, zero tolerance; the program's start, and
+    # its end where this window reaches it) runs on its own filters: nothing blends with it
+    stop_before = np.concatenate([[fixed is None], (corner_pos <= 0) | (corner_ori <= 0)])
+    stop_after = np.concatenate([(corner_pos <= 0) | (corner_ori <= 0), [ends_program]])
+    rest_moves = stop_before & stop_after
+    near = start_joints if history is None else history[-1]
+    exact_stop = _exact_stop_scale(win, scale, near, progress)
+    if options.own_filters and (rest_moves & free_move).any():
+        exact_stop = _with_own_filters(exact_stop, rest_moves & free_move, near, progress)
+    win, scale = exact_stop.window, exact_stop.scale.copy()
     exact_stop_full = win.pulses(scale)
     exact_stop_pulse = exact_stop_full[free_move]
     exact_stop_scale = scale.copy()
@@ -701,19 +844,48 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     if options.repair and moves > frozen:
         # never slower than the exact stop: where the repairs cost more than the blends gain,
         # stop at every new corner (the rest-to-rest feeds were measured feasible), if it measures so
-        stop_scale = np.where(free_move, exact_stop_scale, scale)
-        stopped = win.make_plan(np.where(free_move, exact_stop_full, pulse), np.where(free_corner, 0.0, timed), origin)
-        if stopped.duration < plan.duration - 1e-9:
-            stop_traj = win.run(stopped, scale, first_tick, history, start_joints)
-            first, stop = active_range(stopped, stop_traj.t)
-            stop_tip, stop_axis, stop_nearest = path_errors(stop_traj.tip, stop_traj.axis, program.tip, program.axis,
-                                                            first, stop)
-            _, excess = _tolerance_shrink(stop_tip, stop_axis, first, stop, corner_pos, corner_ori, moves)
-            if excess <= 1.0 and limit_ratio_series(machine, stop_traj.joints, rate).max() <= 1.0 - LIMIT_MARGIN:
-                plan, traj, scale, tip_err, axis_err, nearest = (stopped, stop_traj, stop_scale, stop_tip, stop_axis,
-                                                                 stop_nearest)
+        stopped_wins = [(win, exact_stop_scale, False)]
+        own_stop = free_move & ((np.arange(moves) < moves - 1) | ends_program)
+        if options.own_filters and (own_stop & ~rest_moves).any():
+            # and with every new move on its own filters, where their model says that may pay
+            stopped = win.make_plan(exact_stop_full, np.where(free_corner, 0.0, timed), origin)
+            share, widths = _own_filters(win, exact_stop.ratio, exact_stop_full, _move_delays(win, stopped),
+                                         np.where(own_stop)[0])
+            estimate = stopped.duration - float((stopped.pulse + stopped.total_delay)[own_stop].sum()) \
+                + float((widths * (1.0 + share.sum(axis=1))).sum())
+            if estimate < OWN_STOP_MARGIN * plan.duration:
+                own = _with_own_filters(exact_stop, own_stop, near, progress)
+                stopped_wins.insert(0, (own.window, own.scale, True))
+        for stop_win, stop_scale, stretch in stopped_wins:
+            # measured in sequence; moves on their own filters over a limit there (a bridged free
+            # axis, ticks falling differently) are stretched in time, Eq. (14), and measured again
+            for _ in range(STOP_TRIES if stretch else 1):
+                stop_scale = np.where(free_move, stop_scale, scale)
+                stopped = stop_win.make_plan(stop_win.pulses(stop_scale), np.where(free_corner, 0.0, timed), origin)
+                if stopped.duration >= plan.duration - 1e-9:
+                    break
+                stop_traj = stop_win.run(stopped, scale, first_tick, history, start_joints)
+                first, stop = active_range(stopped, stop_traj.t)
+                stop_tip, stop_axis, stop_nearest = path_errors(stop_traj.tip, stop_traj.axis, program.tip,
+                                                                program.axis, first, stop)
+                _, excess = _tolerance_shrink(stop_tip, stop_axis, first, stop, corner_pos, corner_ori, moves)
+                stop_ratios = limit_ratio_series(machine, stop_traj.joints, rate)
+                if excess <= 1.0 and stop_ratios.max() <= 1.0 - LIMIT_MARGIN:
+                    plan, traj, scale, tip_err, axis_err, nearest = (stopped, stop_traj, stop_scale, stop_tip,
+                                                                     stop_axis, stop_nearest)
+                    break
+                over = move_limit_ratios(stop_ratios, first, stop, moves)
+                stop_scale = stop_scale * np.where(free_move, feed_scale_step(over, TIME_SCALING_ORDER, min_step=1.001),
+                                                   1.0)
+            else:
+                continue
+            if plan is stopped:
+                break
     _check_ranges(machine, traj, plan, program)
-    return WindowPlan(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_pulse, tip_err, axis_err, nearest)
+    stop_delays = win.delays(exact_stop_full)
+    exact_stop_delay = (np.full(moves, fir.total_delay) if stop_delays is None else stop_delays.sum(axis=1))[free_move]
+    return WindowPlan(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_pulse, tip_err, axis_err, nearest,
+                      exact_stop_delay)
 
 
 def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Program) -> None:

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fircnc.fir import FirChain
+from fircnc.fir import FirChain, chain_pulse_fraction
 from fircnc.kinematics import forward_kinematics, inverse_kinematics
 from fircnc.machine import Machine
 
@@ -26,6 +26,8 @@ class Plan:
     ``waypoints`` (K+1, 6): P and Q = P + H O in mm. Per move (K): pulse ``start`` and
     duration ``pulse`` in s. ``overlap`` (K-1): the overlapping time T_k of each corner, s.
     ``lines`` (K): program line of each move. ``programmed_feed`` (K) mm/s (nan: rapid or G93).
+    ``delays`` (K, n) s: the filter delays of each move where some move has its own (a
+    rest-to-rest move, see :func:`~fircnc.fir.rest_to_rest_widths`); None: ``fir`` for all.
     """
 
     waypoints: np.ndarray
@@ -36,6 +38,14 @@ class Plan:
     tool_offset: float
     lines: np.ndarray
     programmed_feed: np.ndarray
+    delays: np.ndarray | None = None
+
+    @property
+    def total_delay(self) -> np.ndarray:
+        """Td of each move (K), s: the time its filtered motion lasts beyond its pulse."""
+        if self.delays is None:
+            return np.full(len(self.pulse), self.fir.total_delay)
+        return self.delays.sum(axis=1)
 
     @property
     def displacement(self) -> np.ndarray:
@@ -59,7 +69,7 @@ class Plan:
     @property
     def end(self) -> np.ndarray:
         """Time each move's filtered motion is complete: start + Tv + Td, s."""
-        return self.start + self.pulse + self.fir.total_delay
+        return self.start + self.pulse + self.total_delay
 
     @property
     def duration(self) -> float:
@@ -71,8 +81,10 @@ class Plan:
         return self.start[1:] + 0.5 * self.overlap
 
 
-def layout(pulse: np.ndarray, overlap: np.ndarray, dwell: np.ndarray, total_delay: float) -> np.ndarray:
-    """Pulse start times: s_{k+1} = s_k + Tv_k + Td - T_k + dwell_k (T_k = Td - T_dwell)."""
+def layout(pulse: np.ndarray, overlap: np.ndarray, dwell: np.ndarray, total_delay: float | np.ndarray) -> np.ndarray:
+    """Pulse start times: s_{k+1} = s_k + Tv_k + Td - T_k + dwell_k (T_k = Td - T_dwell); ``total_delay``
+    Td is one for all moves or one per move (K: a move with its own filters is followed by an exact stop)."""
+    total_delay = np.broadcast_to(np.asarray(total_delay, dtype=float), pulse.shape)[:-1]
     gaps = pulse[:-1] + total_delay - overlap + dwell[:-1]
     return np.concatenate([[0.0], np.cumsum(gaps)])
 
@@ -100,7 +112,10 @@ def _evaluate_block(plan: Plan, t: np.ndarray, derivative: int) -> np.ndarray:
     sample = np.repeat(np.arange(len(t)), counts)
     offset = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
     move = np.repeat(first, counts) + offset
-    frac = plan.fir.pulse_fraction(t[sample] - plan.start[move], plan.pulse[move], derivative)
+    if plan.delays is None:
+        frac = plan.fir.pulse_fraction(t[sample] - plan.start[move], plan.pulse[move], derivative)
+    else:
+        frac = chain_pulse_fraction(t[sample] - plan.start[move], plan.pulse[move], plan.delays[move], derivative)
     disp = plan.displacement
     if derivative == 0:
         out = plan.waypoints[np.minimum(first, len(plan.waypoints) - 1)].copy()

@@ -159,3 +159,30 @@ def test_the_fir_width_model_brings_a_straight_move_to_its_limit_in_one_step(tmp
         alpha = rest_to_rest_step(before, pulse, fir.delays, aim=0.98)
         after = ratios(pulse * alpha).max()
         assert 0.98 * 0.99 <= after <= 0.98 * 1.01, (length, before, alpha, after)
+
+
+def test_rest_to_rest_moves_take_their_own_filters(tmp_path):
+    """Moves with exact stops on both sides (here G61, and a G0 rapid between stops) run on their
+    own shortest filters: faster than on the machine's fixed ones, every joint within its limits
+    (brute-force differences), and a long straight rapid reaches its joint's velocity,
+    acceleration and jerk limits together (the double-S profile, as time-optimal as one axis can be)."""
+    from conftest import fd_ratios
+    from fircnc.pipeline import interpolate
+
+    machine = load_machine("trunnion-ac")
+    path = write_program(tmp_path, "G21 G90 G94 G61\nG0 X0 Y0 Z0 I0 J0 K1\nG0 X150\n"
+                                   "G1 X160 Y5 F1200\nX150 Y20 I0.1 J0 K0.995\nY30 Z2\n")
+    own = interpolate(path, machine)
+    fixed = interpolate(path, machine, own_filters=False)
+    assert own.result.plan.duration < fixed.result.plan.duration - 0.05 * len(own.result.plan.pulse)
+    for interp in (own, fixed):
+        ratios = fd_ratios(interp.trajectory.joints * machine.user_scale, 1000.0, machine)
+        assert ratios.max() <= 1.0 + 1e-6
+        assert interp.result.tip_error.max() <= 1e-9  # exact stops: through every corner
+    plan = own.result.plan
+    assert plan.delays is not None and not np.allclose(plan.delays, machine.controller.fir_delays)
+    rapid = (own.trajectory.t >= plan.start[0]) & (own.trajectory.t <= plan.end[0])
+    joints = own.trajectory.joints[rapid]
+    moving = int(np.argmax(np.abs(joints[-1] - joints[0])))  # X or Y, as the free C axis stands
+    peaks = fd_ratios(joints * machine.user_scale, 1000.0, machine)[:, moving]
+    assert (peaks >= 0.97).all(), peaks

@@ -72,3 +72,41 @@ def test_bad_delays_are_refused():
         FirChain(())
     with pytest.raises(ValueError):
         FirChain((0.1, 0.0))
+
+
+def test_one_chain_per_sample_equals_the_shared_chain():
+    """chain_pulse_fraction with a chain per sample gives each sample what its own FirChain gives."""
+    from fircnc.fir import chain_pulse_fraction
+
+    rng = np.random.default_rng(3)
+    delays = np.sort(rng.uniform(0.005, 0.2, (400, 2)), axis=1)[:, ::-1]
+    pulse = rng.uniform(0.01, 2.0, 400)
+    tau = rng.uniform(-0.1, 2.5, 400)
+    for derivative in range(4):
+        rows = chain_pulse_fraction(tau, pulse, delays, derivative)
+        each = [FirChain(tuple(d)).pulse_fraction(np.array([t]), p, derivative)[0] for t, p, d in zip(tau, pulse, delays)]
+        np.testing.assert_allclose(rows, each, rtol=1e-12, atol=1e-12)
+
+
+def test_rest_to_rest_widths_are_the_shortest_feasible_chain():
+    """Against a brute-force search over width triples: the chosen widths meet every limit of the
+    box-chain model (peaks L/w1, L/(w1 w2), L/(w1 w2 w3)) and no feasible triple on a fine grid is
+    shorter; where all three limits are reached it is the double-S profile L/V, V/A, A/J."""
+    from fircnc.fir import rest_to_rest_widths
+
+    v, a, j = 30.0, 500.0, 10000.0
+    grid = np.geomspace(1e-3, 10.0, 240)
+    w1, w2, w3 = np.meshgrid(grid, grid, grid, indexing="ij")
+    ordered = (w1 >= w2) & (w2 >= w3)
+    for length in (0.01, 0.2, 2.0, 20.0, 200.0):
+        need = np.array([length / v]), np.array([length / a]), np.array([length / j])
+        best = rest_to_rest_widths(*need)[0]
+        assert best[0] >= best[1] >= best[2] > 0
+        assert length / best[0] <= v * (1 + 1e-6) and length / (best[0] * best[1]) <= a * (1 + 1e-6)
+        assert length / best.prod() <= j * (1 + 1e-6)
+        feasible = ordered & (length / w1 <= v) & (length / (w1 * w2) <= a) & (length / (w1 * w2 * w3) <= j)
+        brute = (w1 + w2 + w3)[feasible].min()
+        assert best.sum() <= brute * (1 + 1e-9)
+        assert best.sum() >= brute * (1 - 0.05)  # the grid's resolution: no better shape was missed
+    long_move = rest_to_rest_widths(np.array([200 / v]), np.array([200 / a]), np.array([200 / j]))[0]
+    np.testing.assert_allclose(long_move, [200 / v, v / a, a / j], rtol=1e-12)

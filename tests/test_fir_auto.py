@@ -22,14 +22,19 @@ def test_matched_delays_reach_every_limit_of_a_straight_move(tmp_path):
     program = parse_program(path, machine)
     t1, t2 = matched_fir_delays(program, machine)
     assert (t1, t2) == pytest.approx((x.velocity / x.acceleration, x.acceleration / x.jerk))
-    interp = interpolate(path, machine, fir_delays=(t1, t2))
+    interp = interpolate(path, machine, fir_delays=(t1, t2), own_filters=False)
     peaks = {(p.joint, p.quantity): p.ratio for p in interp.peaks()}
     for quantity in ("velocity", "acceleration", "jerk"):
         assert 0.98 <= peaks[("X", quantity)] <= 1.0 + 1e-6, (quantity, peaks[("X", quantity)])
     # the paper's fixed filters leave acceleration and jerk unused on the same move
-    fixed = {(p.joint, p.quantity): p.ratio for p in interpolate(path, machine).peaks()}
+    paper = interpolate(path, machine, own_filters=False)
+    fixed = {(p.joint, p.quantity): p.ratio for p in paper.peaks()}
     assert fixed[("X", "acceleration")] < 0.7 and fixed[("X", "jerk")] < 0.6
-    assert interp.result.plan.duration < interpolate(path, machine).result.plan.duration
+    assert interp.result.plan.duration < paper.result.plan.duration
+    # a move from rest to rest takes its own filters by default: the same matched ones
+    own = interpolate(path, machine)
+    assert own.result.plan.delays[0] == pytest.approx([t1, t2], rel=2e-3)
+    assert own.result.plan.duration == pytest.approx(interp.result.plan.duration, rel=1e-3)
 
 
 def test_delays_respect_the_machines_minimum(tmp_path):

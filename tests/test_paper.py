@@ -20,7 +20,9 @@ F1572 X6 Y12 Z6 I0.142 J0.381 K0.914
 @pytest.fixture(scope="module")
 def reduced(tmp_path_factory):
     path = write_program(tmp_path_factory.mktemp("paper"), TABLE1_REDUCED)
-    return interpolate(path, unlimited(), tolerance_mode="corner")
+    # the paper's scheme: every move on the fixed filters (on its own, an exact stop of this
+    # unlimited machine would be faster than the blend)
+    return interpolate(path, unlimited(), tolerance_mode="corner", own_filters=False)
 
 
 def test_feeds_are_the_reported_ones_when_limits_do_not_bind(reduced):
@@ -102,8 +104,8 @@ def test_paper_program_on_trunnion_ac_respects_limits(tmp_path, ac_machine):
 
 def test_contour_mode_times_the_corner_on_the_true_deviation(tmp_path):
     path = write_program(tmp_path, TABLE1_REDUCED)
-    contour = interpolate(path, unlimited(), tolerance_mode="contour").result
-    corner = interpolate(path, unlimited(), tolerance_mode="corner").result
+    contour = interpolate(path, unlimited(), tolerance_mode="contour", own_filters=False).result
+    corner = interpolate(path, unlimited(), tolerance_mode="corner", own_filters=False).result
     # the path deviation reaches the tolerance (less the orientation limit, if it binds), faster cycle
     assert contour.tip_error.max() <= 0.3 + 1e-9
     assert contour.plan.overlap[0] > corner.plan.overlap[0]
