@@ -70,12 +70,16 @@ def main() -> None:
                    "joint limits (T1 = F/A, T2 = A/J). [default: the machine's]")
 @click.option("--window", type=click.IntRange(min=2), default=None,
               help="Moves planned at once; memory is bounded by the window, not the program. [default: 400]")
+@click.option("--own-filters/--fixed-filters", default=True, show_default=True,
+              help="Moves with exact stops on both sides (G61, rapids between stops, zero tolerance) take the "
+                   "shortest filters their joint limits allow; --fixed-filters keeps every move on the --fir "
+                   "delays (the paper's scheme).")
 @click.option("--rerun", "rerun_spawn", is_flag=True, help="Also stream to a Rerun viewer spawned here (needs a display).")
 @click.option("--rerun-connect", metavar="URL", default=None,
               help="Also stream to a running Rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
 def interpolate(program: Path, machine: str, output: str | None, tolerance: float | None,
                 angle_tolerance: float | None, tolerance_mode: str, rate: float | None, fir: str | None,
-                window: int | None, rerun_spawn: bool, rerun_connect: str | None) -> None:
+                window: int | None, own_filters: bool, rerun_spawn: bool, rerun_connect: str | None) -> None:
     """Smooth PROGRAM (G-code) into a joint trajectory at the servo rate.
 
     The program is read, planned and written window by window: the output grows while the
@@ -93,7 +97,7 @@ def interpolate(program: Path, machine: str, output: str | None, tolerance: floa
             output_suffix(out)
             planned = stream(program, machine, progress=show, position_tolerance=tolerance,
                              orientation_tolerance=angle_tolerance, tolerance_mode=tolerance_mode, servo_rate=rate,
-                             window=window, fir_delays=parse_fir(fir))
+                             window=window, fir_delays=parse_fir(fir), own_filters=own_filters)
             opts = planned.options
             meta = {"program": str(program), "position_tolerance_mm": opts.position_tolerance,
                     "orientation_tolerance_rad": opts.orientation_tolerance, "tolerance_mode": opts.tolerance_mode}

@@ -186,3 +186,19 @@ def test_rest_to_rest_moves_take_their_own_filters(tmp_path):
     moving = int(np.argmax(np.abs(joints[-1] - joints[0])))  # X or Y, as the free C axis stands
     peaks = fd_ratios(joints * machine.user_scale, 1000.0, machine)[:, moving]
     assert (peaks >= 0.97).all(), peaks
+
+
+def test_fixed_filters_on_the_command_line(tmp_path):
+    """--fixed-filters keeps the paper's scheme: the same G61 program takes longer than by default."""
+    import re
+
+    from click.testing import CliRunner
+    from fircnc.cli import main
+
+    path = write_program(tmp_path, "G21 G90 G94 G61\nG1 X0 Y0 Z0 I0 J0 K1 F1200\nX20\nY20\nX0\n")
+    cycles = []
+    for flag in ([], ["--fixed-filters"]):
+        result = CliRunner().invoke(main, ["interpolate", str(path), "-o", str(tmp_path / "out.csv"), *flag])
+        assert result.exit_code == 0, result.output
+        cycles.append(float(re.search(r"cycle\s+([0-9.]+) s", result.output).group(1)))
+    assert cycles[0] < cycles[1] - 0.1  # three stops, each ramping on 160 ms of fixed filters
