@@ -717,13 +717,14 @@ def _with_own_filters(base: _ExactStop, moves: np.ndarray, start_joints: np.ndar
     """``base`` with the moves of the mask ``moves`` (exact stops on both sides) on their own
     filters where that measures faster from rest to rest than ``base`` has them; the others kept."""
     own = _exact_stop_scale(base.window, base.scale, start_joints, progress, moves, resume=base)
+    if own.window.filter_share is None:  # none took own filters
+        return base
     slower = moves & (own.move_time >= base.move_time)
     if not slower.any():
         return own
-    order = base.window.fir.order
     share = own.window.filter_share.copy()
     share[slower] = np.nan if base.window.filter_share is None else base.window.filter_share[slower]
-    return _ExactStop(np.where(slower, base.scale, own.scale), replace(own.window, filter_share=share.reshape(-1, order)),
+    return _ExactStop(np.where(slower, base.scale, own.scale), replace(own.window, filter_share=share),
                       np.where(slower[:, None], base.ratio, own.ratio), base.start_joints)
 
 

@@ -1,6 +1,7 @@
 """The streaming engine: lazy reading, bounded read-ahead, and seams that match up."""
 
 import numpy as np
+import pytest
 
 from conftest import write_program
 from fircnc.engine import LOOKAHEAD_WINDOWS, SEAM_REACH, stream_plan
@@ -161,7 +162,8 @@ def test_the_fir_width_model_brings_a_straight_move_to_its_limit_in_one_step(tmp
         assert 0.98 * 0.99 <= after <= 0.98 * 1.01, (length, before, alpha, after)
 
 
-def test_rest_to_rest_moves_take_their_own_filters(tmp_path):
+@pytest.mark.parametrize("window", [2, 400])
+def test_rest_to_rest_moves_take_their_own_filters(tmp_path, window):
     """Moves with exact stops on both sides (here G61, and a G0 rapid between stops) run on their
     own shortest filters: faster than on the machine's fixed ones, every joint within its limits
     (brute-force differences), and a long straight rapid reaches its joint's velocity,
@@ -172,13 +174,14 @@ def test_rest_to_rest_moves_take_their_own_filters(tmp_path):
     machine = load_machine("trunnion-ac")
     path = write_program(tmp_path, "G21 G90 G94 G61\nG0 X0 Y0 Z0 I0 J0 K1\nG0 X150\n"
                                    "G1 X160 Y5 F1200\nX150 Y20 I0.1 J0 K0.995\nY30 Z2\n")
-    own = interpolate(path, machine)
-    fixed = interpolate(path, machine, own_filters=False)
+    own = interpolate(path, machine, window=window)  # window 2: committed own filters at every seam
+    fixed = interpolate(path, machine, own_filters=False, window=window)
     assert own.result.plan.duration < fixed.result.plan.duration - 0.05 * len(own.result.plan.pulse)
     for interp in (own, fixed):
         ratios = fd_ratios(interp.trajectory.joints * machine.user_scale, 1000.0, machine)
         assert ratios.max() <= 1.0 + 1e-6
         assert interp.result.tip_error.max() <= 1e-9  # exact stops: through every corner
+        np.testing.assert_array_equal(np.rint(interp.trajectory.t * 1000.0), np.arange(len(interp.trajectory.t)))
     plan = own.result.plan
     assert plan.delays is not None and not np.allclose(plan.delays, machine.controller.fir_delays)
     rapid = (own.trajectory.t >= plan.start[0]) & (own.trajectory.t <= plan.end[0])
