@@ -32,6 +32,7 @@ EXACT_STOP_AIM = 0.999  # a rest-to-rest move over a limit is slowed to this rat
 # at the servo rate depend on where the ticks fall on the pulses, which shifts with earlier moves' feeds
 SEQUENCE_AIM = 0.995  # the aim of a move once measured over in sequence though within on its own
 STALL_STEP = 1.05  # the largest step of a move whose ratios do not answer its slow-downs
+LARGEST_STEP = 8.0  # the largest slow-down of one exact-stop step: a few steps reach any feed
 SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters are chosen again
 OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its model estimate is this close
 STOP_TRIES = 4  # measurements of that exact stop in sequence, each stretching the moves over a limit
@@ -653,6 +654,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         measured[redo] = True
         stalled = (measured | full) & (last_step > 1.0) & ~feasible & (worst >= (1.0 - 1e-4) * last_worst)
         alpha = np.where(stalled & free_move, np.maximum(alpha, np.minimum(last_step**2, STALL_STEP)), alpha)
+        alpha = np.minimum(alpha, LARGEST_STEP)  # a model far off (a free axis bridged) never asks for hours
         last_worst = np.where(measured | full, worst, last_worst)
         # each move's scale is bracketed between the fastest known over its limits and the slowest
         # known within them; a step that overshot is bisected back up (log scale)
