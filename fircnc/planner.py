@@ -391,6 +391,15 @@ def feed_scale_step(ratio: np.ndarray, order: np.ndarray, target: float = 1.0, m
     return alpha.max(axis=1)
 
 
+def box_products(pulse: np.ndarray, delays: np.ndarray) -> np.ndarray:
+    """(K, 3) products P_1, P_2, P_3 of the largest 1, 2, 3 widths (s, s^2, s^3) of each move's
+    box chain {Tv, T1, ..., Tn}: pulses ``pulse`` (K) and filters ``delays`` (K, n) s. The
+    velocity, acceleration and jerk peaks of a straight move of length L are L / P_q."""
+    widths = -np.sort(-np.column_stack([pulse, delays]), axis=1)
+    products = np.cumprod(widths, axis=1)
+    return products[:, :3] if products.shape[1] >= 3 else np.pad(products, ((0, 0), (0, 3 - products.shape[1])), mode="edge")
+
+
 def rest_to_rest_step(ratio: np.ndarray, pulse: np.ndarray, delays: tuple[float, ...] | np.ndarray,
                       aim: float | np.ndarray = 1.0, min_step: float = 1.0,
                       time_scaled: np.ndarray | None = None) -> np.ndarray:
@@ -412,11 +421,8 @@ def rest_to_rest_step(ratio: np.ndarray, pulse: np.ndarray, delays: tuple[float,
     filters = np.broadcast_to(np.asarray(delays, dtype=float), (len(pulse), np.shape(delays)[-1]))
     stretch = np.zeros(len(pulse), dtype=bool) if time_scaled is None else time_scaled
 
-    def peaks_product(tv: np.ndarray) -> np.ndarray:  # (K, 3): P_1, P_2, P_3
-        own = np.where(stretch[:, None], filters * (tv / pulse)[:, None], filters)
-        widths = -np.sort(-np.column_stack([tv, own]), axis=1)
-        products = np.cumprod(widths, axis=1)
-        return products[:, :3] if products.shape[1] >= 3 else np.pad(products, ((0, 0), (0, 3 - products.shape[1])), mode="edge")
+    def peaks_product(tv: np.ndarray) -> np.ndarray:
+        return box_products(tv, np.where(stretch[:, None], filters * (tv / pulse)[:, None], filters))
 
     base = peaks_product(pulse)
     lo, hi = np.zeros(len(pulse)), np.full(len(pulse), np.log(1e6))
@@ -579,8 +585,7 @@ def _own_filters(win: _Window, ratio: np.ndarray, pulse: np.ndarray, delays: np.
     imply (the model of :func:`rest_to_rest_step`), its peak tool-tip speed L / w1 within the
     programmed feed. Curved joint motion answers the model only roughly; chosen again on each
     measurement, the shape settles where the measured peaks meet the limits."""
-    widths = -np.sort(-np.column_stack([pulse[moves], delays[moves]]), axis=1)
-    products = np.cumprod(widths, axis=1)[:, :3]
+    products = box_products(pulse[moves], delays[moves])
     goal = EXACT_STOP_AIM * (1.0 - 2 * LIMIT_MARGIN)
     need = ratio[moves] * products / goal
     need[:, 0] = np.maximum(need[:, 0], win.base_pulse[moves])  # L / w1 <= F
