@@ -185,7 +185,6 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             keep &= ticks < first_tick_at(next_from, rate)
         first_corner = max(frozen - 1, 0)
         corners = np.arange(first_corner, end - 1)
-        move_delays = np.tile(np.array(plan.fir.delays), (end, 1)) if plan.delays is None else plan.delays
         mid_tip, mid_axis = poses(plan, plan.start[corners + 1] + 0.5 * plan.overlap[corners])
         block = Block(
             t=traj.t[keep], tip=traj.tip[keep], axis=traj.axis[keep], joints=traj.joints[keep],
@@ -200,7 +199,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             programmed_tip=buffer.tip[(frozen + 1 if fixed is not None else 0):end + 1],
             exact_stop_time=float((result.exact_stop_pulse + result.exact_stop_delay).sum()
                                   + buffer.dwell[frozen:end - 1 if last else end].sum()),
-            delays=move_delays[frozen:end],
+            delays=plan.move_delays[frozen:end],
             programmed_feed=buffer.feed[frozen:end],
             corner_distance=np.linalg.norm(mid_tip - buffer.tip[corners + 1], axis=1),
             corner_angle=angle_between(mid_axis, buffer.axis[corners + 1]))

@@ -525,6 +525,11 @@ class _Window:
             out[:len(self.fixed.pulse)] = self.fixed.pulse
         return out
 
+    def total_delay(self, pulse: np.ndarray) -> np.ndarray:
+        """(K) Td of each move (s) at pulses ``pulse`` (s)."""
+        delays = self.delays(pulse)
+        return np.full(len(pulse), self.fir.total_delay) if delays is None else delays.sum(axis=1)
+
     def make_plan(self, pulse: np.ndarray, overlap: np.ndarray, at: float) -> Plan:
         program = self.program
         delays = self.delays(pulse)
@@ -568,13 +573,7 @@ class _ExactStop:
     def move_time(self) -> np.ndarray:
         """(K) pulse plus filter delays of each move, s: its share of the exact-stop cycle."""
         pulse = self.window.pulses(self.scale)
-        delays = self.window.delays(pulse)
-        return pulse + (self.window.fir.total_delay if delays is None else delays.sum(axis=1))
-
-
-def _move_delays(win: _Window, plan: Plan) -> np.ndarray:
-    """(K, n) filter delays (s) of each move of a plan of the window."""
-    return np.tile(np.array(win.fir.delays), (len(plan.pulse), 1)) if plan.delays is None else plan.delays
+        return pulse + self.window.total_delay(pulse)
 
 
 def _own_filters(win: _Window, ratio: np.ndarray, pulse: np.ndarray, delays: np.ndarray,
@@ -647,7 +646,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
         # moves once found over in sequence (the ticks fell differently on them) aim lower
         aim = np.where(in_sequence, SEQUENCE_AIM, EXACT_STOP_AIM)
-        delays = fir.delays if plan.delays is None else plan.delays
+        delays = plan.move_delays
         stretched = None if win.filter_share is None else ~np.isnan(win.filter_share[:, 0])
         alpha = np.where(free_move, rest_to_rest_step(ratio, plan.pulse, delays, aim, 1.001 if step >= 3 else 1.0,
                                                       time_scaled=stretched), 1.0)
@@ -682,7 +681,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         new = np.where(free_move, new, scale)
         if own.any() and win.filter_share is not None:  # a move slower on its own filters goes back
             trial = win.pulses(new)
-            give_up = own & (trial + win.delays(trial).sum(axis=1) > base_time * (1 + 1e-9))
+            give_up = own & (trial + win.total_delay(trial) > base_time * (1 + 1e-9))
             if give_up.any():
                 share = win.filter_share.copy()
                 share[give_up] = np.nan if resume.window.filter_share is None else resume.window.filter_share[give_up]
@@ -693,7 +692,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         reshape = own & (measured | full) if step < SHAPE_STEPS else np.zeros(moves, dtype=bool)
         if reshape.any():  # the rest-to-rest moves take their own filters, chosen on each measurement
             share = np.full((moves, fir.order), np.nan) if win.filter_share is None else win.filter_share.copy()
-            now = _move_delays(win, plan)
+            now = plan.move_delays
             share[reshape], pulse_own = _own_filters(win, ratio, plan.pulse, now, np.where(reshape)[0])
             settled = np.zeros(moves, dtype=bool)
             settled[reshape] = np.abs(pulse_own / plan.pulse[reshape] - 1.0) < 1e-3
@@ -852,26 +851,16 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     if options.repair and moves > frozen:
         # never slower than the exact stop: where the repairs cost more than the blends gain,
         # stop at every new corner (the rest-to-rest feeds were measured feasible), if it measures so
-        stopped_wins = [(win, exact_stop_scale, False)]
-        own_stop = free_move & ((np.arange(moves) < moves - 1) | ends_program)
-        if options.own_filters and (own_stop & ~rest_moves).any():
-            # and with every new move on its own filters, where their model says that may pay
-            stopped = win.make_plan(exact_stop_full, np.where(free_corner, 0.0, timed), origin)
-            share, widths = _own_filters(win, exact_stop.ratio, exact_stop_full, _move_delays(win, stopped),
-                                         np.where(own_stop)[0])
-            estimate = stopped.duration - float((stopped.pulse + stopped.total_delay)[own_stop].sum()) \
-                + float((widths * (1.0 + share.sum(axis=1))).sum())
-            if estimate < OWN_STOP_MARGIN * plan.duration:
-                own = _with_own_filters(exact_stop, own_stop, near, progress)
-                stopped_wins.insert(0, (own.window, own.scale, True))
-        for stop_win, stop_scale, stretch in stopped_wins:
-            # measured in sequence; moves on their own filters over a limit there (a bridged free
-            # axis, ticks falling differently) are stretched in time, Eq. (14), and measured again
-            for _ in range(STOP_TRIES if stretch else 1):
+        def measured_stop(stop_win: _Window, stop_scale: np.ndarray, tries: int) -> tuple | None:
+            """The exact stop at every new corner on ``stop_win`` at ``stop_scale``, measured in
+            sequence: (plan, samples, scale, errors, nearest) if faster than the blend and within
+            bounds, else None. Moves over a limit there (a bridged free axis, ticks falling
+            differently) are stretched in time, Eq. (14), and measured again: ``tries`` in all."""
+            for _ in range(tries):
                 stop_scale = np.where(free_move, stop_scale, scale)
                 stopped = stop_win.make_plan(stop_win.pulses(stop_scale), np.where(free_corner, 0.0, timed), origin)
                 if stopped.duration >= plan.duration - 1e-9:
-                    break
+                    return None
                 stop_traj = stop_win.run(stopped, scale, first_tick, history, start_joints)
                 first, stop = active_range(stopped, stop_traj.t)
                 stop_tip, stop_axis, stop_nearest = path_errors(stop_traj.tip, stop_traj.axis, program.tip,
@@ -879,19 +868,31 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                 _, excess = _tolerance_shrink(stop_tip, stop_axis, first, stop, corner_pos, corner_ori, moves)
                 stop_ratios = limit_ratio_series(machine, stop_traj.joints, rate)
                 if excess <= 1.0 and stop_ratios.max() <= 1.0 - LIMIT_MARGIN:
-                    plan, traj, scale, tip_err, axis_err, nearest = (stopped, stop_traj, stop_scale, stop_tip,
-                                                                     stop_axis, stop_nearest)
-                    break
+                    return stopped, stop_traj, stop_scale, stop_tip, stop_axis, stop_nearest
                 over = move_limit_ratios(stop_ratios, first, stop, moves)
                 stop_scale = stop_scale * np.where(free_move, feed_scale_step(over, TIME_SCALING_ORDER, min_step=1.001),
                                                    1.0)
-            else:
-                continue
-            if plan is stopped:
+            return None
+
+        stopped_wins = [(win, exact_stop_scale, 1)]
+        own_stop = free_move & ((np.arange(moves) < moves - 1) | ends_program)
+        if options.own_filters and (own_stop & ~rest_moves).any():
+            # and with every new move on its own filters, where their model says that may pay
+            stopped = win.make_plan(exact_stop_full, np.where(free_corner, 0.0, timed), origin)
+            share, widths = _own_filters(win, exact_stop.ratio, exact_stop_full, stopped.move_delays,
+                                         np.where(own_stop)[0])
+            estimate = stopped.duration - float((stopped.pulse + stopped.total_delay)[own_stop].sum()) \
+                + float((widths * (1.0 + share.sum(axis=1))).sum())
+            if estimate < OWN_STOP_MARGIN * plan.duration:
+                own = _with_own_filters(exact_stop, own_stop, near, progress)
+                stopped_wins.insert(0, (own.window, own.scale, STOP_TRIES))
+        for stop_win, stop_scale, tries in stopped_wins:
+            accepted = measured_stop(stop_win, stop_scale, tries)
+            if accepted is not None:
+                plan, traj, scale, tip_err, axis_err, nearest = accepted
                 break
     _check_ranges(machine, traj, plan, program)
-    stop_delays = win.delays(exact_stop_full)
-    exact_stop_delay = (np.full(moves, fir.total_delay) if stop_delays is None else stop_delays.sum(axis=1))[free_move]
+    exact_stop_delay = win.total_delay(exact_stop_full)[free_move]
     return WindowPlan(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_pulse, tip_err, axis_err, nearest,
                       exact_stop_delay)
 

@@ -41,6 +41,11 @@ class Plan:
     delays: np.ndarray | None = None
 
     @property
+    def move_delays(self) -> np.ndarray:
+        """(K, n) filter delays of each move, s."""
+        return np.tile(np.array(self.fir.delays), (len(self.pulse), 1)) if self.delays is None else self.delays
+
+    @property
     def total_delay(self) -> np.ndarray:
         """Td of each move (K), s: the time its filtered motion lasts beyond its pulse."""
         if self.delays is None:
