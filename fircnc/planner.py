@@ -18,6 +18,7 @@ from fircnc.fir import FirChain, rest_to_rest_widths
 from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
+from fircnc.move_peaks import rest_to_rest_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
 from fircnc.trajectory import Plan, Trajectory, active_range, evaluate, first_tick_at, layout, sample, sample_times
 
@@ -325,6 +326,43 @@ REST_TICKS = 3  # samples at rest before and after a move measured alone
 def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: float, cone: float,
                         start_joints: np.ndarray) -> tuple[np.ndarray, bool]:
     """(len(moves), 3): worst joint velocity, acceleration and jerk ratio of each listed move of
+    an exact-stop plan (no overlaps), and whether any came near a singularity.
+
+    Moves on the plan's chain take their peaks in closed form
+    (:func:`~fircnc.move_peaks.rest_to_rest_peaks`) where that holds; moves on their own filters
+    (tuned to the measured peaks) and those near a singularity are sampled
+    (:func:`sampled_rest_to_rest_ratios`). ``start_joints`` (len(moves), n_joints): the joints
+    where each move starts (mm, rad). Raises :class:`UnreachableError` whose ``index`` is the
+    place in ``moves`` of the move that fails.
+    """
+    moves = np.asarray(moves, dtype=int)
+    ratio = np.zeros((len(moves), 3))
+    sampled = np.ones(len(moves), dtype=bool)
+    chain = np.ones(len(moves), dtype=bool) if plan.delays is None else \
+        np.all(plan.delays[moves] == np.array(plan.fir.delays), axis=1)
+    if chain.any():
+        listed = moves[chain]
+        try:
+            peaks, holds, _, _ = rest_to_rest_peaks(machine, plan.waypoints[listed], plan.waypoints[listed + 1],
+                                                    plan.pulse[listed], plan.move_delays[listed], cone,
+                                                    start_joints[int(np.argmax(chain))])
+        except UnreachableError as exc:
+            raise UnreachableError(str(exc), int(np.where(chain)[0][exc.index])) from None
+        ratio[chain] = peaks
+        sampled[chain] = ~holds
+    if not sampled.any():
+        return ratio, False
+    try:
+        ratio[sampled], near = sampled_rest_to_rest_ratios(plan, moves[sampled], machine, rate, cone,
+                                                           start_joints[sampled])
+    except UnreachableError as exc:
+        raise UnreachableError(str(exc), int(np.where(sampled)[0][exc.index])) from None
+    return ratio, near
+
+
+def sampled_rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: float, cone: float,
+                                start_joints: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(len(moves), 3): worst joint velocity, acceleration and jerk ratio of each listed move of
     an exact-stop plan (no overlaps), each sampled on its own stretch of the plan's servo ticks
     (from a few ticks before it starts until a few after it ends, at rest on both sides).
 
@@ -556,7 +594,7 @@ class _Window:
             when = sample_times(plan.duration, rate, tick)[exc.index:exc.index + 1]
             first, _ = active_range(plan, when)
             line = int(plan.lines[min(int(first[0]), program.move_count - 1)])
-            raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source, line) from None
+            raise _leaves_reach(exc, program, line) from None
 
 
 @dataclass(frozen=True)
@@ -592,6 +630,36 @@ def _own_filters(win: _Window, ratio: np.ndarray, pulse: np.ndarray, delays: np.
     return best[:, 1:] / best[:, :1], best[:, 0]
 
 
+def _leaves_reach(exc: UnreachableError, program: Program, line: int) -> FircncError:
+    """The one-line error for a smoothed path that leaves the rotary axes' reach at ``line``."""
+    return FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source, line)
+
+
+def _closed_form_exact_stop(win: _Window, plan: Plan,
+                            start_joints: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+    """The first step of :func:`_exact_stop_scale` without sampling the whole exact-stop plan:
+    each move's ratios (K, 3) in closed form (:func:`~fircnc.move_peaks.rest_to_rest_peaks`;
+    those it does not hold for sampled on their own stretch) and the joints where each starts
+    (K, n_joints, mm and rad). None where a move comes near a singularity: a bridged free axis
+    is measured in sequence."""
+    program, machine = win.program, win.machine
+    try:
+        ratio, holds, near, joints = rest_to_rest_peaks(machine, plan.waypoints[:-1], plan.waypoints[1:], plan.pulse,
+                                                        plan.move_delays, win.cone, start_joints)
+    except UnreachableError as exc:
+        raise _leaves_reach(exc, program, int(plan.lines[exc.index])) from None
+    if near.any():
+        return None
+    redo = np.where(~holds)[0]
+    if len(redo):
+        try:
+            ratio[redo], _ = sampled_rest_to_rest_ratios(plan, redo, machine, win.options.servo_rate, win.cone,
+                                                         joints[redo])
+        except UnreachableError as exc:
+            raise _leaves_reach(exc, program, int(plan.lines[redo[exc.index]])) from None
+    return ratio, joints
+
+
 def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray | None,
                       progress: Callable[[str, int, int], None] | None,
                       rest_moves: np.ndarray | None = None, resume: _ExactStop | None = None) -> _ExactStop:
@@ -625,8 +693,11 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         if progress:
             progress("feed scaling", step + 1, FEED_STEPS)
         plan = win.make_plan(win.pulses(scale), zero, 0.0)
+        closed = _closed_form_exact_stop(win, plan, start_joints) if step == 0 and resume is None else None
         if step == 0 and resume is not None:
             ratio, move_start_joints = resume.ratio.copy(), resume.start_joints
+        elif closed is not None:
+            ratio, move_start_joints = closed
         elif full:
             traj = win.run(plan, scale, near=start_joints)
             singular_since = False
@@ -641,8 +712,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
                                                                  move_start_joints[redo])
                 singular_since |= near_singular
             except UnreachableError as exc:
-                raise FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source,
-                                  int(plan.lines[redo[exc.index]])) from None
+                raise _leaves_reach(exc, program, int(plan.lines[redo[exc.index]])) from None
         # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
         # moves once found over in sequence (the ticks fell differently on them) aim lower
         aim = np.where(in_sequence, SEQUENCE_AIM, EXACT_STOP_AIM)

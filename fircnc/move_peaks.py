@@ -1,0 +1,119 @@
+"""Joint velocity, acceleration and jerk peaks of moves from rest to rest, in closed form.
+
+A move alone runs its straight 6-D segment (P, Q) at the fraction s(t) of the move done, the
+velocity pulse through its FIR chain (:func:`~fircnc.fir.chain_pulse_fraction`). The joints
+follow q(s) (inverse kinematics along the segment), so by the chain rule
+
+    dq/dt = q' s_dot,   d2q/dt2 = q'' s_dot^2 + q' s_ddot,
+    d3q/dt3 = q''' s_dot^3 + 3 q'' s_dot s_ddot + q' s_dddot,
+
+q(s) is the polynomial through the inverse kinematics at Chebyshev-Lobatto nodes along the
+move (checked at the points between them), and the peaks are taken over the times of the
+motion, the chain's knots (where the jerk jumps) on both sides included. A finite difference
+at the servo period is the derivative at some time within its span, so it never exceeds these
+peaks: they replace sampling the exact-stop plan (about four times longer than a blended plan of
+short moves) wherever the fit holds. Moves near a singularity, where q(s) is far from a
+polynomial or a free axis is bridged, are left to the sampled measurement. No I/O.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fircnc.fir import chain_pulse_fraction, _subsets
+from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
+from fircnc.machine import Machine
+
+NODES = 9  # Chebyshev-Lobatto nodes of the joint polynomial q(s) along a move
+TIMES = 64  # uniform times per move at which the peaks are taken, besides the knots
+PEAK_MARGIN = 1.002  # a peak between the times taken is at most this much higher (measured: 0.1 %)
+FIT_TOLERANCE = 1e-7  # largest misfit of q(s) between the nodes, per unit of the move's joint travel (+ 1e-9)
+_CHECK = 33  # tool axes per move tested against the singular cone
+
+
+def _node_fractions() -> tuple[np.ndarray, np.ndarray]:
+    """Fractions s in [0, 1] of the nodes and of the check points between them, in s order."""
+    nodes = 0.5 * (1.0 - np.cos(np.pi * np.arange(NODES) / (NODES - 1)))
+    checks = 0.5 * (nodes[:-1] + nodes[1:])
+    return nodes, checks
+
+
+def _derivative_coefficients(coef: np.ndarray) -> list[np.ndarray]:
+    """Power-series coefficients (..., m) in s of q, q', q'', q''' from those of q."""
+    out = [coef]
+    for _ in range(3):
+        c = out[-1]
+        out.append(c[..., 1:] * np.arange(1, c.shape[-1]))
+    return out
+
+
+def _horner(coef: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """sum_i coef[..., i] s^i for coefficients (K, J, m) at fractions s (K, T): (K, T, J)."""
+    out = np.zeros(s.shape + coef.shape[1:2])
+    for i in range(coef.shape[-1] - 1, -1, -1):
+        out = out * s[..., None] + coef[:, None, :, i]
+    return out
+
+
+def rest_to_rest_peaks(machine: Machine, start: np.ndarray, end: np.ndarray, pulse: np.ndarray,
+                       delays: np.ndarray, cone: float,
+                       start_joints: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Worst joint ratios (M, 3: velocity, acceleration, jerk to their limits) of M moves, each
+    from rest to rest on its own: 6-D segments from ``start`` to ``end`` (M, 6: P then Q, mm),
+    pulses ``pulse`` (M, s) through filters ``delays`` (M, n, s).
+
+    The moves are solved in one inverse-kinematics call from ``start_joints`` (mm, rad; the
+    listed moves follow one another where they are consecutive). Returns the ratios, the mask
+    (M) of moves they hold for (no tool axis within ``cone`` rad of a singularity, q(s) a
+    polynomial to within :data:`FIT_TOLERANCE`; the others are zero and must be measured), the
+    mask (M) of moves that come within the cone, and the joints where each move starts
+    (M, n_joints, mm and rad). The ratios include :data:`PEAK_MARGIN`. Raises :class:`UnreachableError` whose
+    ``index`` is the move.
+    """
+    m = len(pulse)
+    nodes, checks = _node_fractions()
+    fractions = np.sort(np.concatenate([nodes, checks]))
+    is_node = np.isin(fractions, nodes)
+    disp = end - start
+    pq = start[:, None, :] + fractions[None, :, None] * disp[:, None, :]  # (M, F, 6)
+    tip, axis = pq[..., :3].reshape(-1, 3), (pq[..., 3:] - pq[..., :3]).reshape(-1, 3)
+    axis = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+    dense = np.linspace(0.0, 1.0, _CHECK)
+    dense_axis = (start[:, None, 3:] - start[:, None, :3]) + dense[None, :, None] * (disp[:, None, 3:] - disp[:, None, :3])
+    _, free, _ = rotary_solutions(machine, dense_axis.reshape(-1, 3), cone)
+    clear = ~free.any(axis=(1, 2)).reshape(m, _CHECK).any(axis=1)
+    try:
+        joints = inverse_kinematics(machine, tip, axis, start=start_joints).reshape(m, len(fractions), -1)
+    except UnreachableError as exc:
+        raise UnreachableError(str(exc), exc.index // len(fractions)) from None
+    # q(s) = sum c_i s^i through the nodes, for every move and joint at once
+    vandermonde = nodes[:, None] ** np.arange(NODES)
+    coef = np.einsum("in,mnj->mji", np.linalg.inv(vandermonde), joints[:, is_node])
+    q, dq, ddq, dddq = _derivative_coefficients(coef)
+    s_check = np.broadcast_to(fractions[~is_node], (m, int((~is_node).sum())))
+    misfit = np.abs(_horner(q, s_check) - joints[:, ~is_node]).max(axis=1)  # (M, J)
+    travel = np.abs(np.diff(joints, axis=1)).sum(axis=1)
+    fits = (misfit <= FIT_TOLERANCE * travel + 1e-9).all(axis=1)
+    holds = clear & fits
+
+    # times: uniform over the motion, and both sides of each knot of the box chain {Tv, T1, ..., Tn}
+    widths = np.column_stack([pulse, delays.reshape(m, -1)])
+    knots = widths @ _subsets(widths.shape[1]).T  # (M, 2^(n+1)) subset sums
+    span = widths.sum(axis=1)
+    eps = 1e-9 * np.maximum(span, 1e-3)
+    tau = np.concatenate([np.linspace(0.0, 1.0, TIMES)[None, :] * span[:, None],
+                          knots - eps[:, None], knots + eps[:, None]], axis=1)
+    tau = np.clip(tau, 0.0, span[:, None])
+    rows = np.repeat(np.arange(m), tau.shape[1])
+    flat = tau.ravel()
+    filters = delays.reshape(m, -1)
+    chains = filters[0] if (filters == filters[:1]).all() else filters[rows]  # one chain for all: faster
+    s, s1, s2, s3 = (chain_pulse_fraction(flat, pulse[rows], chains, d).reshape(tau.shape) for d in range(4))
+    q1, q2, q3 = _horner(dq, s), _horner(ddq, s), _horner(dddq, s)
+    s1, s2, s3 = s1[..., None], s2[..., None], s3[..., None]
+    v = q1 * s1
+    a = q2 * s1**2 + q1 * s2
+    j = q3 * s1**3 + 3.0 * q2 * s1 * s2 + q1 * s3
+    limits = machine.limit_table()
+    ratios = np.stack([(np.abs(x) / limits[:, order]).max(axis=(1, 2)) for order, x in enumerate((v, a, j))], axis=1)
+    return np.where(holds[:, None], PEAK_MARGIN * ratios, 0.0), holds, ~clear, joints[:, 0]

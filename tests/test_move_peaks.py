@@ -1,0 +1,81 @@
+"""Joint peaks of a move from rest to rest in closed form, against brute-force finite differences."""
+
+import numpy as np
+import pytest
+
+from fircnc.fir import FirChain, chain_pulse_fraction
+from fircnc.kinematics import forward_kinematics, inverse_kinematics
+from fircnc.machine import load_machine
+from fircnc.move_peaks import PEAK_MARGIN, rest_to_rest_peaks
+
+MACHINES = ["trunnion-ac", "head-bc", "nutating-45", "trunnion-bc-offset", "mixed-bc"]
+
+
+def unit(v):
+    v = np.asarray(v, dtype=float)
+    return v / np.linalg.norm(v)
+
+
+def random_moves(rng, count, tool_offset=100.0):
+    """Moves of 0.05-20 mm with tool axes 0.15-0.6 rad off Z, turning by up to 0.2 rad."""
+    start, end = [], []
+    for _ in range(count):
+        tilt, turn = rng.uniform(0.15, 0.6), rng.uniform(-np.pi, np.pi)
+        o0 = unit([np.sin(tilt) * np.cos(turn), np.sin(tilt) * np.sin(turn), np.cos(tilt)])
+        o1 = unit(o0 + rng.normal(scale=0.1, size=3))
+        p0 = rng.uniform(-20, 20, size=3)
+        p1 = p0 + unit(rng.normal(size=3)) * 10 ** rng.uniform(np.log10(0.05), np.log10(20))
+        start.append(np.concatenate([p0, p0 + tool_offset * o0]))
+        end.append(np.concatenate([p1, p1 + tool_offset * o1]))
+    return np.array(start), np.array(end)
+
+
+def brute_force_ratios(machine, start, end, pulse, delays, rate, start_joints):
+    """Worst |v|/V, |a|/A, |j|/J of one move sampled at ``rate`` Hz, by finite differences, on
+    the solution branch nearest ``start_joints``."""
+    t = np.arange(-3, int((pulse + sum(delays)) * rate) + 5) / rate
+    s = chain_pulse_fraction(t, pulse, np.array(delays))
+    pq = start + s[:, None] * (end - start)
+    axis = pq[:, 3:] - pq[:, :3]
+    q = inverse_kinematics(machine, pq[:, :3], axis / np.linalg.norm(axis, axis=1, keepdims=True), start=start_joints)
+    limits = machine.limit_table()
+    out = []
+    for order in (1, 2, 3):
+        q = np.diff(q, axis=0) * rate
+        out.append((np.abs(q) / limits[:, order - 1]).max())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("name", MACHINES)
+def test_closed_form_peaks_bound_the_servo_differences_tightly(name):
+    """The closed form is never below the finite differences at the servo rate (a difference is
+    the derivative somewhere in its span) and within the margin plus 1 % of those at 20 kHz (the
+    derivative itself)."""
+    machine = load_machine(name)
+    rng = np.random.default_rng(7)
+    start, end = random_moves(rng, 12)
+    pulse = rng.uniform(0.005, 0.5, size=len(start))
+    chain = FirChain((0.1, 0.06))
+    delays = np.tile(np.array(chain.delays), (len(start), 1))
+    ratios, holds, near, joints = rest_to_rest_peaks(machine, start, end, pulse, delays, 0.005, None)
+    assert holds.sum() >= 6 and not near.any()  # the others turn the tool fast for their length: measured
+    for k in np.where(holds)[0]:
+        servo = brute_force_ratios(machine, start[k], end[k], pulse[k], chain.delays, 1000.0, joints[k])
+        fine = brute_force_ratios(machine, start[k], end[k], pulse[k], chain.delays, 20000.0, joints[k])
+        assert np.all(ratios[k] >= servo * (1 - 1e-9)), (k, ratios[k], servo)
+        assert np.all(ratios[k] <= fine * PEAK_MARGIN * 1.01 + 1e-12), (k, ratios[k], fine)
+        # the joints returned for the move's start put the tool on its first pose
+        tip, axis = forward_kinematics(machine, joints[k:k + 1])
+        assert np.allclose(tip[0], start[k, :3], atol=1e-9) and np.allclose(axis[0], unit(start[k, 3:] - start[k, :3]))
+
+def test_moves_near_the_pole_are_left_to_the_measurement():
+    """A tool axis through the singularity of an A/C table is flagged, not estimated."""
+    machine = load_machine("trunnion-ac")
+    offset = 100.0
+    o0, o1 = unit([0.05, 0.0, 1.0]), unit([-0.05, 0.01, 1.0])  # passes about 0.01 rad from vertical
+    p0, p1 = np.zeros(3), np.array([5.0, 0.0, 0.0])
+    start = np.concatenate([p0, p0 + offset * o0])[None]
+    end = np.concatenate([p1, p1 + offset * o1])[None]
+    ratios, holds, near, _ = rest_to_rest_peaks(machine, start, end, np.array([0.2]), np.array([[0.1, 0.06]]),
+                                                0.02, None)
+    assert near[0] and not holds[0] and np.all(ratios[0] == 0)
