@@ -168,16 +168,22 @@ def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis
     moves = len(way_tip) - 1
     sample, seg, group = _candidate_pairs(first, stop, moves)
     s, dist = segment_projection(tip[sample], way_tip[seg], way_tip[seg + 1])
+    # the nearest segment by tip distance, ties (within what the angle term can add) broken by
+    # the smaller angle: only those pairs need the angle
+    near = dist <= np.minimum.reduceat(dist, group)[sample] + 4e-12
+    sample, seg, s, dist = sample[near], seg[near], s[near], dist[near]
     tip_len = np.linalg.norm(way_tip[seg + 1] - way_tip[seg], axis=1)
-    q = tip[sample] + axis[sample]
-    s_q, _ = segment_projection(q, way_tip[seg] + way_axis[seg], way_tip[seg + 1] + way_axis[seg + 1])
-    s = np.where(tip_len > 1e-9, s, s_q)
+    turn = tip_len <= 1e-9
+    if turn.any():
+        q = tip[sample[turn]] + axis[sample[turn]]
+        s[turn], _ = segment_projection(q, way_tip[seg[turn]] + way_axis[seg[turn]],
+                                        way_tip[seg[turn] + 1] + way_axis[seg[turn] + 1])
     programmed = (1.0 - s)[:, None] * way_axis[seg] + s[:, None] * way_axis[seg + 1]
     ang = angle_between(axis[sample], programmed)
-    # nearest segment by tip distance; the angle there
     key = dist + 1e-12 * ang
-    tip_err = np.minimum.reduceat(key, group)
+    group = np.flatnonzero(np.concatenate([[True], sample[1:] != sample[:-1]]))
+    best_key = np.minimum.reduceat(key, group)
     best = np.full(len(first), -1)
-    is_best = key <= tip_err[sample]
+    is_best = key <= best_key[np.cumsum(np.concatenate([[0], sample[1:] != sample[:-1]]))]
     best[sample[is_best][::-1]] = np.arange(len(sample))[is_best][::-1]
     return dist[best], ang[best], seg[best]

@@ -18,6 +18,8 @@ polynomial or a free axis is bridged, are left to the sampled measurement. No I/
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from fircnc.fir import chain_pulse_fraction, _subsets
@@ -55,22 +57,28 @@ def _horner(coef: np.ndarray, s: np.ndarray) -> np.ndarray:
     return out
 
 
-def rest_to_rest_peaks(machine: Machine, start: np.ndarray, end: np.ndarray, pulse: np.ndarray,
-                       delays: np.ndarray, cone: float,
-                       start_joints: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Worst joint ratios (M, 3: velocity, acceleration, jerk to their limits) of M moves, each
-    from rest to rest on its own: 6-D segments from ``start`` to ``end`` (M, 6: P then Q, mm),
-    pulses ``pulse`` (M, s) through filters ``delays`` (M, n, s).
+@dataclass(frozen=True)
+class JointPolynomials:
+    """q(s) of M moves: power-series coefficients ``coef`` (M, n_joints, NODES) in the fraction s
+    of the move (mm, rad); ``holds`` (M) where the polynomial fits the inverse kinematics to
+    :data:`FIT_TOLERANCE` and no tool axis comes within the cone of a singularity, ``near`` (M)
+    where one does; ``start_joints`` (M, n_joints) the joints where each move starts."""
 
-    The moves are solved in one inverse-kinematics call from ``start_joints`` (mm, rad; the
-    listed moves follow one another where they are consecutive). Returns the ratios, the mask
-    (M) of moves they hold for (no tool axis within ``cone`` rad of a singularity, q(s) a
-    polynomial to within :data:`FIT_TOLERANCE`; the others are zero and must be measured), the
-    mask (M) of moves that come within the cone, and the joints where each move starts
-    (M, n_joints, mm and rad). The ratios include :data:`PEAK_MARGIN`. Raises :class:`UnreachableError` whose
-    ``index`` is the move.
-    """
-    m = len(pulse)
+    coef: np.ndarray
+    holds: np.ndarray
+    near: np.ndarray
+    start_joints: np.ndarray
+
+    def take(self, rows: np.ndarray) -> "JointPolynomials":
+        return JointPolynomials(self.coef[rows], self.holds[rows], self.near[rows], self.start_joints[rows])
+
+
+def joint_polynomials(machine: Machine, start: np.ndarray, end: np.ndarray, cone: float,
+                      start_joints: np.ndarray | None) -> JointPolynomials:
+    """q(s) along M straight 6-D segments from ``start`` to ``end`` (M, 6: P then Q, mm), solved in
+    one inverse-kinematics call from ``start_joints`` (mm, rad; the moves follow one another
+    where they are consecutive). Raises :class:`UnreachableError` whose ``index`` is the move."""
+    m = len(start)
     nodes, checks = _node_fractions()
     fractions = np.sort(np.concatenate([nodes, checks]))
     is_node = np.isin(fractions, nodes)
@@ -81,7 +89,7 @@ def rest_to_rest_peaks(machine: Machine, start: np.ndarray, end: np.ndarray, pul
     dense = np.linspace(0.0, 1.0, _CHECK)
     dense_axis = (start[:, None, 3:] - start[:, None, :3]) + dense[None, :, None] * (disp[:, None, 3:] - disp[:, None, :3])
     _, free, _ = rotary_solutions(machine, dense_axis.reshape(-1, 3), cone)
-    clear = ~free.any(axis=(1, 2)).reshape(m, _CHECK).any(axis=1)
+    near = free.any(axis=(1, 2)).reshape(m, _CHECK).any(axis=1)
     try:
         joints = inverse_kinematics(machine, tip, axis, start=start_joints).reshape(m, len(fractions), -1)
     except UnreachableError as exc:
@@ -89,13 +97,19 @@ def rest_to_rest_peaks(machine: Machine, start: np.ndarray, end: np.ndarray, pul
     # q(s) = sum c_i s^i through the nodes, for every move and joint at once
     vandermonde = nodes[:, None] ** np.arange(NODES)
     coef = np.einsum("in,mnj->mji", np.linalg.inv(vandermonde), joints[:, is_node])
-    q, dq, ddq, dddq = _derivative_coefficients(coef)
     s_check = np.broadcast_to(fractions[~is_node], (m, int((~is_node).sum())))
-    misfit = np.abs(_horner(q, s_check) - joints[:, ~is_node]).max(axis=1)  # (M, J)
+    misfit = np.abs(_horner(coef, s_check) - joints[:, ~is_node]).max(axis=1)  # (M, J)
     travel = np.abs(np.diff(joints, axis=1)).sum(axis=1)
     fits = (misfit <= FIT_TOLERANCE * travel + 1e-9).all(axis=1)
-    holds = clear & fits
+    return JointPolynomials(coef, ~near & fits, near, joints[:, 0])
 
+
+def polynomial_peaks(machine: Machine, poly: JointPolynomials, pulse: np.ndarray, delays: np.ndarray) -> np.ndarray:
+    """Worst joint ratios (M, 3: velocity, acceleration, jerk to their limits, :data:`PEAK_MARGIN`
+    included) of the moves of ``poly``, each from rest to rest on its own: pulses ``pulse``
+    (M, s) through filters ``delays`` (M, n, s); zero where the polynomial does not hold."""
+    m = len(pulse)
+    _, dq, ddq, dddq = _derivative_coefficients(poly.coef)
     # times: uniform over the motion, and both sides of each knot of the box chain {Tv, T1, ..., Tn}
     widths = np.column_stack([pulse, delays.reshape(m, -1)])
     knots = widths @ _subsets(widths.shape[1]).T  # (M, 2^(n+1)) subset sums
@@ -116,4 +130,4 @@ def rest_to_rest_peaks(machine: Machine, start: np.ndarray, end: np.ndarray, pul
     j = q3 * s1**3 + 3.0 * q2 * s1 * s2 + q1 * s3
     limits = machine.limit_table()
     ratios = np.stack([(np.abs(x) / limits[:, order]).max(axis=(1, 2)) for order, x in enumerate((v, a, j))], axis=1)
-    return np.where(holds[:, None], PEAK_MARGIN * ratios, 0.0), holds, ~clear, joints[:, 0]
+    return np.where(poly.holds[:, None], PEAK_MARGIN * ratios, 0.0)

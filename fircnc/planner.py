@@ -18,7 +18,7 @@ from fircnc.fir import FirChain, rest_to_rest_widths
 from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
-from fircnc.move_peaks import rest_to_rest_peaks
+from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
 from fircnc.trajectory import Plan, Trajectory, active_range, evaluate, first_tick_at, layout, sample, sample_times
 
@@ -324,13 +324,13 @@ REST_TICKS = 3  # samples at rest before and after a move measured alone
 
 
 def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: float, cone: float,
-                        start_joints: np.ndarray) -> tuple[np.ndarray, bool]:
+                        start_joints: np.ndarray, polynomials: JointPolynomials | None = None) -> tuple[np.ndarray, bool]:
     """(len(moves), 3): worst joint velocity, acceleration and jerk ratio of each listed move of
     an exact-stop plan (no overlaps), and whether any came near a singularity.
 
-    Moves on the plan's chain take their peaks in closed form
-    (:func:`~fircnc.move_peaks.rest_to_rest_peaks`) where that holds; moves on their own filters
-    (tuned to the measured peaks) and those near a singularity are sampled
+    Moves on the plan's chain take their peaks in closed form (:mod:`fircnc.move_peaks`, on
+    ``polynomials`` of all the plan's moves where given) where that holds; moves on their own
+    filters (tuned to the measured peaks) and those near a singularity are sampled
     (:func:`sampled_rest_to_rest_ratios`). ``start_joints`` (len(moves), n_joints): the joints
     where each move starts (mm, rad). Raises :class:`UnreachableError` whose ``index`` is the
     place in ``moves`` of the move that fails.
@@ -342,14 +342,16 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
         np.all(plan.delays[moves] == np.array(plan.fir.delays), axis=1)
     if chain.any():
         listed = moves[chain]
-        try:
-            peaks, holds, _, _ = rest_to_rest_peaks(machine, plan.waypoints[listed], plan.waypoints[listed + 1],
-                                                    plan.pulse[listed], plan.move_delays[listed], cone,
-                                                    start_joints[int(np.argmax(chain))])
-        except UnreachableError as exc:
-            raise UnreachableError(str(exc), int(np.where(chain)[0][exc.index])) from None
-        ratio[chain] = peaks
-        sampled[chain] = ~holds
+        if polynomials is None:
+            try:
+                poly = joint_polynomials(machine, plan.waypoints[listed], plan.waypoints[listed + 1], cone,
+                                         start_joints[int(np.argmax(chain))])
+            except UnreachableError as exc:
+                raise UnreachableError(str(exc), int(np.where(chain)[0][exc.index])) from None
+        else:
+            poly = polynomials.take(listed)
+        ratio[chain] = polynomial_peaks(machine, poly, plan.pulse[listed], plan.move_delays[listed])
+        sampled[chain] = ~poly.holds
     if not sampled.any():
         return ratio, False
     try:
@@ -600,12 +602,14 @@ class _Window:
 @dataclass(frozen=True)
 class _ExactStop:
     """Where :func:`_exact_stop_scale` ended: feed ``scale`` (K) and ``window`` (own filter
-    shares), each move's last measured ``ratio`` (K, 3) and the joints where it starts."""
+    shares), each move's last measured ``ratio`` (K, 3), the joints where it starts and the
+    joint polynomials q(s) of its moves (:mod:`fircnc.move_peaks`)."""
 
     scale: np.ndarray
     window: _Window
     ratio: np.ndarray
     start_joints: np.ndarray
+    polynomials: JointPolynomials | None = None
 
     @property
     def move_time(self) -> np.ndarray:
@@ -635,38 +639,33 @@ def _leaves_reach(exc: UnreachableError, program: Program, line: int) -> FircncE
     return FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source, line)
 
 
-def _closed_form_exact_stop(win: _Window, plan: Plan,
-                            start_joints: np.ndarray | None) -> tuple[np.ndarray, np.ndarray] | None:
+def _closed_form_exact_stop(win: _Window, plan: Plan, poly: JointPolynomials) -> tuple[np.ndarray, np.ndarray] | None:
     """The first step of :func:`_exact_stop_scale` without sampling the whole exact-stop plan:
-    each move's ratios (K, 3) in closed form (:func:`~fircnc.move_peaks.rest_to_rest_peaks`;
-    those it does not hold for sampled on their own stretch) and the joints where each starts
-    (K, n_joints, mm and rad). None where a move comes near a singularity: a bridged free axis
-    is measured in sequence."""
-    program, machine = win.program, win.machine
-    try:
-        ratio, holds, near, joints = rest_to_rest_peaks(machine, plan.waypoints[:-1], plan.waypoints[1:], plan.pulse,
-                                                        plan.move_delays, win.cone, start_joints)
-    except UnreachableError as exc:
-        raise _leaves_reach(exc, program, int(plan.lines[exc.index])) from None
-    if near.any():
+    each move's ratios (K, 3) in closed form on the joint polynomials ``poly`` of its moves
+    (:mod:`fircnc.move_peaks`; those it does not hold for sampled on their own stretch) and the
+    joints where each starts (K, n_joints, mm and rad). None where a move comes near a
+    singularity: a bridged free axis is measured in sequence."""
+    if poly.near.any():
         return None
-    redo = np.where(~holds)[0]
+    ratio = polynomial_peaks(win.machine, poly, plan.pulse, plan.move_delays)
+    redo = np.where(~poly.holds)[0]
     if len(redo):
         try:
-            ratio[redo], _ = sampled_rest_to_rest_ratios(plan, redo, machine, win.options.servo_rate, win.cone,
-                                                         joints[redo])
+            ratio[redo], _ = sampled_rest_to_rest_ratios(plan, redo, win.machine, win.options.servo_rate, win.cone,
+                                                         poly.start_joints[redo])
         except UnreachableError as exc:
-            raise _leaves_reach(exc, program, int(plan.lines[redo[exc.index]])) from None
-    return ratio, joints
+            raise _leaves_reach(exc, win.program, int(plan.lines[redo[exc.index]])) from None
+    return ratio, poly.start_joints
 
 
 def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray | None,
                       progress: Callable[[str, int, int], None] | None,
                       rest_moves: np.ndarray | None = None, resume: _ExactStop | None = None) -> _ExactStop:
     """Feed scale per move (>= 1) at which each move, from rest to rest, meets the joint limits:
-    Eqs. (14)-(15) iterated on the measured samples of the exact-stop plan. The first step
-    samples the whole plan; later steps re-measure only the moves they changed, each on its
-    own stretch of ticks (:func:`rest_to_rest_ratios`), then the whole plan once more.
+    Eqs. (14)-(15) iterated on the peaks of the exact-stop plan. The first step takes each
+    move's peaks in closed form (:func:`_closed_form_exact_stop`), or samples the whole plan
+    where a move comes near a singularity; later steps re-measure only the moves they changed
+    (:func:`rest_to_rest_ratios`), then near a singularity the whole plan once more.
     Each move's scale is bracketed between the fastest known over its limits and the slowest
     known within them, so a step that overshot is bisected back.
 
@@ -689,11 +688,20 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
     if resume is not None:
         scale, full = resume.scale.copy(), False
         base_time = resume.move_time
+        poly = resume.polynomials
+    else:
+        try:
+            poly = joint_polynomials(machine, win.way[:-1], win.way[1:], win.cone, start_joints)
+        except UnreachableError as exc:
+            raise _leaves_reach(exc, program, int(program.move_lines[exc.index])) from None
+    # joint polynomials along the moves hold for the whole scaling, on the branch the plan takes
+    # unless a move comes near a singularity (where the plan's branch may cross)
+    steady = None if poly is None or poly.near.any() else poly
     for step in range(FEED_STEPS):
         if progress:
             progress("feed scaling", step + 1, FEED_STEPS)
         plan = win.make_plan(win.pulses(scale), zero, 0.0)
-        closed = _closed_form_exact_stop(win, plan, start_joints) if step == 0 and resume is None else None
+        closed = _closed_form_exact_stop(win, plan, poly) if step == 0 and resume is None else None
         if step == 0 and resume is not None:
             ratio, move_start_joints = resume.ratio.copy(), resume.start_joints
         elif closed is not None:
@@ -709,7 +717,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
             ratio = ratio.copy()
             try:
                 ratio[redo], near_singular = rest_to_rest_ratios(plan, redo, machine, rate, win.cone,
-                                                                 move_start_joints[redo])
+                                                                 move_start_joints[redo], steady)
                 singular_since |= near_singular
             except UnreachableError as exc:
                 raise _leaves_reach(exc, program, int(plan.lines[redo[exc.index]])) from None
@@ -785,7 +793,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         full = bool(in_sequence[redo].any())
     else:
         raise FircncError("feed scaling to the joint limits did not converge", program.source)
-    return _ExactStop(scale, win, ratio, move_start_joints)
+    return _ExactStop(scale, win, ratio, move_start_joints, poly)
 
 
 def _with_own_filters(base: _ExactStop, moves: np.ndarray, start_joints: np.ndarray | None,
@@ -801,7 +809,7 @@ def _with_own_filters(base: _ExactStop, moves: np.ndarray, start_joints: np.ndar
     share = own.window.filter_share.copy()
     share[slower] = np.nan if base.window.filter_share is None else base.window.filter_share[slower]
     return _ExactStop(np.where(slower, base.scale, own.scale), replace(own.window, filter_share=share),
-                      np.where(slower[:, None], base.ratio, own.ratio), base.start_joints)
+                      np.where(slower[:, None], base.ratio, own.ratio), base.start_joints, base.polynomials)
 
 
 def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None = None,

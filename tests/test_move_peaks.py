@@ -6,7 +6,7 @@ import pytest
 from fircnc.fir import FirChain, chain_pulse_fraction
 from fircnc.kinematics import forward_kinematics, inverse_kinematics
 from fircnc.machine import load_machine
-from fircnc.move_peaks import PEAK_MARGIN, rest_to_rest_peaks
+from fircnc.move_peaks import PEAK_MARGIN, joint_polynomials, polynomial_peaks
 
 MACHINES = ["trunnion-ac", "head-bc", "nutating-45", "trunnion-bc-offset", "mixed-bc"]
 
@@ -57,7 +57,8 @@ def test_closed_form_peaks_bound_the_servo_differences_tightly(name):
     pulse = rng.uniform(0.005, 0.5, size=len(start))
     chain = FirChain((0.1, 0.06))
     delays = np.tile(np.array(chain.delays), (len(start), 1))
-    ratios, holds, near, joints = rest_to_rest_peaks(machine, start, end, pulse, delays, 0.005, None)
+    poly = joint_polynomials(machine, start, end, 0.005, None)
+    ratios, holds, near, joints = polynomial_peaks(machine, poly, pulse, delays), poly.holds, poly.near, poly.start_joints
     assert holds.sum() >= 6 and not near.any()  # the others turn the tool fast for their length: measured
     for k in np.where(holds)[0]:
         servo = brute_force_ratios(machine, start[k], end[k], pulse[k], chain.delays, 1000.0, joints[k])
@@ -76,6 +77,7 @@ def test_moves_near_the_pole_are_left_to_the_measurement():
     p0, p1 = np.zeros(3), np.array([5.0, 0.0, 0.0])
     start = np.concatenate([p0, p0 + offset * o0])[None]
     end = np.concatenate([p1, p1 + offset * o1])[None]
-    ratios, holds, near, _ = rest_to_rest_peaks(machine, start, end, np.array([0.2]), np.array([[0.1, 0.06]]),
-                                                0.02, None)
+    poly = joint_polynomials(machine, start, end, 0.02, None)
+    ratios = polynomial_peaks(machine, poly, np.array([0.2]), np.array([[0.1, 0.06]]))
+    holds, near = poly.holds, poly.near
     assert near[0] and not holds[0] and np.all(ratios[0] == 0)
