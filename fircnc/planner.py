@@ -37,6 +37,10 @@ LARGEST_STEP = 8.0  # the largest slow-down of one exact-stop step: a few steps 
 SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters are chosen again
 OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its model estimate is this close
 STOP_TRIES = 4  # measurements of that exact stop in sequence, each stretching the moves over a limit
+REFINE_TRIES = 3  # measured trials of speeding up moves the repair cut deeper than needed
+REFINE_GAP = 1.05  # a move is sped up while its scale is this far above the programmed feed or its last cut
+REFINE_BELOW = 0.9  # and its worst joint ratio in the accepted plan below this
+REFINE_GAIN = 0.01  # a trial is measured only where it would shorten the window by this share
 
 
 @dataclass(frozen=True)
@@ -49,7 +53,8 @@ class PlanOptions:
     in s, ``servo_rate`` Hz, ``tool_offset`` H mm. ``repair`` runs the measured guarantee;
     ``window`` is the number of moves planned at once (see :mod:`fircnc.engine`);
     ``own_filters``: a move with exact stops on both sides takes the shortest filters its
-    limits allow (off: every move on ``fir_delays``, the paper's scheme).
+    limits allow (off: every move on ``fir_delays``, the paper's scheme); ``refine``: after the
+    repair, moves it cut deeper than needed are sped up again in measured trials.
     The default is contour: what a machinist measures and what LinuxCNC's G64 P bounds.
     """
 
@@ -64,6 +69,7 @@ class PlanOptions:
     singular_cone: float | None = None
     window: int = 400
     own_filters: bool = True
+    refine: bool = True
 
     def cone(self, orientation_tolerances: np.ndarray) -> float:
         """Cone (rad) around a singularity where the free rotary axis is bridged: half the
@@ -875,6 +881,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     # blended moves share the filters' time: acceleration and jerk follow the feed linearly
     # (Eq. 15) until the observed answer of each move says otherwise
     repair_order, slowed = np.ones((moves, 3)), None
+    over_at = np.zeros(moves)  # the largest scale at which each move was cut for a limit
     for passes in range(1, options.max_passes + 1):
         if progress:
             progress("blending", passes, options.max_passes)
@@ -918,6 +925,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                                   "(try a larger --window)", program.source, int(program.move_lines[frozen]))
             corner_shrink[frozen - 1] = 0.0
         slowed = (over, alpha)
+        over_at = np.where(alpha > 1.0, np.maximum(over_at, scale), over_at)
         scale *= alpha
         factor = np.minimum(corner_shrink, limit_shrink)
         if passes > options.max_passes // 2:
@@ -927,6 +935,57 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         raise FircncError(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
                           program.source, int(program.move_lines[frozen]))
     if options.repair and moves > frozen:
+        # The repair only slows moves, by the feed's linear answer (Eq. 15) at first, and blends
+        # start from the rest-to-rest feeds: where that is far slower than the blended motion
+        # needs (a bridged free axis, whose jerk answers the feed cubed; a move stopped near a
+        # singularity), moves well within their limits are sped up again, half-way (log scale)
+        # to the programmed feed or the scale last cut, each trial measured whole and kept only
+        # within every bound; moves out of bounds in a trial go back and narrow their bracket.
+        trial_scale = None
+        for _ in range(REFINE_TRIES if options.refine else 0):
+            worst = move_limit_ratios(ratios, first, stop, moves).max(axis=1)
+            lower = np.maximum(over_at, 1.0)
+            room = free_move & (scale > REFINE_GAP * lower) & (worst < REFINE_BELOW)
+            if trial_scale is None:
+                trial_scale = np.where(room, np.sqrt(scale * lower), scale)
+            gain = float((plan.pulse * (1.0 - trial_scale / scale)).sum())
+            if gain < REFINE_GAIN * (plan.duration - plan.start[0]):
+                break
+            trial_pulse = win.pulses(trial_scale)
+            trial_timed = timed.copy()
+            redo = np.where(((trial_pulse != timed_pulse)[:-1] | (trial_pulse != timed_pulse)[1:]) & free_corner)[0]
+            trial_timed[redo] = corner_overlaps(way, trial_pulse, program.axis, corner_pos, corner_ori, options, fir,
+                                                redo)
+            trial_plan = win.make_plan(trial_pulse, np.where(free_corner, trial_timed * shrink, trial_timed), origin)
+            trial_traj = win.run(trial_plan, trial_scale, first_tick, history, start_joints)
+            t_first, t_stop = active_range(trial_plan, trial_traj.t)
+            t_tip, t_axis, t_nearest = path_errors(trial_traj.tip, trial_traj.axis, program.tip, program.axis,
+                                                   t_first, t_stop)
+            t_ratios = limit_ratio_series(machine, trial_traj.joints, rate)
+            t_shrink, t_excess = _tolerance_shrink(t_tip, t_axis, t_first, t_stop, corner_pos, corner_ori, moves)
+            t_over = move_limit_ratios(t_ratios, t_first, t_stop, moves)
+            limit_bad = t_over.max(axis=1) > 1.0 - LIMIT_MARGIN
+            tolerance_bad = np.zeros(moves, dtype=bool)
+            tolerance_bad[:-1] |= t_shrink < 1.0
+            tolerance_bad[1:] |= t_shrink < 1.0
+            passes += 1
+            if t_excess <= 1.0 and t_ratios.max() <= 1.0 - LIMIT_MARGIN and trial_plan.duration < plan.duration:
+                plan, traj, scale, timed, timed_pulse = trial_plan, trial_traj, trial_scale, trial_timed, trial_pulse
+                first, stop, tip_err, axis_err, nearest, ratios = t_first, t_stop, t_tip, t_axis, t_nearest, t_ratios
+                trial_scale = None
+                continue
+            sped = trial_scale < scale
+            if (tolerance_bad & ~sped).any() or not (limit_bad | tolerance_bad).any():
+                # out of tolerance where nothing was sped up (or slower as a whole): all go half-way back
+                over_at = np.where(sped, trial_scale, over_at)
+                trial_scale = None
+                continue
+            # a sped-up move out of bounds goes back; a neighbour just over a limit is cut a little
+            back = sped & (limit_bad | tolerance_bad)
+            over_at = np.where(back, trial_scale, over_at)
+            cut = limit_bad & ~sped & free_move
+            alpha = np.where(cut, feed_scale_step(t_over, repair_order, min_step=1.003), 1.0)
+            trial_scale = np.where(back, scale, trial_scale * alpha)
         # never slower than the exact stop: where the repairs cost more than the blends gain,
         # stop at every new corner (the rest-to-rest feeds were measured feasible), if it measures so
         def measured_stop(stop_win: _Window, stop_scale: np.ndarray, tries: int) -> tuple | None:

@@ -1,0 +1,37 @@
+"""Speeding up again the moves the measured repair cut deeper than their limits need."""
+
+import numpy as np
+import pytest
+
+from conftest import brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios, write_program
+from fircnc.gcode import parse_program
+from fircnc.machine import load_machine
+from fircnc.planner import PlanOptions, plan_window
+from fircnc.programs import moves_to_gcode
+
+
+def near_pole_line(miss: float) -> str:
+    """20 mm along X while the tool tilts from +0.05 to -0.05 rad about Y, passing ``miss`` rad
+    beside the vertical (the singularity of an A/C table)."""
+    n = 21
+    tilt = np.linspace(0.05, -0.05, n)
+    tip = np.column_stack([np.linspace(0, 20, n), np.zeros(n), np.zeros(n)])
+    axis = np.column_stack([np.sin(tilt), np.full(n, np.sin(miss)), np.ones(n)])
+    return "\n".join(moves_to_gcode(tip, axis, 1800, rapid_first=False)) + "\n"
+
+
+@pytest.mark.parametrize("miss", [0.006, 0.02])
+def test_refinement_is_faster_and_within_bounds(tmp_path, miss):
+    machine = load_machine("trunnion-ac")
+    program = parse_program(write_program(tmp_path, near_pole_line(miss)), machine)
+    plain = plan_window(program, machine, PlanOptions.for_machine(machine, refine=False))
+    options = PlanOptions.for_machine(machine)
+    refined = plan_window(program, machine, options)
+    assert refined.plan.duration < plain.plan.duration - 0.01  # it found real time, not rounding
+    # no move slower than the repair left it, except by the small cuts a trial gives neighbours
+    assert np.all(refined.feed_scale <= plain.feed_scale * 1.05)
+    traj = refined.trajectory
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
+    assert axis_error.max() <= options.orientation_tolerance + 1e-6
