@@ -20,7 +20,8 @@ from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solut
 from fircnc.machine import Machine
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
-from fircnc.trajectory import Plan, Trajectory, active_range, evaluate, first_tick_at, layout, sample, sample_times
+from fircnc.trajectory import (Plan, Trajectory, active_range, evaluate, first_tick_at, layout, resample, sample,
+                               sample_times)
 
 _TINY = 1e-9
 SINGULAR_CONE_SHARE = 0.5  # of the orientation tolerance: the cone where a free axis is bridged
@@ -576,14 +577,56 @@ class _Window:
         delays = self.delays(pulse)
         return np.full(len(pulse), self.fir.total_delay) if delays is None else delays.sum(axis=1)
 
-    def make_plan(self, pulse: np.ndarray, overlap: np.ndarray, at: float) -> Plan:
+    def make_plan(self, pulse: np.ndarray, overlap: np.ndarray, at: float, previous: Plan | None = None) -> Plan:
+        """The plan of pulses ``pulse`` (s) and overlaps ``overlap`` (s) from time ``at`` (s).
+
+        With ``previous`` (a plan of the same moves), each gap between pulse starts that differs
+        from its gap there grows by under a servo tick (its overlap shrinks by that; an exact
+        stop waits), so the moves after it shift by whole ticks and the samples of the unchanged
+        stretches line up with the previous plan's (:func:`~fircnc.trajectory.resample`)."""
         program = self.program
         delays = self.delays(pulse)
-        td = self.fir.total_delay if delays is None else delays.sum(axis=1)
+        td = np.full(len(pulse), self.fir.total_delay) if delays is None else delays.sum(axis=1)
         if delays is not None:  # a blend never starts the next pulse before the earlier one ends
             overlap = np.minimum(overlap, td[:-1])
+        if previous is not None and len(previous.pulse) == len(pulse) and len(pulse) > 1:
+            rate = self.options.servo_rate
+            change = (pulse[:-1] + td[:-1] - overlap + program.dwell[:-1] - np.diff(previous.start)) * rate
+            overlap = overlap - np.where(np.abs(change) < 1e-6, 0.0, np.ceil(change - 1e-6) - change) / rate
         return Plan(self.way, at + layout(pulse, overlap, program.dwell, td), pulse, overlap,
                     self.fir, self.options.tool_offset, program.move_lines, program.feed, delays)
+
+    def measure(self, plan: Plan, scale: np.ndarray, tick: int, past: np.ndarray | None, near: np.ndarray | None,
+                previous: "_Measured | None" = None) -> "_Measured":
+        """Sample ``plan`` (:meth:`run`) and measure each sample's tool-tip and tool-axis errors;
+        with ``previous`` (the measured plan it was made from, :meth:`make_plan`), the samples and
+        errors of the unchanged stretches are taken over from it."""
+        program = self.program
+        reused = None
+        if previous is not None:
+            try:
+                reused = resample(previous.plan, previous.trajectory, plan, self.machine, self.options.servo_rate,
+                                  self.cone, tick, past)
+            except UnreachableError:
+                reused = None  # the full run names the line
+        if reused is None:
+            traj = self.run(plan, scale, tick, past, near)
+            first, stop = active_range(plan, traj.t)
+            tip_err, axis_err, nearest = path_errors(traj.tip, traj.axis, program.tip, program.axis, first, stop)
+            return _Measured(plan, traj, first, stop, tip_err, axis_err, nearest)
+        traj, source = reused
+        first, stop = active_range(plan, traj.t)
+        fresh = source < 0
+        tip_err, axis_err, nearest = (np.empty(len(traj.t)), np.empty(len(traj.t)),
+                                      np.empty(len(traj.t), dtype=previous.nearest.dtype))
+        if fresh.any():
+            tip_err[fresh], axis_err[fresh], nearest[fresh] = path_errors(traj.tip[fresh], traj.axis[fresh],
+                                                                          program.tip, program.axis, first[fresh],
+                                                                          stop[fresh])
+        kept = source[~fresh]
+        tip_err[~fresh], axis_err[~fresh] = previous.tip_err[kept], previous.axis_err[kept]
+        nearest[~fresh] = previous.nearest[kept]
+        return _Measured(plan, traj, first, stop, tip_err, axis_err, nearest)
 
     def run(self, plan: Plan, scale: np.ndarray, tick: int = 0, past: np.ndarray | None = None,
             near: np.ndarray | None = None) -> Trajectory:
@@ -603,6 +646,20 @@ class _Window:
             first, _ = active_range(plan, when)
             line = int(plan.lines[min(int(first[0]), program.move_count - 1)])
             raise _leaves_reach(exc, program, line) from None
+
+
+@dataclass(frozen=True)
+class _Measured:
+    """A plan, its samples and, per sample, the moves that may be under way ``[first, stop)``,
+    the tool-tip error (mm), tool-axis error (rad) and the nearest move."""
+
+    plan: Plan
+    trajectory: Trajectory
+    first: np.ndarray
+    stop: np.ndarray
+    tip_err: np.ndarray
+    axis_err: np.ndarray
+    nearest: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -882,6 +939,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     # (Eq. 15) until the observed answer of each move says otherwise
     repair_order, slowed = np.ones((moves, 3)), None
     over_at = np.zeros(moves)  # the largest scale at which each move was cut for a limit
+    measured = None
     for passes in range(1, options.max_passes + 1):
         if progress:
             progress("blending", passes, options.max_passes)
@@ -893,10 +951,11 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             timed[redo] = corner_overlaps(way, pulse, program.axis, corner_pos, corner_ori, options, fir, redo)
             timed_pulse = pulse.copy()
         overlap = np.where(free_corner, timed * shrink, timed)
-        plan = win.make_plan(pulse, overlap, origin)
-        traj = win.run(plan, scale, first_tick, history, start_joints)
-        first, stop = active_range(plan, traj.t)
-        tip_err, axis_err, nearest = path_errors(traj.tip, traj.axis, program.tip, program.axis, first, stop)
+        previous = measured if measured is not None and _few_changes(measured.plan, pulse, overlap, rate) else None
+        plan = win.make_plan(pulse, overlap, origin, None if previous is None else previous.plan)
+        measured = win.measure(plan, scale, first_tick, history, start_joints, previous)
+        traj, first, stop = measured.trajectory, measured.first, measured.stop
+        tip_err, axis_err, nearest = measured.tip_err, measured.axis_err, measured.nearest
         if not options.repair:
             break
         ratios = limit_ratio_series(machine, traj.joints, rate)
@@ -956,11 +1015,12 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             redo = np.where(((trial_pulse != timed_pulse)[:-1] | (trial_pulse != timed_pulse)[1:]) & free_corner)[0]
             trial_timed[redo] = corner_overlaps(way, trial_pulse, program.axis, corner_pos, corner_ori, options, fir,
                                                 redo)
-            trial_plan = win.make_plan(trial_pulse, np.where(free_corner, trial_timed * shrink, trial_timed), origin)
-            trial_traj = win.run(trial_plan, trial_scale, first_tick, history, start_joints)
-            t_first, t_stop = active_range(trial_plan, trial_traj.t)
-            t_tip, t_axis, t_nearest = path_errors(trial_traj.tip, trial_traj.axis, program.tip, program.axis,
-                                                   t_first, t_stop)
+            trial_overlap = np.where(free_corner, trial_timed * shrink, trial_timed)
+            previous = measured if _few_changes(measured.plan, trial_pulse, trial_overlap, rate) else None
+            trial_plan = win.make_plan(trial_pulse, trial_overlap, origin, None if previous is None else previous.plan)
+            trial = win.measure(trial_plan, trial_scale, first_tick, history, start_joints, previous)
+            trial_traj, t_first, t_stop = trial.trajectory, trial.first, trial.stop
+            t_tip, t_axis, t_nearest = trial.tip_err, trial.axis_err, trial.nearest
             t_ratios = limit_ratio_series(machine, trial_traj.joints, rate)
             t_shrink, t_excess = _tolerance_shrink(t_tip, t_axis, t_first, t_stop, corner_pos, corner_ori, moves)
             t_over = move_limit_ratios(t_ratios, t_first, t_stop, moves)
@@ -972,6 +1032,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             if t_excess <= 1.0 and t_ratios.max() <= 1.0 - LIMIT_MARGIN and trial_plan.duration < plan.duration:
                 plan, traj, scale, timed, timed_pulse = trial_plan, trial_traj, trial_scale, trial_timed, trial_pulse
                 first, stop, tip_err, axis_err, nearest, ratios = t_first, t_stop, t_tip, t_axis, t_nearest, t_ratios
+                measured = trial
                 trial_scale = None
                 continue
             sped = trial_scale < scale
@@ -1032,6 +1093,22 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     exact_stop_delay = win.total_delay(exact_stop_full)[free_move]
     return WindowPlan(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_pulse, tip_err, axis_err, nearest,
                       exact_stop_delay)
+
+
+INCREMENTAL_SHARE = 0.4  # a pass changing at most this share of the moves re-measures only around them
+
+
+def _few_changes(plan: Plan, pulse: np.ndarray, overlap: np.ndarray, rate: float) -> bool:
+    """Whether pulses ``pulse`` and overlaps ``overlap`` (s) change few enough of ``plan``'s moves
+    (a new pulse, or a corner's overlap by more than a tick at ``rate`` Hz: the tick a changed
+    gap may have grown by, see :meth:`_Window.make_plan`) to re-measure only around them."""
+    if len(plan.pulse) != len(pulse) or len(pulse) < 2:
+        return False
+    changed = plan.pulse != pulse
+    corner = np.abs(plan.overlap - overlap) > 1.0 / rate
+    changed[:-1] |= corner
+    changed[1:] |= corner
+    return bool(changed.mean() <= INCREMENTAL_SHARE)
 
 
 def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Program) -> None:

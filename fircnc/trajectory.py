@@ -137,7 +137,8 @@ class Trajectory:
 
     ``t`` (N) s; ``tip`` (N,3) mm and ``axis`` (N,3) unit, workpiece frame, as the machine moves
     them (forward kinematics of ``joints``); ``joints`` (N,5) in internal units (mm, rad),
-    columns in ``joint_names`` order.
+    columns in ``joint_names`` order; ``bridged`` (N) where the free axis near a singularity was
+    bridged (None: not recorded).
     """
 
     t: np.ndarray
@@ -146,6 +147,7 @@ class Trajectory:
     joints: np.ndarray
     joint_names: tuple[str, ...]
     rate: float
+    bridged: np.ndarray | None = None
 
 
 def first_tick_at(time: float, rate: float) -> int:
@@ -184,4 +186,103 @@ def sample(plan: Plan, machine: Machine, rate: float, singular_cone: float = 0.0
     if bridged.any():
         tip, axis = tip.copy(), axis.copy()
         tip[bridged], axis[bridged] = forward_kinematics(machine, joints[bridged])
-    return Trajectory(t, tip, axis, joints, machine.joint_names, rate)
+    return Trajectory(t, tip, axis, joints, machine.joint_names, rate, bridged)
+
+
+RESAMPLE_MARGIN = 3  # samples recomputed on each side of a changed stretch: a jerk difference's reach
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of each run of True in ``mask``."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.where(edges == 1)[0].tolist(), np.where(edges == -1)[0].tolist()))
+
+
+def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
+    out = mask.copy()
+    for k in range(1, reach + 1):
+        out[k:] |= mask[:-k]
+        out[:-k] |= mask[k:]
+    return out
+
+
+def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate: float, singular_cone: float,
+             first_tick: int, history: np.ndarray | None) -> tuple[Trajectory, np.ndarray] | None:
+    """The samples of ``plan`` from tick ``first_tick`` (as :func:`sample`), reusing those of
+    ``old`` (``old_plan`` sampled from the same tick) wherever the motion is the same.
+
+    A sample is reused where every move that may be under way at it (and at the old sample) has
+    the same pulse and filters in both plans and the same shift of its start, a whole number of
+    ticks: then the two samples are the same instant of the same motion. The others, with
+    :data:`RESAMPLE_MARGIN` samples on each side and the whole of any bridged run they touch, are
+    evaluated and solved afresh, continuing the joints before them (``history`` (h, n_joints)
+    holds those before the first tick). Returns the samples and, per sample, the index of the old
+    sample it reuses (-1: computed); None where that cannot be done exactly (the plans' ticks do
+    not line up, a changed stretch at the very start, a joint turn that does not join up).
+    """
+    t = sample_times(plan.duration, rate, first_tick)
+    moves = len(plan.pulse)
+    if len(old_plan.pulse) != moves or old.bridged is None or len(t) < 2 * RESAMPLE_MARGIN + 2:
+        return None
+    ticks = (plan.start - old_plan.start) * rate
+    shift = np.rint(ticks)
+    same = (np.abs(ticks - shift) < 1e-6) & (plan.pulse == old_plan.pulse) & \
+        np.all(plan.move_delays == old_plan.move_delays, axis=1)
+    first, stop = active_range(plan, t)
+    lo = np.minimum(first, moves - 1)
+    hi = np.maximum(stop, lo + 1)
+    differ = np.concatenate([[0], np.cumsum(~same)])
+    jumps = np.concatenate([[0, 0], np.cumsum(shift[1:] != shift[:-1])])  # jumps[k + 1]: changes up to move k
+    source = np.arange(len(t)) - shift[lo].astype(int)
+    reuse = (differ[hi] == differ[lo]) & (jumps[hi] == jumps[lo + 1]) & (source >= 0) & (source < len(old.t))
+    old_first, old_stop = active_range(old_plan, old.t[np.clip(source, 0, len(old.t) - 1)])
+    reuse &= (old_first == first) & (old_stop == stop)
+    fresh = _dilate(~reuse, RESAMPLE_MARGIN)
+    old_bridged = np.where(reuse, old.bridged[np.clip(source, 0, len(old.t) - 1)], False)
+    for _ in range(8):  # a fresh stretch takes in, with its margin, the whole bridged run it comes near
+        near = old_bridged & ~fresh & _dilate(fresh, RESAMPLE_MARGIN + 1)
+        if not near.any():
+            break
+        for a, b in _runs(old_bridged & ~fresh):
+            if near[a:b].any():
+                fresh[a:b] = True
+        fresh = _dilate(fresh, RESAMPLE_MARGIN)
+    else:
+        return None
+    if fresh.all():
+        return None
+    h = 0 if history is None else len(history)
+    tip = np.empty((len(t), 3))
+    axis = np.empty((len(t), 3))
+    joints = np.empty((len(t), old.joints.shape[1]))
+    bridged = np.zeros(len(t), dtype=bool)
+    kept = ~fresh
+    tip[kept], axis[kept] = old.tip[source[kept]], old.axis[source[kept]]
+    joints[kept], bridged[kept] = old.joints[source[kept]], old.bridged[source[kept]]
+    new_tip, new_axis = poses(plan, t[fresh])
+    tip[fresh], axis[fresh] = new_tip, new_axis
+    for a, b in _runs(fresh):
+        before = joints[max(a - RESAMPLE_MARGIN, 0):a]
+        if len(before) < RESAMPLE_MARGIN:
+            if h < RESAMPLE_MARGIN - len(before):
+                return None
+            before = np.concatenate([history[h - (RESAMPLE_MARGIN - len(before)):], before])
+        if bridged[max(a - 1, 0)] and a > 0:
+            return None
+        pad_tip = np.repeat(tip[a:a + 1], len(before), axis=0)
+        pad_axis = np.repeat(axis[a:a + 1], len(before), axis=0)
+        q, run_bridged = inverse_kinematics(machine, np.concatenate([pad_tip, tip[a:b]]),
+                                            np.concatenate([pad_axis, axis[a:b]]), singular_cone=singular_cone,
+                                            history=before, return_bridged=True)
+        joints[a:b], bridged[a:b] = q[len(before):], run_bridged[len(before):]
+        if b < len(t) and (bridged[max(b - RESAMPLE_MARGIN, a):b].any() or bridged[b]):
+            return None  # a bridge must end inside the stretch, as it would in one solve
+        if b < len(t):  # the fresh stretch must join the reused motion after it on the same turn
+            step = np.abs(joints[b] - joints[b - 1])
+            if np.any(step[machine.rotary_mask] > 0.5):
+                return None
+    if bridged[fresh].any():
+        tip, axis = tip.copy(), axis.copy()
+        rows = fresh & bridged
+        tip[rows], axis[rows] = forward_kinematics(machine, joints[rows])
+    return Trajectory(t, tip, axis, joints, machine.joint_names, rate, bridged), np.where(fresh, -1, source)

@@ -85,7 +85,7 @@ def test_zero_tolerance_is_exact_stop_through_every_waypoint(tmp_path):
 
     interp = interpolate(SAMPLES / "zigzag-reversals.nc", tmp_path and "trunnion-ac", position_tolerance=0.0)
     plan = interp.result.plan
-    assert np.all(plan.overlap == 0)
+    assert np.all(plan.overlap <= 0)  # no blend; a repaired gap may wait under a tick (ticks line up)
     at_ends = evaluate(plan, plan.end)[:, :3]
     np.testing.assert_allclose(at_ends, interp.program.tip[1:], atol=1e-12)
     assert interp.result.tip_error.max() < 1e-9
