@@ -20,8 +20,8 @@ from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solut
 from fircnc.machine import Machine
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
-from fircnc.trajectory import (Plan, Trajectory, active_range, evaluate, first_tick_at, layout, resample, sample,
-                               sample_times)
+from fircnc.trajectory import (Plan, Trajectory, active_range, evaluate, first_tick_at, layout, poses, resample,
+                               sample, sample_times)
 
 _TINY = 1e-9
 SINGULAR_CONE_SHARE = 0.5  # of the orientation tolerance: the cone where a free axis is bridged
@@ -347,6 +347,17 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
     sampled = np.ones(len(moves), dtype=bool)
     chain = np.ones(len(moves), dtype=bool) if plan.delays is None else \
         np.all(plan.delays[moves] == np.array(plan.fir.delays), axis=1)
+    if polynomials is not None and polynomials.near.any():
+        # moves near a singularity: their whole group, in sequence, from the joints where it starts
+        for a, b in near_groups(polynomials.near):
+            listed = (moves >= a) & (moves < b)
+            if listed.any():
+                try:
+                    group, _ = sequence_ratios(plan, a, b, machine, rate, cone, polynomials.start_joints[a])
+                except UnreachableError as exc:
+                    raise UnreachableError(str(exc), int(np.argmax(listed))) from None
+                ratio[listed] = group[moves[listed] - a]
+                sampled[listed] = chain[listed] = False
     if chain.any():
         listed = moves[chain]
         if polynomials is None:
@@ -367,6 +378,36 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
     except UnreachableError as exc:
         raise UnreachableError(str(exc), int(np.where(sampled)[0][exc.index])) from None
     return ratio, near
+
+
+def near_groups(near: np.ndarray) -> list[tuple[int, int]]:
+    """Moves [a, b) measured together in sequence: each run of moves that come near a
+    singularity (mask ``near``), with one move more on each side (the bridged free axis of a
+    run depends on the motion on both sides of it, which starts and ends at rest there)."""
+    grown = near.copy()
+    grown[1:] |= near[:-1]
+    grown[:-1] |= near[1:]
+    edges = np.diff(np.concatenate([[0], grown.astype(np.int8), [0]]))
+    return list(zip(np.where(edges == 1)[0].tolist(), np.where(edges == -1)[0].tolist()))
+
+
+def sequence_ratios(plan: Plan, first_move: int, stop_move: int, machine: Machine, rate: float, cone: float,
+                    start_joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(stop_move - first_move, 3) worst joint ratios of the moves [first_move, stop_move) of an
+    exact-stop plan sampled in sequence on its ticks, from a few ticks before the first starts
+    (at rest, at the joints ``start_joints``, mm and rad) to a few after the last ends, and the
+    joints where each starts. Raises :class:`UnreachableError` whose ``index`` is the sample."""
+    lo = int(np.ceil(plan.start[first_move] * rate - 1e-9)) - REST_TICKS
+    hi = int(np.floor(plan.end[stop_move - 1] * rate + 1e-9)) + REST_TICKS
+    t = np.arange(lo, hi + 1) / rate
+    tip, axis = poses(plan, t)
+    joints = inverse_kinematics(machine, tip, axis, start=start_joints, singular_cone=cone)
+    first, stop = active_range(plan, t)
+    ratios = limit_ratio_series(machine, joints, rate)
+    inside = (first >= first_move) & (np.maximum(stop, first + 1) <= stop_move)
+    ratio = move_limit_ratios(ratios[inside], first[inside], stop[inside], len(plan.pulse))[first_move:stop_move]
+    at_start = joints[np.minimum(np.searchsorted(t, plan.start[first_move:stop_move] - 1e-12), len(t) - 1)]
+    return ratio, at_start
 
 
 def sampled_rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: float, cone: float,
@@ -708,17 +749,30 @@ def _closed_form_exact_stop(win: _Window, plan: Plan, poly: JointPolynomials) ->
     (:mod:`fircnc.move_peaks`; those it does not hold for sampled on their own stretch) and the
     joints where each starts (K, n_joints, mm and rad). None where a move comes near a
     singularity: a bridged free axis is measured in sequence."""
-    if poly.near.any():
-        return None
     ratio = polynomial_peaks(win.machine, poly, plan.pulse, plan.move_delays)
-    redo = np.where(~poly.holds)[0]
+    start_joints = poly.start_joints.copy()
+    for a, b in near_groups(poly.near):  # in sequence, as the bridged free axis runs
+        try:
+            ratio[a:b], start_joints[a:b] = sequence_ratios(plan, a, b, win.machine, win.options.servo_rate,
+                                                            win.cone, poly.start_joints[a])
+        except UnreachableError:
+            return None  # the whole plan's run names the line
+    redo = np.where(~poly.holds & ~_dilated(poly.near))[0]
     if len(redo):
         try:
             ratio[redo], _ = sampled_rest_to_rest_ratios(plan, redo, win.machine, win.options.servo_rate, win.cone,
                                                          poly.start_joints[redo])
         except UnreachableError as exc:
             raise _leaves_reach(exc, win.program, int(plan.lines[redo[exc.index]])) from None
-    return ratio, poly.start_joints
+    return ratio, start_joints
+
+
+def _dilated(mask: np.ndarray) -> np.ndarray:
+    """``mask`` grown by one move on each side (the moves of :func:`near_groups`)."""
+    out = mask.copy()
+    out[1:] |= mask[:-1]
+    out[:-1] |= mask[1:]
+    return out
 
 
 def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray | None,
@@ -757,9 +811,9 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
             poly = joint_polynomials(machine, win.way[:-1], win.way[1:], win.cone, start_joints)
         except UnreachableError as exc:
             raise _leaves_reach(exc, program, int(program.move_lines[exc.index])) from None
-    # joint polynomials along the moves hold for the whole scaling, on the branch the plan takes
-    # unless a move comes near a singularity (where the plan's branch may cross)
-    steady = None if poly is None or poly.near.any() else poly
+    # joint polynomials along the moves hold for the whole scaling (moves near a singularity are
+    # measured with their group in sequence, see rest_to_rest_ratios)
+    steady = poly
     for step in range(FEED_STEPS):
         if progress:
             progress("feed scaling", step + 1, FEED_STEPS)

@@ -190,6 +190,7 @@ def sample(plan: Plan, machine: Machine, rate: float, singular_cone: float = 0.0
 
 
 RESAMPLE_MARGIN = 3  # samples recomputed on each side of a changed stretch: a jerk difference's reach
+RESAMPLE_JOIN = 256  # fresh stretches closer than this are solved as one (fewer, larger solves)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -249,6 +250,9 @@ def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate
         fresh = _dilate(fresh, RESAMPLE_MARGIN)
     else:
         return None
+    for a, b in _runs(~fresh):
+        if 0 < a and b < len(t) and b - a < RESAMPLE_JOIN and not old_bridged[a:b].any():
+            fresh[a:b] = True
     if fresh.all():
         return None
     h = 0 if history is None else len(history)
