@@ -81,3 +81,41 @@ def test_moves_near_the_pole_are_left_to_the_measurement():
     ratios = polynomial_peaks(machine, poly, np.array([0.2]), np.array([[0.1, 0.06]]))
     holds, near = poly.holds, poly.near
     assert near[0] and not holds[0] and np.all(ratios[0] == 0)
+
+
+@pytest.mark.parametrize("miss", [0.0, 0.004])
+def test_near_groups_in_sequence_equal_the_whole_exact_stop_plan(tmp_path, miss):
+    """A run of moves near the pole, measured with a neighbour on each side from rest, gives the
+    ratios of the whole exact-stop plan sampled in one run (the bridged free axis included)."""
+    from conftest import write_program
+    from fircnc.gcode import parse_program
+    from fircnc.planner import (PlanOptions, move_limit_ratios, near_groups, programmed_pulses, sequence_ratios,
+                                waypoints_pq)
+    from fircnc.measure import limit_ratio_series
+    from fircnc.programs import moves_to_gcode
+    from fircnc.trajectory import Plan, active_range, layout, sample
+
+    machine = load_machine("trunnion-ac")
+    n = 21
+    tilt = np.linspace(0.05, -0.05, n)
+    tip = np.column_stack([np.linspace(0, 20, n), np.zeros(n), np.zeros(n)])
+    axis = np.column_stack([np.sin(tilt), np.full(n, np.sin(miss)), np.ones(n)])
+    program = parse_program(write_program(tmp_path, "\n".join(moves_to_gcode(tip, axis, 1800, rapid_first=False))),
+                            machine)
+    options = PlanOptions.for_machine(machine)
+    cone = options.cone(np.array([options.orientation_tolerance]))
+    way = waypoints_pq(program, options.tool_offset)
+    pulse = programmed_pulses(program, machine, way)
+    chain = FirChain(options.fir_delays)
+    k = len(pulse)
+    plan = Plan(way, layout(pulse, np.zeros(k - 1), np.zeros(k), chain.total_delay), pulse, np.zeros(k - 1), chain,
+                options.tool_offset, program.move_lines, program.feed)
+    whole = sample(plan, machine, options.servo_rate, singular_cone=cone)
+    first, stop = active_range(plan, whole.t)
+    expected = move_limit_ratios(limit_ratio_series(machine, whole.joints, options.servo_rate), first, stop, k)
+    poly = joint_polynomials(machine, way[:-1], way[1:], cone, None)
+    groups = near_groups(poly.near)
+    assert groups and all(b - a >= 3 for a, b in groups)
+    for a, b in groups:
+        ratio, _ = sequence_ratios(plan, a, b, machine, options.servo_rate, cone, poly.start_joints[a])
+        np.testing.assert_allclose(ratio, expected[a:b], rtol=1e-6, atol=1e-9)
