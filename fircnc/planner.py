@@ -335,18 +335,17 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
     """(len(moves), 3): worst joint velocity, acceleration and jerk ratio of each listed move of
     an exact-stop plan (no overlaps), and whether any came near a singularity.
 
-    Moves on the plan's chain take their peaks in closed form (:mod:`fircnc.move_peaks`, on
-    ``polynomials`` of all the plan's moves where given) where that holds; moves on their own
-    filters (tuned to the measured peaks) and those near a singularity are sampled
-    (:func:`sampled_rest_to_rest_ratios`). ``start_joints`` (len(moves), n_joints): the joints
+    Moves take their peaks in closed form (:mod:`fircnc.move_peaks`, on ``polynomials`` of all
+    the plan's moves where given) where that holds, others are sampled alone
+    (:func:`sampled_rest_to_rest_ratios`); with ``polynomials``, the moves near a singularity are
+    sampled with their group in sequence (:func:`near_groups`). ``start_joints`` (len(moves), n_joints): the joints
     where each move starts (mm, rad). Raises :class:`UnreachableError` whose ``index`` is the
     place in ``moves`` of the move that fails.
     """
     moves = np.asarray(moves, dtype=int)
     ratio = np.zeros((len(moves), 3))
     sampled = np.ones(len(moves), dtype=bool)
-    chain = np.ones(len(moves), dtype=bool) if plan.delays is None else \
-        np.all(plan.delays[moves] == np.array(plan.fir.delays), axis=1)
+    closed = np.ones(len(moves), dtype=bool)
     if polynomials is not None and polynomials.near.any():
         # moves near a singularity: their whole group, in sequence, from the joints where it starts
         for a, b in near_groups(polynomials.near):
@@ -357,19 +356,19 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
                 except UnreachableError as exc:
                     raise UnreachableError(str(exc), int(np.argmax(listed))) from None
                 ratio[listed] = group[moves[listed] - a]
-                sampled[listed] = chain[listed] = False
-    if chain.any():
-        listed = moves[chain]
+                sampled[listed] = closed[listed] = False
+    if closed.any():
+        listed = moves[closed]
         if polynomials is None:
             try:
                 poly = joint_polynomials(machine, plan.waypoints[listed], plan.waypoints[listed + 1], cone,
-                                         start_joints[int(np.argmax(chain))])
+                                         start_joints[int(np.argmax(closed))])
             except UnreachableError as exc:
-                raise UnreachableError(str(exc), int(np.where(chain)[0][exc.index])) from None
+                raise UnreachableError(str(exc), int(np.where(closed)[0][exc.index])) from None
         else:
             poly = polynomials.take(listed)
-        ratio[chain] = polynomial_peaks(machine, poly, plan.pulse[listed], plan.move_delays[listed])
-        sampled[chain] = ~poly.holds
+        ratio[closed] = polynomial_peaks(machine, poly, plan.pulse[listed], plan.move_delays[listed])
+        sampled[closed] = ~poly.holds
     if not sampled.any():
         return ratio, False
     try:
