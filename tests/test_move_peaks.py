@@ -46,23 +46,25 @@ def brute_force_ratios(machine, start, end, pulse, delays, rate, start_joints):
     return np.array(out)
 
 
+@pytest.mark.parametrize("own", [False, True], ids=["chain", "own-filters"])
 @pytest.mark.parametrize("name", MACHINES)
-def test_closed_form_peaks_bound_the_servo_differences_tightly(name):
+def test_closed_form_peaks_bound_the_servo_differences_tightly(name, own):
     """The closed form is never below the finite differences at the servo rate (a difference is
     the derivative somewhere in its span) and within the margin plus 1 % of those at 20 kHz (the
-    derivative itself)."""
+    derivative itself); on one chain for all moves, and on each move's own (2-100 ms)."""
     machine = load_machine(name)
     rng = np.random.default_rng(7)
     start, end = random_moves(rng, 12)
     pulse = rng.uniform(0.005, 0.5, size=len(start))
-    chain = FirChain((0.1, 0.06))
-    delays = np.tile(np.array(chain.delays), (len(start), 1))
+    delays = np.tile([0.1, 0.06], (len(start), 1))
+    if own:
+        delays = -np.sort(-rng.uniform(0.002, 0.1, size=(len(start), 2)), axis=1)
     poly = joint_polynomials(machine, start, end, 0.005, None)
     ratios, holds, near, joints = polynomial_peaks(machine, poly, pulse, delays), poly.holds, poly.near, poly.start_joints
     assert holds.sum() >= 6 and not near.any()  # the others turn the tool fast for their length: measured
     for k in np.where(holds)[0]:
-        servo = brute_force_ratios(machine, start[k], end[k], pulse[k], chain.delays, 1000.0, joints[k])
-        fine = brute_force_ratios(machine, start[k], end[k], pulse[k], chain.delays, 20000.0, joints[k])
+        servo = brute_force_ratios(machine, start[k], end[k], pulse[k], delays[k], 1000.0, joints[k])
+        fine = brute_force_ratios(machine, start[k], end[k], pulse[k], delays[k], 20000.0, joints[k])
         assert np.all(ratios[k] >= servo * (1 - 1e-9)), (k, ratios[k], servo)
         assert np.all(ratios[k] <= fine * PEAK_MARGIN * 1.01 + 1e-12), (k, ratios[k], fine)
         # the joints returned for the move's start put the tool on its first pose
