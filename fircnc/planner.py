@@ -348,7 +348,9 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
     closed = np.ones(len(moves), dtype=bool)
     if polynomials is not None and polynomials.near.any():
         # moves near a singularity: their whole group, in sequence, from the joints where it starts
-        for a, b in near_groups(polynomials.near):
+        groups, long = near_groups(polynomials.near, plan, rate)
+        closed &= ~long[moves]
+        for a, b in groups:
             listed = (moves >= a) & (moves < b)
             if listed.any():
                 try:
@@ -379,15 +381,27 @@ def rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: f
     return ratio, near
 
 
-def near_groups(near: np.ndarray) -> list[tuple[int, int]]:
-    """Moves [a, b) measured together in sequence: each run of moves that come near a
-    singularity (mask ``near``), with one move more on each side (the bridged free axis of a
-    run depends on the motion on both sides of it, which starts and ends at rest there)."""
+GROUP_SAMPLES = 20000  # the most servo ticks measured together in sequence near a singularity
+
+
+def near_groups(near: np.ndarray, plan: Plan, rate: float) -> tuple[list[tuple[int, int]], np.ndarray]:
+    """Moves [a, b) of an exact-stop ``plan`` measured together in sequence: each run of moves
+    that come near a singularity (mask ``near``), with one move more on each side (the bridged
+    free axis of a run depends on the motion on both sides of it, which starts and ends at rest
+    there), for runs of at most :data:`GROUP_SAMPLES` ticks at ``rate`` Hz; and the mask of the
+    near moves in longer runs, which are measured one by one and then in the whole plan (a long
+    run re-sampled at every step of the feed scaling would cost more than that)."""
     grown = near.copy()
     grown[1:] |= near[:-1]
     grown[:-1] |= near[1:]
     edges = np.diff(np.concatenate([[0], grown.astype(np.int8), [0]]))
-    return list(zip(np.where(edges == 1)[0].tolist(), np.where(edges == -1)[0].tolist()))
+    groups, long = [], np.zeros(len(near), dtype=bool)
+    for a, b in zip(np.where(edges == 1)[0].tolist(), np.where(edges == -1)[0].tolist()):
+        if (plan.end[b - 1] - plan.start[a]) * rate <= GROUP_SAMPLES:
+            groups.append((a, b))
+        else:
+            long[a:b] = near[a:b]
+    return groups, long
 
 
 def sequence_ratios(plan: Plan, first_move: int, stop_move: int, machine: Machine, rate: float, cone: float,
@@ -748,9 +762,12 @@ def _closed_form_exact_stop(win: _Window, plan: Plan, poly: JointPolynomials) ->
     (:mod:`fircnc.move_peaks`; those it does not hold for sampled on their own stretch) and the
     joints where each starts (K, n_joints, mm and rad). None where a move comes near a
     singularity: a bridged free axis is measured in sequence."""
+    groups, long = near_groups(poly.near, plan, win.options.servo_rate)
+    if long.any():
+        return None
     ratio = polynomial_peaks(win.machine, poly, plan.pulse, plan.move_delays)
     start_joints = poly.start_joints.copy()
-    for a, b in near_groups(poly.near):  # in sequence, as the bridged free axis runs
+    for a, b in groups:  # in sequence, as the bridged free axis runs
         try:
             ratio[a:b], start_joints[a:b] = sequence_ratios(plan, a, b, win.machine, win.options.servo_rate,
                                                             win.cone, poly.start_joints[a])

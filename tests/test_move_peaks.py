@@ -86,7 +86,7 @@ def test_moves_near_the_pole_are_left_to_the_measurement():
 
 
 @pytest.mark.parametrize("miss", [0.0, 0.004])
-def test_near_groups_in_sequence_equal_the_whole_exact_stop_plan(tmp_path, miss):
+def test_near_groups_in_sequence_equal_the_whole_exact_stop_plan(tmp_path, miss, monkeypatch):
     """A run of moves near the pole, measured with a neighbour on each side from rest, gives the
     ratios of the whole exact-stop plan sampled in one run (the bridged free axis included)."""
     from conftest import write_program
@@ -97,6 +97,9 @@ def test_near_groups_in_sequence_equal_the_whole_exact_stop_plan(tmp_path, miss)
     from fircnc.programs import moves_to_gcode
     from fircnc.trajectory import Plan, active_range, layout, sample
 
+    import fircnc.planner
+
+    monkeypatch.setattr(fircnc.planner, "GROUP_SAMPLES", 10**7)  # this whole pass in one group
     machine = load_machine("trunnion-ac")
     n = 21
     tilt = np.linspace(0.05, -0.05, n)
@@ -116,7 +119,8 @@ def test_near_groups_in_sequence_equal_the_whole_exact_stop_plan(tmp_path, miss)
     first, stop = active_range(plan, whole.t)
     expected = move_limit_ratios(limit_ratio_series(machine, whole.joints, options.servo_rate), first, stop, k)
     poly = joint_polynomials(machine, way[:-1], way[1:], cone, None)
-    groups = near_groups(poly.near)
+    groups, long = near_groups(poly.near, plan, options.servo_rate)
+    assert not long.any()
     assert groups and all(b - a >= 3 for a, b in groups)
     for a, b in groups:
         ratio, _ = sequence_ratios(plan, a, b, machine, options.servo_rate, cone, poly.start_joints[a])
