@@ -391,10 +391,7 @@ def near_groups(near: np.ndarray, plan: Plan, rate: float) -> tuple[list[tuple[i
     there), for runs of at most :data:`GROUP_SAMPLES` ticks at ``rate`` Hz; and the mask of the
     near moves in longer runs, which are measured one by one and then in the whole plan (a long
     run re-sampled at every step of the feed scaling would cost more than that)."""
-    grown = near.copy()
-    grown[1:] |= near[:-1]
-    grown[:-1] |= near[1:]
-    edges = np.diff(np.concatenate([[0], grown.astype(np.int8), [0]]))
+    edges = np.diff(np.concatenate([[0], _dilated(near).astype(np.int8), [0]]))
     groups, long = [], np.zeros(len(near), dtype=bool)
     for a, b in zip(np.where(edges == 1)[0].tolist(), np.where(edges == -1)[0].tolist()):
         if (plan.end[b - 1] - plan.start[a]) * rate <= GROUP_SAMPLES:
