@@ -1085,7 +1085,13 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             trial_overlap = np.where(free_corner, trial_timed * shrink, trial_timed)
             previous = measured if _few_changes(measured.plan, trial_pulse, trial_overlap, rate) else None
             trial_plan = win.make_plan(trial_pulse, trial_overlap, origin, None if previous is None else previous.plan)
-            trial = win.measure(trial_plan, trial_scale, first_tick, history, start_joints, previous)
+            try:
+                trial = win.measure(trial_plan, trial_scale, first_tick, history, start_joints, previous)
+            except FircncError:  # a faster blend that leaves the rotary axes' reach: not taken
+                over_at = np.where(trial_scale < scale, trial_scale, over_at)
+                trial_scale = None
+                passes += 1
+                continue
             trial_traj, t_first, t_stop = trial.trajectory, trial.first, trial.stop
             t_tip, t_axis, t_nearest = trial.tip_err, trial.axis_err, trial.nearest
             t_ratios = limit_ratio_series(machine, trial_traj.joints, rate)
