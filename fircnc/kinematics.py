@@ -33,7 +33,10 @@ def rotation_matrices(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     s = np.sin(angle)[:, None, None]
     c = np.cos(angle)[:, None, None]
-    return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+    out = (1.0 - c) * (k @ k)  # in place from here: one (N, 3, 3) array
+    out += s * k
+    out += np.eye(3)
+    return out
 
 
 def _chain_pose(joints: list[tuple[int, Joint]], q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -90,6 +93,17 @@ def _rotary_factor(machine: Machine) -> _RotaryFactor:
     return _RotaryFactor(u1, u2, s1, s2, c1, c2)
 
 
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product a x b of (N, 3) arrays (either may be one (3,) vector); the same
+    as ``np.cross``, without its general-axis overhead (about 3x faster here)."""
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def _rotation_angle(u: np.ndarray, x: np.ndarray, y: np.ndarray,
                     cone: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Paden-Kahan subproblem 1: angle (N) rotating x onto y about u (the nearest one when y is
@@ -97,7 +111,7 @@ def _rotation_angle(u: np.ndarray, x: np.ndarray, y: np.ndarray,
     xp = x - np.outer(x @ u, u)
     yp = y - np.outer(y @ u, u)
     free = np.linalg.norm(xp, axis=1) < max(_SINGULAR, np.sin(cone))
-    angle = np.arctan2(np.cross(xp, yp) @ u, np.einsum("ni,ni->n", xp, yp))
+    angle = np.arctan2(cross_rows(xp, yp) @ u, np.einsum("ni,ni->n", xp, yp))
     return angle, free
 
 
@@ -146,7 +160,8 @@ def _free_in_factor_order(machine: Machine, free: np.ndarray) -> np.ndarray:
 
 
 def _wrap(angle: np.ndarray) -> np.ndarray:
-    return (angle + np.pi) % TWO_PI - np.pi
+    """Angles (rad) shifted by whole turns into [-pi, pi] (faster than a floating modulo)."""
+    return angle - TWO_PI * np.round(angle / TWO_PI)
 
 
 def _fill_free(angles: np.ndarray, free: np.ndarray) -> np.ndarray:

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fircnc.kinematics import cross_rows
 from fircnc.machine import Machine
 
 
@@ -153,7 +154,7 @@ def angle_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Angle (rad) between rows of u and v, accurate for small angles."""
     u = u / np.linalg.norm(u, axis=1, keepdims=True)
     v = v / np.linalg.norm(v, axis=1, keepdims=True)
-    return np.arctan2(np.linalg.norm(np.cross(u, v), axis=1), np.einsum("ni,ni->n", u, v))
+    return np.arctan2(np.linalg.norm(cross_rows(u, v), axis=1), np.einsum("ni,ni->n", u, v))
 
 
 def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis: np.ndarray,

@@ -101,3 +101,13 @@ def test_unreachable_axis_is_an_error():
     with pytest.raises(UnreachableError) as info:
         inverse_kinematics(m, np.zeros((3, 3)), np.array([[0, 0, 1.0], [0, 0.5, 0.8], [0, 0, -1.0]]))
     assert info.value.index == 2
+
+
+def test_cross_rows_is_the_cross_product():
+    from fircnc.kinematics import cross_rows
+
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    np.testing.assert_allclose(cross_rows(a, b), np.cross(a, b), atol=1e-15)
+    np.testing.assert_allclose(cross_rows(a, b[0]), np.cross(a, b[0]), atol=1e-15)
+    np.testing.assert_allclose(cross_rows(a[0], b), np.cross(a[0], b), atol=1e-15)
