@@ -32,6 +32,7 @@ from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 
 LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start
 SEAM_REACH = 4  # a window may grow to this many times its size to put its seam clear of a singularity
+SEAM_REACH_MOVES = 200  # a small one further, to this many moves, where a clear seam lies there
 HISTORY_TICKS = 3  # joints carried into the next window: enough for the jerk's finite difference
 
 
@@ -152,7 +153,8 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
 
     while True:
         frozen = 0 if fixed is None else len(fixed.pulse)
-        fill(frozen + SEAM_REACH * window + 1 if fixed is not None else LOOKAHEAD_WINDOWS * window)
+        far = frozen + max(SEAM_REACH * window, SEAM_REACH_MOVES)
+        fill(far + 1 if fixed is not None else max(LOOKAHEAD_WINDOWS * window, far + 1))
         if buffer is None:
             return
         reach = frozen + SEAM_REACH * window
@@ -164,6 +166,8 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             seam_margin = cone + float(tolerance) + 0.005
             end = _seam(machine, buffer, frozen + max(window // 2, 1), frozen + window,
                         min(reach, buffer.move_count - 1), seam_margin)
+            if end is None and far > reach:  # a seam cut where the free axis is bridged would not join up
+                end = _seam(machine, buffer, reach, reach, min(far, buffer.move_count - 1), seam_margin)
         if end is None:  # no clear seam in reach: the whole stretch, or as much of it as allowed
             end = buffer.move_count if exhausted and buffer.move_count <= reach else reach
         last = exhausted and end == buffer.move_count

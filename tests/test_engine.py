@@ -205,3 +205,23 @@ def test_fixed_filters_on_the_command_line(tmp_path):
         assert result.exit_code == 0, result.output
         cycles.append(float(re.search(r"cycle\s+([0-9.]+) s", result.output).group(1)))
     assert cycles[0] < cycles[1] - 0.1  # three stops, each ramping on 160 ms of fixed filters
+
+
+def test_small_windows_put_their_seams_clear_of_a_bridged_free_axis():
+    """A program that is often near the pole: with 10-move windows no clear seam lies within four
+    windows, and a seam cut where the free axis is bridged did not join up ("did not meet the
+    tolerances and limits"); windows now reach up to 200 moves for a clear seam."""
+    from pathlib import Path
+
+    from conftest import brute_force_tip_deviation, fd_ratios
+    from fircnc.engine import plan_program
+    from fircnc.gcode import parse_program
+
+    machine = load_machine("trunnion-ac")
+    program = parse_program(Path(__file__).parent / "data" / "near-pole-seams.nc", machine)
+    options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=10)
+    result = plan_program(program, machine, options)
+    traj = result.trajectory
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    np.testing.assert_array_equal(np.rint(traj.t * options.servo_rate), np.arange(len(traj.t)))
