@@ -164,10 +164,9 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             # tolerance; the free axis is bridged within the cone
             tolerance = np.nanmax(np.append(buffer.orientation_tolerance, options.orientation_tolerance))
             seam_margin = cone + float(tolerance) + 0.005
+            # a small window looks further: a seam cut where the free axis is bridged would not join up
             end = _seam(machine, buffer, frozen + max(window // 2, 1), frozen + window,
-                        min(reach, buffer.move_count - 1), seam_margin)
-            if end is None and far > reach:  # a seam cut where the free axis is bridged would not join up
-                end = _seam(machine, buffer, reach, reach, min(far, buffer.move_count - 1), seam_margin)
+                        min(far, buffer.move_count - 1), seam_margin)
         if end is None:  # no clear seam in reach: the whole stretch, or as much of it as allowed
             end = buffer.move_count if exhausted and buffer.move_count <= reach else reach
         last = exhausted and end == buffer.move_count

@@ -657,7 +657,7 @@ class _Window:
         if previous is not None:
             try:
                 reused = resample(previous.plan, previous.trajectory, plan, self.machine, self.options.servo_rate,
-                                  self.cone, tick, past)
+                                  self.cone, tick, past, (previous.first, previous.stop))
             except UnreachableError:
                 reused = None  # the full run names the line
         if reused is None:
@@ -781,11 +781,8 @@ def _closed_form_exact_stop(win: _Window, plan: Plan, poly: JointPolynomials) ->
 
 
 def _dilated(mask: np.ndarray) -> np.ndarray:
-    """``mask`` grown by one move on each side (the moves of :func:`near_groups`)."""
-    out = mask.copy()
-    out[1:] |= mask[:-1]
-    out[:-1] |= mask[1:]
-    return out
+    """The moves in ``mask`` and one more on each side (the moves of :func:`near_groups`)."""
+    return _moves_of(_corners_of(mask)) if len(mask) > 1 else mask.copy()
 
 
 def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray | None,
@@ -1013,7 +1010,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         pulse = win.pulses(scale)
         # re-time only the free corners whose moves changed feed since the last pass
         changed = pulse != timed_pulse
-        redo = np.where((changed[:-1] | changed[1:]) & free_corner)[0]
+        redo = np.where(_corners_of(changed) & free_corner)[0]
         if len(redo):
             timed[redo] = corner_overlaps(way, pulse, program.axis, corner_pos, corner_ori, options, fir, redo)
             timed_pulse = pulse.copy()
@@ -1068,8 +1065,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         # to the programmed feed or the scale last cut, each trial measured whole and kept only
         # within every bound; moves out of bounds in a trial go back and narrow their bracket.
         trial_scale = None
+        worst = move_limit_ratios(ratios, first, stop, moves).max(axis=1)
         for _ in range(REFINE_TRIES if options.refine else 0):
-            worst = move_limit_ratios(ratios, first, stop, moves).max(axis=1)
             lower = np.maximum(over_at, 1.0)
             room = free_move & (scale > REFINE_GAP * lower) & (worst < REFINE_BELOW)
             if trial_scale is None:
@@ -1077,42 +1074,36 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             gain = float((plan.pulse * (1.0 - trial_scale / scale)).sum())
             if gain < REFINE_GAIN * (plan.duration - plan.start[0]):
                 break
+            passes += 1
             trial_pulse = win.pulses(trial_scale)
             trial_timed = timed.copy()
-            redo = np.where(((trial_pulse != timed_pulse)[:-1] | (trial_pulse != timed_pulse)[1:]) & free_corner)[0]
+            redo = np.where(_corners_of(trial_pulse != timed_pulse) & free_corner)[0]
             trial_timed[redo] = corner_overlaps(way, trial_pulse, program.axis, corner_pos, corner_ori, options, fir,
                                                 redo)
             trial_overlap = np.where(free_corner, trial_timed * shrink, trial_timed)
             previous = measured if _few_changes(measured.plan, trial_pulse, trial_overlap, rate) else None
             trial_plan = win.make_plan(trial_pulse, trial_overlap, origin, None if previous is None else previous.plan)
+            sped = trial_scale < scale
             try:
                 trial = win.measure(trial_plan, trial_scale, first_tick, history, start_joints, previous)
-            except FircncError:  # a faster blend that leaves the rotary axes' reach: not taken
-                over_at = np.where(trial_scale < scale, trial_scale, over_at)
-                trial_scale = None
-                passes += 1
+            except FircncError:  # a faster blend that leaves the rotary axes' reach: all go half-way back
+                over_at, trial_scale = np.where(sped, trial_scale, over_at), None
                 continue
-            trial_traj, t_first, t_stop = trial.trajectory, trial.first, trial.stop
-            t_tip, t_axis, t_nearest = trial.tip_err, trial.axis_err, trial.nearest
-            t_ratios = limit_ratio_series(machine, trial_traj.joints, rate)
-            t_shrink, t_excess = _tolerance_shrink(t_tip, t_axis, t_first, t_stop, corner_pos, corner_ori, moves)
-            t_over = move_limit_ratios(t_ratios, t_first, t_stop, moves)
-            limit_bad = t_over.max(axis=1) > 1.0 - LIMIT_MARGIN
-            tolerance_bad = np.zeros(moves, dtype=bool)
-            tolerance_bad[:-1] |= t_shrink < 1.0
-            tolerance_bad[1:] |= t_shrink < 1.0
-            passes += 1
+            t_ratios = limit_ratio_series(machine, trial.trajectory.joints, rate)
+            t_shrink, t_excess = _tolerance_shrink(trial.tip_err, trial.axis_err, trial.first, trial.stop, corner_pos,
+                                                   corner_ori, moves)
+            t_over = move_limit_ratios(t_ratios, trial.first, trial.stop, moves)
             if t_excess <= 1.0 and t_ratios.max() <= 1.0 - LIMIT_MARGIN and trial_plan.duration < plan.duration:
-                plan, traj, scale, timed, timed_pulse = trial_plan, trial_traj, trial_scale, trial_timed, trial_pulse
-                first, stop, tip_err, axis_err, nearest, ratios = t_first, t_stop, t_tip, t_axis, t_nearest, t_ratios
-                measured = trial
-                trial_scale = None
+                measured, ratios, worst = trial, t_ratios, t_over.max(axis=1)
+                plan, traj, first, stop = trial.plan, trial.trajectory, trial.first, trial.stop
+                tip_err, axis_err, nearest = trial.tip_err, trial.axis_err, trial.nearest
+                scale, timed, timed_pulse, trial_scale = trial_scale, trial_timed, trial_pulse, None
                 continue
-            sped = trial_scale < scale
+            limit_bad = t_over.max(axis=1) > 1.0 - LIMIT_MARGIN
+            tolerance_bad = _moves_of(t_shrink < 1.0)
             if (tolerance_bad & ~sped).any() or not (limit_bad | tolerance_bad).any():
                 # out of tolerance where nothing was sped up (or slower as a whole): all go half-way back
-                over_at = np.where(sped, trial_scale, over_at)
-                trial_scale = None
+                over_at, trial_scale = np.where(sped, trial_scale, over_at), None
                 continue
             # a sped-up move out of bounds goes back; a neighbour just over a limit is cut a little
             back = sped & (limit_bad | tolerance_bad)
@@ -1177,11 +1168,21 @@ def _few_changes(plan: Plan, pulse: np.ndarray, overlap: np.ndarray, rate: float
     gap may have grown by, see :meth:`_Window.make_plan`) to re-measure only around them."""
     if len(plan.pulse) != len(pulse) or len(pulse) < 2:
         return False
-    changed = plan.pulse != pulse
-    corner = np.abs(plan.overlap - overlap) > 1.0 / rate
-    changed[:-1] |= corner
-    changed[1:] |= corner
+    changed = (plan.pulse != pulse) | _moves_of(np.abs(plan.overlap - overlap) > 1.0 / rate)
     return bool(changed.mean() <= INCREMENTAL_SHARE)
+
+
+def _corners_of(moves: np.ndarray) -> np.ndarray:
+    """Mask (K - 1) of the corners next to a move in the mask ``moves`` (K)."""
+    return moves[:-1] | moves[1:]
+
+
+def _moves_of(corners: np.ndarray) -> np.ndarray:
+    """Mask (K) of the moves next to a corner in the mask ``corners`` (K - 1)."""
+    out = np.zeros(len(corners) + 1, dtype=bool)
+    out[:-1] |= corners
+    out[1:] |= corners
+    return out
 
 
 def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Program) -> None:

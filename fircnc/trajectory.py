@@ -208,7 +208,8 @@ def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
 
 
 def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate: float, singular_cone: float,
-             first_tick: int, history: np.ndarray | None) -> tuple[Trajectory, np.ndarray] | None:
+             first_tick: int, history: np.ndarray | None,
+             old_range: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[Trajectory, np.ndarray] | None:
     """The samples of ``plan`` from tick ``first_tick`` (as :func:`sample`), reusing those of
     ``old`` (``old_plan`` sampled from the same tick) wherever the motion is the same.
 
@@ -220,6 +221,7 @@ def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate
     holds those before the first tick). Returns the samples and, per sample, the index of the old
     sample it reuses (-1: computed); None where that cannot be done exactly (the plans' ticks do
     not line up, a changed stretch at the very start, a joint turn that does not join up).
+    ``old_range``: :func:`active_range` of ``old_plan`` at ``old.t``, where already known.
     """
     t = sample_times(plan.duration, rate, first_tick)
     moves = len(plan.pulse)
@@ -236,10 +238,12 @@ def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate
     jumps = np.concatenate([[0, 0], np.cumsum(shift[1:] != shift[:-1])])  # jumps[k + 1]: changes up to move k
     source = np.arange(len(t)) - shift[lo].astype(int)
     reuse = (differ[hi] == differ[lo]) & (jumps[hi] == jumps[lo + 1]) & (source >= 0) & (source < len(old.t))
-    old_first, old_stop = active_range(old_plan, old.t[np.clip(source, 0, len(old.t) - 1)])
+    at = np.clip(source, 0, len(old.t) - 1)
+    old_first, old_stop = active_range(old_plan, old.t[at]) if old_range is None else (old_range[0][at],
+                                                                                         old_range[1][at])
     reuse &= (old_first == first) & (old_stop == stop)
     fresh = _dilate(~reuse, RESAMPLE_MARGIN)
-    old_bridged = np.where(reuse, old.bridged[np.clip(source, 0, len(old.t) - 1)], False)
+    old_bridged = np.where(reuse, old.bridged[at], False)
     for _ in range(8):  # a fresh stretch takes in, with its margin, the whole bridged run it comes near
         near = old_bridged & ~fresh & _dilate(fresh, RESAMPLE_MARGIN + 1)
         if not near.any():
