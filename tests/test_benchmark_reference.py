@@ -1,0 +1,67 @@
+"""The benchmark's Ruckig reference at equal tolerances (benchmarks/cycle_time.py): the pieces it
+cuts each move into keep the tool on the programmed line, and are the fewest that do."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import numpy as np
+import pytest
+
+from fircnc.kinematics import forward_kinematics, inverse_kinematics
+from fircnc.machine import load_machine
+from fircnc.pipeline import interpolate
+
+from conftest import ROOT, SAMPLES
+
+spec = importlib.util.spec_from_file_location("cycle_time", ROOT / "benchmarks" / "cycle_time.py")
+cycle_time = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(cycle_time)
+
+
+def line_errors(machine, a, b, tip0, tip1, axis0, axis1, points=401):
+    """Brute force: tip distance to segment tip0-tip1 and axis angle to the programmed axis at
+    the nearest point, along the joint-space line a-b."""
+    u = np.linspace(0.0, 1.0, points)[:, None]
+    tip, axis = forward_kinematics(machine, (1 - u) * a + u * b)
+    d = tip1 - tip0
+    s = np.clip((tip - tip0) @ d / max(d @ d, 1e-300), 0.0, 1.0) if d @ d > 0 else np.zeros(points)
+    distance = np.linalg.norm(tip - (tip0 + s[:, None] * d), axis=1)
+    programmed = axis0 + s[:, None] * (axis1 - axis0)  # Q - P with Q = P + O linear
+    cos = np.sum(axis * programmed, axis=1) / np.linalg.norm(axis, axis=1) / np.linalg.norm(programmed, axis=1)
+    return distance.max(), np.arccos(np.clip(cos, -1.0, 1.0)).max()
+
+
+@pytest.mark.parametrize("name", ["paper-table1.nc", "zigzag-reversals.nc"])
+def test_pieces_stay_on_the_line_and_are_fewest(name):
+    machine = load_machine("trunnion-ac")
+    interp = interpolate(SAMPLES / name, machine)
+    program, options = interp.program, interp.options
+    pos = np.full(program.move_count, options.position_tolerance)
+    ori = np.full(program.move_count, options.orientation_tolerance)
+    pieces, _, _ = cycle_time.tolerance_pieces(machine, program, pos, ori, cone=0.0)
+    ends = inverse_kinematics(machine, program.tip, program.axis)
+    assert len(pieces) > program.move_count  # the tool axis turns: one line per move strays
+    starts = np.array([a for a, _, _ in pieces])
+    stops = np.array([b for _, b, _ in pieces])
+    np.testing.assert_allclose(starts[1:], stops[:-1])  # one continuous joint path
+    np.testing.assert_allclose(starts[0], ends[0], atol=1e-9)
+    np.testing.assert_allclose(stops[-1], ends[-1], atol=1e-9)
+    # pieces follow in program order: a piece ending on a move's end point closes that move
+    k = 0
+    for index, (a, b, _) in enumerate(pieces):
+        line = (program.tip[k], program.tip[k + 1], program.axis[k], program.axis[k + 1])
+        tip_err, axis_err = line_errors(machine, a, b, *line)
+        assert tip_err <= 1.01 * pos[k] and axis_err <= 1.01 * ori[k]  # 21 checked points of 401
+        at_move_end = np.linalg.norm(forward_kinematics(machine, b[None])[0][0] - program.tip[k + 1]) < 1e-9
+        if not at_move_end:
+            # fewest: the line one grid step (1/64 of the move) further strays from the line
+            tip0, tip1, axis0, axis1 = line
+            s = np.linalg.norm(forward_kinematics(machine, b[None])[0][0] - tip0) / np.linalg.norm(tip1 - tip0)
+            further = min(s + 1.0 / 64, 1.0)
+            tip, axis = tip0 + further * (tip1 - tip0), axis0 + further * (axis1 - axis0)
+            c = inverse_kinematics(machine, tip[None], (axis / np.linalg.norm(axis))[None], start=b)[0]
+            tip_err, axis_err = line_errors(machine, a, c, *line)
+            assert tip_err > pos[k] or axis_err > ori[k]
+        k += at_move_end
+    assert k == program.move_count
