@@ -37,7 +37,7 @@ STALL_STEP = 1.05  # the largest step of a move whose ratios do not answer its s
 LARGEST_STEP = 8.0  # the largest slow-down of one exact-stop step: a few steps reach any feed
 SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters are chosen again
 OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its model estimate is this close
-STOP_TRIES = 4  # measurements of that exact stop in sequence, each stretching the moves over a limit
+STOP_TRIES = 6  # measurements of that exact stop in sequence, each stretching the moves over a limit
 REFINE_TRIES = 3  # measured trials of speeding up moves the repair cut deeper than needed
 REFINE_GAP = 1.05  # a move is sped up while its scale is this far above the programmed feed or its last cut
 REFINE_BELOW = 0.9  # and its worst joint ratio in the accepted plan below this
@@ -1117,7 +1117,9 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             """The exact stop at every new corner on ``stop_win`` at ``stop_scale``, measured in
             sequence: (plan, samples, scale, errors, nearest) if faster than the blend and within
             bounds, else None. Moves over a limit there (a bridged free axis, ticks falling
-            differently) are stretched in time, Eq. (14), and measured again: ``tries`` in all."""
+            differently) are stretched in time, Eq. (14) (with the exponent each has shown after
+            its first stretch), and measured again: ``tries`` in all."""
+            order, last = np.broadcast_to(TIME_SCALING_ORDER, (moves, 3)), None
             for _ in range(tries):
                 stop_scale = np.where(free_move, stop_scale, scale)
                 stopped = stop_win.make_plan(stop_win.pulses(stop_scale), np.where(free_corner, 0.0, timed), origin)
@@ -1132,8 +1134,18 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                 if excess <= 1.0 and stop_ratios.max() <= 1.0 - LIMIT_MARGIN:
                     return stopped, stop_traj, stop_scale, stop_tip, stop_axis, stop_nearest
                 over = move_limit_ratios(stop_ratios, first, stop, moves)
-                stop_scale = stop_scale * np.where(free_move, feed_scale_step(over, TIME_SCALING_ORDER, min_step=1.001),
-                                                   1.0)
+                if last is not None:  # how each stretched move's ratios answered (a bridged free axis: slower)
+                    learn = (last[1] > 1.0)[:, None] & (over > 0)
+                    order = np.where(learn, observed_order(last[0], over, last[1], 0.5, order), order)
+                alpha = np.where(free_move, feed_scale_step(over, order, min_step=1.001), 1.0)
+                if last is not None:
+                    # a ratio that did not fall is quantised by the ticks (a bridged run's samples):
+                    # stretch that move by at least two ticks
+                    stalled = (alpha > 1.0) & (over.max(axis=1) >= last[0].max(axis=1) * (1.0 - 1e-6))
+                    alpha = np.where(stalled, np.maximum(alpha, 1.0 + 2.0 / (rate * np.maximum(stopped.pulse, 1e-9))),
+                                     alpha)
+                last = (over, alpha)
+                stop_scale = stop_scale * alpha
             return None
 
         stopped_wins = [(win, exact_stop_scale, 1)]
@@ -1253,6 +1265,9 @@ def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse
         stuck[near] = by_feed
         shrink_corner = ~by_feed[sample]
         np.minimum.at(factor, corner[shrink_corner], LIMIT_SHRINK)
+        # corners nearly stopped already stop fully (their last few % of overlap may be what
+        # the feed does not answer: a window seam's committed tail)
+        np.minimum.at(factor, corner[closed[sample]], 0.0)
     return factor, stuck
 
 

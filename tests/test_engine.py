@@ -225,3 +225,45 @@ def test_small_windows_put_their_seams_clear_of_a_bridged_free_axis():
     assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
     assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
     np.testing.assert_array_equal(np.rint(traj.t * options.servo_rate), np.arange(len(traj.t)))
+
+
+@pytest.mark.parametrize("window", [3, 10])
+def test_a_nearly_stopped_seam_corner_stops_fully(window):
+    """Tiny head-bc moves with large tilt changes near the pole, in small windows: the corner at
+    a seam was shortened to a few % of its overlap, then only the feed was cut, which the
+    committed tail did not answer ("did not meet the tolerances and limits in 60 passes");
+    nearly stopped corners now stop fully."""
+    from pathlib import Path
+
+    from conftest import brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios
+    from fircnc.engine import plan_program
+    from fircnc.gcode import parse_program
+
+    machine = load_machine("head-bc")
+    program = parse_program(Path(__file__).parent / "data" / "head-bc-seam-corner.nc", machine)
+    options = PlanOptions.for_machine(machine, tolerance_mode="contour", window=window)
+    traj = plan_program(program, machine, options).trajectory
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    assert brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis).max() \
+        <= options.orientation_tolerance + 1e-6
+
+
+def test_the_exact_stop_on_own_filters_is_kept_where_it_beats_the_blend():
+    """Near the pole of a head-bc the rest-to-rest feeds on the machine's filters are about 3x
+    slower than on each move's own filters; the own-filter exact stop, measured in sequence, was
+    over a limit after its four stretches (a bridged free axis answers the stretch weakly, and a
+    velocity there only in whole ticks), so the 3x slower blend was kept. The stretches now learn
+    each move's answer and stretch a stalled one by two ticks: the cycle is within 1 % of the
+    --tolerance 0 run's (which reaches the exact stop by another repair path)."""
+    from pathlib import Path
+
+    from fircnc.engine import plan_program
+    from fircnc.gcode import parse_program
+
+    machine = load_machine("head-bc")
+    program = parse_program(Path(__file__).parent / "data" / "head-bc-near-pole-stops.nc", machine)
+    blended = plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="contour"))
+    stopped = plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="contour",
+                                                                     position_tolerance=0.0))
+    assert blended.plan.duration <= 1.01 * stopped.plan.duration
