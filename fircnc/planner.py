@@ -994,6 +994,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     # Corners timed on the scaled feeds, then measured and repaired locally: a sample out of
     # tolerance or over a limit while a corner is blended shortens that corner's overlap (towards
     # the exact stop, which the feed scaling made feasible); one over a limit on a lone move slows it.
+    run = _Blending(win, corner_pos, corner_ori, free_corner, origin, first_tick, history, start_joints)
     shrink = np.ones(moves - 1)
     passes = 0
     timed_pulse, timed = np.full(moves, np.nan), np.zeros(moves - 1)
@@ -1003,32 +1004,22 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     # (Eq. 15) until the observed answer of each move says otherwise
     repair_order, slowed = np.ones((moves, 3)), None
     over_at = np.zeros(moves)  # the largest scale at which each move was cut for a limit
-    measured = None
+    measured = checked = None
     for passes in range(1, options.max_passes + 1):
         if progress:
             progress("blending", passes, options.max_passes)
         pulse = win.pulses(scale)
-        # re-time only the free corners whose moves changed feed since the last pass
-        changed = pulse != timed_pulse
-        redo = np.where(_corners_of(changed) & free_corner)[0]
-        if len(redo):
-            timed[redo] = corner_overlaps(way, pulse, program.axis, corner_pos, corner_ori, options, fir, redo)
-            timed_pulse = pulse.copy()
-        overlap = np.where(free_corner, timed * shrink, timed)
-        previous = measured if measured is not None and _few_changes(measured.plan, pulse, overlap, rate) else None
-        plan = win.make_plan(pulse, overlap, origin, None if previous is None else previous.plan)
-        measured = win.measure(plan, scale, first_tick, history, start_joints, previous)
-        traj, first, stop = measured.trajectory, measured.first, measured.stop
-        tip_err, axis_err, nearest = measured.tip_err, measured.axis_err, measured.nearest
+        timed, timed_pulse = run.retime(pulse, timed, timed_pulse), pulse  # only corners whose moves changed feed
+        overlap = run.overlap(timed, shrink)
+        measured = run.measure(pulse, overlap, scale, measured)
         if not options.repair:
             break
-        ratios = limit_ratio_series(machine, traj.joints, rate)
-        corner_shrink, tolerance_excess = _tolerance_shrink(tip_err, axis_err, first, stop, corner_pos,
-                                                            corner_ori, moves)
-        corner_shrink = np.where(free_corner, corner_shrink, 1.0)
+        checked = run.check(measured)
+        ratios, first, stop = checked.ratios, measured.first, measured.stop
+        corner_shrink = np.where(free_corner, checked.corner_shrink, 1.0)
         limit_shrink, stuck = _limit_shrink(ratios, first, stop, np.where(free_move, pulse, np.inf),
-                                            np.where(free_corner, overlap, 0.0), np.where(free_corner, shrink, 0.0),
-                                            repair_order.min(axis=1))
+                                            np.where(free_corner, overlap, 0.0),
+                                            np.where(free_corner, shrink, 0.0), repair_order.min(axis=1))
         limit_shrink = np.where(free_corner, limit_shrink, 1.0)
         over = move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves)
         over[~free_move] = 0.0
@@ -1037,9 +1028,10 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             repair_order = np.where(learn, observed_order(slowed[0], over, slowed[1], 0.5, repair_order),
                                     repair_order)
         alpha = feed_scale_step(over, repair_order, min_step=1.003)
-        violated = tolerance_excess > 1.0 or ratios.max() > 1.0 - LIMIT_MARGIN
-        if not violated:
+        if checked.within:
             break
+        if fixed is not None and shrink[frozen - 1] == 0.0:
+            _raise_at_a_stuck_seam(ratios, stop <= frozen, program, machine, int(program.move_lines[frozen]))
         if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all() and (limit_shrink >= 1.0).all():
             # out of bounds where only committed moves are under way (a window seam): stop at
             # the seam, after which the committed motion ends as the last window measured it
@@ -1058,96 +1050,13 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         raise FircncError(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
                           program.source, int(program.move_lines[frozen]))
     if options.repair and moves > frozen:
-        # The repair only slows moves, by the feed's linear answer (Eq. 15) at first, and blends
-        # start from the rest-to-rest feeds: where that is far slower than the blended motion
-        # needs (a bridged free axis, whose jerk answers the feed cubed; a move stopped near a
-        # singularity), moves well within their limits are sped up again, half-way (log scale)
-        # to the programmed feed or the scale last cut, each trial measured whole and kept only
-        # within every bound; moves out of bounds in a trial go back and narrow their bracket.
-        trial_scale = None
-        worst = move_limit_ratios(ratios, first, stop, moves).max(axis=1)
-        for _ in range(REFINE_TRIES if options.refine else 0):
-            lower = np.maximum(over_at, 1.0)
-            room = free_move & (scale > REFINE_GAP * lower) & (worst < REFINE_BELOW)
-            if trial_scale is None:
-                trial_scale = np.where(room, np.sqrt(scale * lower), scale)
-            gain = float((plan.pulse * (1.0 - trial_scale / scale)).sum())
-            if gain < REFINE_GAIN * (plan.duration - plan.start[0]):
-                break
-            passes += 1
-            trial_pulse = win.pulses(trial_scale)
-            trial_timed = timed.copy()
-            redo = np.where(_corners_of(trial_pulse != timed_pulse) & free_corner)[0]
-            trial_timed[redo] = corner_overlaps(way, trial_pulse, program.axis, corner_pos, corner_ori, options, fir,
-                                                redo)
-            trial_overlap = np.where(free_corner, trial_timed * shrink, trial_timed)
-            previous = measured if _few_changes(measured.plan, trial_pulse, trial_overlap, rate) else None
-            trial_plan = win.make_plan(trial_pulse, trial_overlap, origin, None if previous is None else previous.plan)
-            sped = trial_scale < scale
-            try:
-                trial = win.measure(trial_plan, trial_scale, first_tick, history, start_joints, previous)
-            except FircncError:  # a faster blend that leaves the rotary axes' reach: all go half-way back
-                over_at, trial_scale = np.where(sped, trial_scale, over_at), None
-                continue
-            t_ratios = limit_ratio_series(machine, trial.trajectory.joints, rate)
-            t_shrink, t_excess = _tolerance_shrink(trial.tip_err, trial.axis_err, trial.first, trial.stop, corner_pos,
-                                                   corner_ori, moves)
-            t_over = move_limit_ratios(t_ratios, trial.first, trial.stop, moves)
-            if t_excess <= 1.0 and t_ratios.max() <= 1.0 - LIMIT_MARGIN and trial_plan.duration < plan.duration:
-                measured, ratios, worst = trial, t_ratios, t_over.max(axis=1)
-                plan, traj, first, stop = trial.plan, trial.trajectory, trial.first, trial.stop
-                tip_err, axis_err, nearest = trial.tip_err, trial.axis_err, trial.nearest
-                scale, timed, timed_pulse, trial_scale = trial_scale, trial_timed, trial_pulse, None
-                continue
-            limit_bad = t_over.max(axis=1) > 1.0 - LIMIT_MARGIN
-            tolerance_bad = _moves_of(t_shrink < 1.0)
-            if (tolerance_bad & ~sped).any() or not (limit_bad | tolerance_bad).any():
-                # out of tolerance where nothing was sped up (or slower as a whole): all go half-way back
-                over_at, trial_scale = np.where(sped, trial_scale, over_at), None
-                continue
-            # a sped-up move out of bounds goes back; a neighbour just over a limit is cut a little
-            back = sped & (limit_bad | tolerance_bad)
-            over_at = np.where(back, trial_scale, over_at)
-            cut = limit_bad & ~sped & free_move
-            alpha = np.where(cut, feed_scale_step(t_over, repair_order, min_step=1.003), 1.0)
-            trial_scale = np.where(back, scale, trial_scale * alpha)
+        if options.refine:
+            checked, scale, timed, tries = _speed_up(run, checked, scale, timed, timed_pulse, shrink, over_at,
+                                                     repair_order)
+            passes += tries
+        measured = checked.measured
         # never slower than the exact stop: where the repairs cost more than the blends gain,
         # stop at every new corner (the rest-to-rest feeds were measured feasible), if it measures so
-        def measured_stop(stop_win: _Window, stop_scale: np.ndarray, tries: int) -> tuple | None:
-            """The exact stop at every new corner on ``stop_win`` at ``stop_scale``, measured in
-            sequence: (plan, samples, scale, errors, nearest) if faster than the blend and within
-            bounds, else None. Moves over a limit there (a bridged free axis, ticks falling
-            differently) are stretched in time, Eq. (14) (with the exponent each has shown after
-            its first stretch), and measured again: ``tries`` in all."""
-            order, last = np.broadcast_to(TIME_SCALING_ORDER, (moves, 3)), None
-            for _ in range(tries):
-                stop_scale = np.where(free_move, stop_scale, scale)
-                stopped = stop_win.make_plan(stop_win.pulses(stop_scale), np.where(free_corner, 0.0, timed), origin)
-                if stopped.duration >= plan.duration - 1e-9:
-                    return None
-                stop_traj = stop_win.run(stopped, scale, first_tick, history, start_joints)
-                first, stop = active_range(stopped, stop_traj.t)
-                stop_tip, stop_axis, stop_nearest = path_errors(stop_traj.tip, stop_traj.axis, program.tip,
-                                                                program.axis, first, stop)
-                _, excess = _tolerance_shrink(stop_tip, stop_axis, first, stop, corner_pos, corner_ori, moves)
-                stop_ratios = limit_ratio_series(machine, stop_traj.joints, rate)
-                if excess <= 1.0 and stop_ratios.max() <= 1.0 - LIMIT_MARGIN:
-                    return stopped, stop_traj, stop_scale, stop_tip, stop_axis, stop_nearest
-                over = move_limit_ratios(stop_ratios, first, stop, moves)
-                if last is not None:  # how each stretched move's ratios answered (a bridged free axis: slower)
-                    learn = (last[1] > 1.0)[:, None] & (over > 0)
-                    order = np.where(learn, observed_order(last[0], over, last[1], 0.5, order), order)
-                alpha = np.where(free_move, feed_scale_step(over, order, min_step=1.001), 1.0)
-                if last is not None:
-                    # a ratio that did not fall is quantised by the ticks (a bridged run's samples):
-                    # stretch that move by at least two ticks
-                    stalled = (alpha > 1.0) & (over.max(axis=1) >= last[0].max(axis=1) * (1.0 - 1e-6))
-                    alpha = np.where(stalled, np.maximum(alpha, 1.0 + 2.0 / (rate * np.maximum(stopped.pulse, 1e-9))),
-                                     alpha)
-                last = (over, alpha)
-                stop_scale = stop_scale * alpha
-            return None
-
         stopped_wins = [(win, exact_stop_scale, 1)]
         own_stop = free_move & ((np.arange(moves) < moves - 1) | ends_program)
         if options.own_filters and (own_stop & ~rest_moves).any():
@@ -1157,18 +1066,192 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                                          np.where(own_stop)[0])
             estimate = stopped.duration - float((stopped.pulse + stopped.total_delay)[own_stop].sum()) \
                 + float((widths * (1.0 + share.sum(axis=1))).sum())
-            if estimate < OWN_STOP_MARGIN * plan.duration:
+            if estimate < OWN_STOP_MARGIN * measured.plan.duration:
                 own = _with_own_filters(exact_stop, own_stop, near, progress)
                 stopped_wins.insert(0, (own.window, own.scale, STOP_TRIES))
         for stop_win, stop_scale, tries in stopped_wins:
-            accepted = measured_stop(stop_win, stop_scale, tries)
+            accepted = _measured_exact_stop(replace(run, win=stop_win), stop_scale, tries, scale, timed,
+                                            measured.plan.duration)
             if accepted is not None:
-                plan, traj, scale, tip_err, axis_err, nearest = accepted
+                measured, scale = accepted
                 break
-    _check_ranges(machine, traj, plan, program)
+    _check_ranges(machine, measured.trajectory, measured.plan, program)
     exact_stop_delay = win.total_delay(exact_stop_full)[free_move]
-    return WindowPlan(plan, traj, scale, pos_tol, ori_tol, passes, exact_stop_pulse, tip_err, axis_err, nearest,
-                      exact_stop_delay)
+    return WindowPlan(measured.plan, measured.trajectory, scale, pos_tol, ori_tol, passes, exact_stop_pulse,
+                      measured.tip_err, measured.axis_err, measured.nearest, exact_stop_delay)
+
+
+def _raise_at_a_stuck_seam(ratios: np.ndarray, committed_only: np.ndarray, program: Program, machine: Machine,
+                           line: int) -> None:
+    """With the seam already an exact stop, a sample over a limit where only committed moves
+    are under way cannot be repaired in this window (its joints continue the last window's:
+    a limited rotary axis that must change solution, say): a one-line error, not 60 passes."""
+    worst = ratios.max(axis=(1, 2))
+    bad = committed_only & (worst > 1.0 - LIMIT_MARGIN)
+    if not bad.any():
+        return
+    sample = int(np.argmax(np.where(bad, worst, 0.0)))
+    order, joint = np.unravel_index(int(np.argmax(ratios[sample])), ratios[sample].shape)
+    what = ("velocity", "acceleration", "jerk")[int(order)]
+    raise FircncError(f"joint {machine.joints[int(joint)].name} cannot continue the last planning window's motion "
+                      f"within its limits ({what} x{worst[sample]:.3g}; try a larger --window)", program.source, line)
+
+
+@dataclass(frozen=True)
+class _Checked:
+    """A measured plan against the window's bounds: per-sample joint limit ratios ``ratios``
+    (N, 3, n_joints), the overlap factor ``corner_shrink`` (K-1) of the corners blended at a
+    sample out of tolerance, the worst error over its tolerance ``tolerance_excess`` (> 1: out)
+    and each move's worst velocity, acceleration and jerk ratios while under way ``over`` (K, 3)."""
+
+    measured: _Measured
+    ratios: np.ndarray
+    corner_shrink: np.ndarray
+    tolerance_excess: float
+    over: np.ndarray
+
+    @property
+    def within(self) -> bool:
+        """Every sample within the tolerances and (by the margin) within the joint limits."""
+        return self.tolerance_excess <= 1.0 and self.ratios.max() <= 1.0 - LIMIT_MARGIN
+
+
+@dataclass(frozen=True)
+class _Blending:
+    """The measuring steps of one window's blending, speed-up trials and exact-stop fallback:
+    the window, the corners' tolerances (mm, rad; 0 at an exact stop) and which corners are
+    free, the plan's start ``origin`` (s) and the sampling's first tick, committed joints and
+    start joints (see :meth:`_Window.measure`)."""
+
+    win: _Window
+    corner_pos: np.ndarray
+    corner_ori: np.ndarray
+    free_corner: np.ndarray
+    origin: float
+    first_tick: int
+    history: np.ndarray | None
+    start_joints: np.ndarray | None
+
+    def retime(self, pulse: np.ndarray, timed: np.ndarray, timed_pulse: np.ndarray) -> np.ndarray:
+        """Overlaps ``timed`` (K-1, s), taken at pulses ``timed_pulse`` (s), with every free
+        corner next to a move whose pulse is now ``pulse`` timed again (Eqs. 9, 12-13, or the
+        contour root find)."""
+        redo = np.where(_corners_of(pulse != timed_pulse) & self.free_corner)[0]
+        if not len(redo):
+            return timed
+        win = self.win
+        out = timed.copy()
+        out[redo] = corner_overlaps(win.way, pulse, win.program.axis, self.corner_pos, self.corner_ori, win.options,
+                                    win.fir, redo)
+        return out
+
+    def overlap(self, timed: np.ndarray, shrink: np.ndarray) -> np.ndarray:
+        """(K-1) overlaps, s: the timed ones ``timed`` times the repair's factor ``shrink`` at
+        the free corners; committed corners keep theirs."""
+        return np.where(self.free_corner, timed * shrink, timed)
+
+    def measure(self, pulse: np.ndarray, overlap: np.ndarray, scale: np.ndarray,
+                last: _Measured | None = None) -> _Measured:
+        """The plan of pulses ``pulse`` (s) and overlaps ``overlap`` (s) at feed scale ``scale``,
+        sampled and measured; where it changes few moves from ``last``, only around them
+        (:func:`_few_changes`)."""
+        win = self.win
+        previous = last if last is not None and _few_changes(last.plan, pulse, overlap,
+                                                             win.options.servo_rate) else None
+        plan = win.make_plan(pulse, overlap, self.origin, None if previous is None else previous.plan)
+        return win.measure(plan, scale, self.first_tick, self.history, self.start_joints, previous)
+
+    def check(self, measured: _Measured) -> _Checked:
+        """``measured`` against the tolerances and the joint limits."""
+        moves = self.win.program.move_count
+        ratios = limit_ratio_series(self.win.machine, measured.trajectory.joints, self.win.options.servo_rate)
+        shrink, excess = _tolerance_shrink(measured.tip_err, measured.axis_err, measured.first, measured.stop,
+                                           self.corner_pos, self.corner_ori, moves)
+        return _Checked(measured, ratios, shrink, excess, move_limit_ratios(ratios, measured.first, measured.stop, moves))
+
+
+def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.ndarray, timed_pulse: np.ndarray,
+              shrink: np.ndarray, over_at: np.ndarray, repair_order: np.ndarray
+              ) -> tuple[_Checked, np.ndarray, np.ndarray, int]:
+    """Speed-up trials after the repair: (the accepted measurement, scale, overlaps, trials run).
+
+    The repair only slows moves, by the feed's linear answer (Eq. 15) at first, and blends start
+    from the rest-to-rest feeds: where that is far slower than the blended motion needs (a
+    bridged free axis, whose jerk answers the feed cubed; a move stopped near a singularity),
+    moves well within their limits are sped up again, half-way (log scale) to the programmed
+    feed or the scale ``over_at`` last cut, each trial measured whole and kept only within every
+    bound; moves out of bounds in a trial go back and narrow their bracket. ``shrink`` (K-1) is
+    the repair's overlap factor, ``repair_order`` (K, 3) the answer each move showed."""
+    free_move = run.win.free_move
+    trial_scale, tries = None, 0
+    for _ in range(REFINE_TRIES):
+        plan = accepted.measured.plan
+        lower = np.maximum(over_at, 1.0)
+        room = free_move & (scale > REFINE_GAP * lower) & (accepted.over.max(axis=1) < REFINE_BELOW)
+        if trial_scale is None:
+            trial_scale = np.where(room, np.sqrt(scale * lower), scale)
+        gain = float((plan.pulse * (1.0 - trial_scale / scale)).sum())
+        if gain < REFINE_GAIN * (plan.duration - plan.start[0]):
+            break
+        tries += 1
+        trial_pulse = run.win.pulses(trial_scale)
+        trial_timed = run.retime(trial_pulse, timed, timed_pulse)
+        sped = trial_scale < scale
+        try:
+            trial = run.check(run.measure(trial_pulse, run.overlap(trial_timed, shrink), trial_scale, accepted.measured))
+        except FircncError:  # a faster blend that leaves the rotary axes' reach: all go half-way back
+            over_at, trial_scale = np.where(sped, trial_scale, over_at), None
+            continue
+        if trial.within and trial.measured.plan.duration < plan.duration:
+            accepted, scale, timed, timed_pulse, trial_scale = trial, trial_scale, trial_timed, trial_pulse, None
+            continue
+        limit_bad = trial.over.max(axis=1) > 1.0 - LIMIT_MARGIN
+        tolerance_bad = _moves_of(trial.corner_shrink < 1.0)
+        if (tolerance_bad & ~sped).any() or not (limit_bad | tolerance_bad).any():
+            # out of tolerance where nothing was sped up (or slower as a whole): all go half-way back
+            over_at, trial_scale = np.where(sped, trial_scale, over_at), None
+            continue
+        # a sped-up move out of bounds goes back; a neighbour just over a limit is cut a little
+        back = sped & (limit_bad | tolerance_bad)
+        over_at = np.where(back, trial_scale, over_at)
+        cut = limit_bad & ~sped & free_move
+        alpha = np.where(cut, feed_scale_step(trial.over, repair_order, min_step=1.003), 1.0)
+        trial_scale = np.where(back, scale, trial_scale * alpha)
+    return accepted, scale, timed, tries
+
+
+def _measured_exact_stop(run: _Blending, stop_scale: np.ndarray, tries: int, scale: np.ndarray, timed: np.ndarray,
+                         duration: float) -> tuple[_Measured, np.ndarray] | None:
+    """The exact stop at every free corner on ``run.win`` at feed scale ``stop_scale`` (committed
+    moves keep ``scale`` and overlaps ``timed``), measured in sequence: (the measurement, its
+    scale) if shorter than ``duration`` (s) and within every bound, else None. Moves over a
+    limit there (a bridged free axis, ticks falling differently) are stretched in time,
+    Eq. (14) (with the exponent each has shown after its first stretch; one whose ratios did
+    not fall, quantised by the ticks of a bridged run, by at least two ticks), and measured
+    again: ``tries`` in all."""
+    win = run.win
+    moves, rate = win.program.move_count, win.options.servo_rate
+    order, last = np.broadcast_to(TIME_SCALING_ORDER, (moves, 3)), None
+    for _ in range(tries):
+        stop_scale = np.where(win.free_move, stop_scale, scale)
+        pulse = win.pulses(stop_scale)
+        stopped = win.make_plan(pulse, np.where(run.free_corner, 0.0, timed), run.origin)
+        if stopped.duration >= duration - 1e-9:
+            return None
+        checked = run.check(win.measure(stopped, scale, run.first_tick, run.history, run.start_joints))
+        if checked.within:
+            return checked.measured, stop_scale
+        over = checked.over
+        if last is not None:  # how each stretched move's ratios answered (a bridged free axis: slower)
+            learn = (last[1] > 1.0)[:, None] & (over > 0)
+            order = np.where(learn, observed_order(last[0], over, last[1], 0.5, order), order)
+        alpha = np.where(win.free_move, feed_scale_step(over, order, min_step=1.001), 1.0)
+        if last is not None:
+            stalled = (alpha > 1.0) & (over.max(axis=1) >= last[0].max(axis=1) * (1.0 - 1e-6))
+            alpha = np.where(stalled, np.maximum(alpha, 1.0 + 2.0 / (rate * np.maximum(pulse, 1e-9))), alpha)
+        last = (over, alpha)
+        stop_scale = stop_scale * alpha
+    return None
 
 
 INCREMENTAL_SHARE = 0.4  # a pass changing at most this share of the moves re-measures only around them

@@ -267,3 +267,20 @@ def test_the_exact_stop_on_own_filters_is_kept_where_it_beats_the_blend():
     stopped = plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="contour",
                                                                      position_tolerance=0.0))
     assert blended.plan.duration <= 1.01 * stopped.plan.duration
+
+
+def test_a_seam_the_next_window_cannot_continue_is_a_clear_error():
+    """With 3-move windows the committed motion of this program ends where C (limited to
+    +-360 deg) cannot continue on its solution (the other one is 180 deg away): no repair of the
+    new window helps, so the planner says so at once, naming the joint, instead of running 60
+    passes into "did not meet the tolerances and limits"."""
+    from pathlib import Path
+
+    from fircnc.engine import plan_program
+    from fircnc.errors import FircncError
+    from fircnc.gcode import parse_program
+
+    machine = load_machine("head-bc")
+    program = parse_program(Path(__file__).parent / "data" / "head-bc-branch-seam.nc", machine)
+    with pytest.raises(FircncError, match=r"joint C cannot continue the last planning window's motion.*--window"):
+        plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="corner", window=3))
