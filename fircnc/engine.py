@@ -201,7 +201,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             passes=result.passes, lines=buffer.move_lines[frozen:end],
             programmed_tip=buffer.tip[(frozen + 1 if fixed is not None else 0):end + 1],
             exact_stop_time=float((result.exact_stop_pulse + result.exact_stop_delay).sum()
-                                  + buffer.dwell[frozen:end - 1 if last else end].sum()),
+                                  + result.dwell[frozen:end - 1 if last else end].sum()),
             delays=plan.move_delays[frozen:end],
             programmed_feed=buffer.feed[frozen:end],
             corner_distance=np.linalg.norm(mid_tip - buffer.tip[corners + 1], axis=1),

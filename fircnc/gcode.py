@@ -57,8 +57,9 @@ class Program:
     ``tip`` (W,3) mm and ``axis`` (W,3) unit vectors are the W waypoints; ``lines`` (W) the
     program line of each. Per move k (from waypoint k to k+1, W-1 moves): ``feed`` mm/s (nan for
     rapids), ``duration`` s (G93, else nan), ``rapid``, ``position_tolerance`` mm and
-    ``orientation_tolerance`` rad at the corner ending the move (nan: the command-line value),
-    ``exact_stop`` at its end, ``dwell`` s after it. ``counts`` tallies what was ignored.
+    ``orientation_tolerance`` rad at the corner ending the move (nan: the command-line value;
+    after G61 the path's, which the bridged free axis near a singularity uses: the corner itself
+    stops, ``exact_stop``), ``exact_stop`` at its end, ``dwell`` s after it. ``counts`` tallies what was ignored.
     """
 
     source: str
@@ -227,8 +228,8 @@ class _Builder:
             self.move["feed"].append(feed)
             self.move["duration"].append(duration)
             self.move["rapid"].append(rapid)
-            self.move["pos_tol"].append(0.0 if state.exact else state.pos_tol)
-            self.move["ori_tol"].append(0.0 if state.exact else state.ori_tol)
+            self.move["pos_tol"].append(state.pos_tol)
+            self.move["ori_tol"].append(state.ori_tol)
             self.move["exact"].append(state.exact)
             self.move["dwell"].append(0.0)
         self.tip.append(tip.copy())

@@ -238,7 +238,7 @@ def _chain_affine(joints: list[tuple[int, Joint]], q: np.ndarray) -> tuple[np.nd
     return rot, trans, columns
 
 
-def _linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarray:
+def linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarray:
     """Linear joints that put the tool tip on ``tip`` given the rotary joints in ``q``.
 
     tip_w = R_w^T (t_tool - t_work) is affine in the linear joints for fixed rotary angles:
@@ -389,7 +389,7 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
     candidates.sort(key=lambda c: c[0])
     best, best_key = None, None
     for rotary_key, q in candidates:
-        q = _linear_solve(machine, q, tip)
+        q = linear_solve(machine, q, tip)
         if h:
             q[:h] = history
         excess = (np.maximum(low - q, 0) + np.maximum(q - high, 0)).max()

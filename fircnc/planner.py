@@ -18,6 +18,7 @@ from fircnc.fir import FirChain, rest_to_rest_widths
 from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
+from fircnc.pole_turns import pole_turn_dwells
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
 from fircnc.trajectory import (Plan, Trajectory, active_range, evaluate, first_tick_at, layout, poses, resample,
@@ -55,8 +56,10 @@ class PlanOptions:
     ``window`` is the number of moves planned at once (see :mod:`fircnc.engine`);
     ``own_filters``: a move with exact stops on both sides takes the shortest filters its
     limits allow (off: every move on ``fir_delays``, the paper's scheme); ``refine``: after the
-    repair, moves it cut deeper than needed are sped up again in measured trials.
-    The default is contour: what a machinist measures and what LinuxCNC's G64 P bounds.
+    repair, moves it cut deeper than needed are sped up again in measured trials;
+    ``pole_turns``: where the tool axis stops on a singularity and leaves it in another
+    direction, stop there and turn the free axis at rest when that beats slowing both moves
+    (:mod:`fircnc.pole_turns`). The default is contour: what a machinist measures and what LinuxCNC's G64 P bounds.
     """
 
     position_tolerance: float = 0.3
@@ -71,6 +74,7 @@ class PlanOptions:
     window: int = 400
     own_filters: bool = True
     refine: bool = True
+    pole_turns: bool = True
 
     def cone(self, orientation_tolerances: np.ndarray) -> float:
         """Cone (rad) around a singularity where the free rotary axis is bridged: half the
@@ -565,7 +569,9 @@ class FixedPrefix:
 class WindowPlan:
     """A window's plan (global times), its samples from the first tick it needs, and what it took:
     the measured errors of each sample (mm, rad) and the move ``nearest`` it (window index);
-    ``exact_stop_delay`` the filter delay Td (s) of each new move in the exact-stop plan."""
+    ``exact_stop_delay`` the filter delay Td (s) of each new move in the exact-stop plan;
+    ``dwell`` (K) s after each move: the program's and the turns at rest on a pole
+    (:mod:`fircnc.pole_turns`)."""
 
     plan: Plan
     trajectory: Trajectory
@@ -578,6 +584,7 @@ class WindowPlan:
     axis_error: np.ndarray = field(repr=False)
     nearest: np.ndarray = field(repr=False)
     exact_stop_delay: np.ndarray = field(default_factory=lambda: np.empty(0), repr=False)
+    dwell: np.ndarray = field(default_factory=lambda: np.empty(0), repr=False)
 
 
 @dataclass(frozen=True)
@@ -956,9 +963,18 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                           f"of the rotary axes within their ranges", program.source, int(program.lines[bad]))
     fir = FirChain(options.fir_delays)
     rate = options.servo_rate
-    way = waypoints_pq(program, options.tool_offset)
     moves = program.move_count
     frozen = 0 if fixed is None else len(fixed.pulse)
+    cone = options.cone(np.append(np.where(np.isnan(program.orientation_tolerance), options.orientation_tolerance,
+                                           program.orientation_tolerance), options.orientation_tolerance))
+    if options.pole_turns:
+        # the free axis turns at rest on a pole waypoint where that beats slowing both moves
+        pole_dwell = pole_turn_dwells(program, machine, cone, options.tool_offset, fir.total_delay,
+                                      free_from=max(frozen - 1, 0))
+        if pole_dwell.any():
+            program = replace(program, exact_stop=program.exact_stop | (pole_dwell > 0),
+                              dwell=program.dwell + pole_dwell)
+    way = waypoints_pq(program, options.tool_offset)
     free_move = np.arange(moves) >= frozen
     free_corner = np.arange(moves - 1) >= frozen - 1
     origin = 0.0 if fixed is None else fixed.origin
@@ -974,8 +990,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     scale = np.ones(moves)
     if fixed is not None:
         scale[:frozen] = fixed.scale
-    win = _Window(program, machine, options, fir, way, base_pulse, fixed, free_move,
-                  options.cone(np.append(ori_tol, options.orientation_tolerance)),
+    win = _Window(program, machine, options, fir, way, base_pulse, fixed, free_move, cone,
                   min_delay=max(machine.controller.fir_min_delay, 2.0 / rate))
     # a move with exact stops on both sides (G61, G9, zero tolerance; the program's start, and
     # its end where this window reaches it) runs on its own filters: nothing blends with it
@@ -994,7 +1009,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     # Corners timed on the scaled feeds, then measured and repaired locally: a sample out of
     # tolerance or over a limit while a corner is blended shortens that corner's overlap (towards
     # the exact stop, which the feed scaling made feasible); one over a limit on a lone move slows it.
-    run = _Blending(win, corner_pos, corner_ori, free_corner, origin, first_tick, history, start_joints)
+    run = _Blending(win, corner_pos, corner_ori, pos_tol[:-1], ori_tol[:-1], free_corner, origin, first_tick,
+                    history, start_joints)
     shrink = np.ones(moves - 1)
     passes = 0
     timed_pulse, timed = np.full(moves, np.nan), np.zeros(moves - 1)
@@ -1078,7 +1094,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     _check_ranges(machine, measured.trajectory, measured.plan, program)
     exact_stop_delay = win.total_delay(exact_stop_full)[free_move]
     return WindowPlan(measured.plan, measured.trajectory, scale, pos_tol, ori_tol, passes, exact_stop_pulse,
-                      measured.tip_err, measured.axis_err, measured.nearest, exact_stop_delay)
+                      measured.tip_err, measured.axis_err, measured.nearest, exact_stop_delay, program.dwell)
 
 
 def _raise_at_a_stuck_seam(ratios: np.ndarray, committed_only: np.ndarray, program: Program, machine: Machine,
@@ -1119,13 +1135,16 @@ class _Checked:
 @dataclass(frozen=True)
 class _Blending:
     """The measuring steps of one window's blending, speed-up trials and exact-stop fallback:
-    the window, the corners' tolerances (mm, rad; 0 at an exact stop) and which corners are
+    the window, the corners' tolerances (mm, rad; 0 at an exact stop), the path's tolerances
+    at each corner (mm, rad; as programmed, see :func:`_tolerance_shrink`) and which corners are
     free, the plan's start ``origin`` (s) and the sampling's first tick, committed joints and
     start joints (see :meth:`_Window.measure`)."""
 
     win: _Window
     corner_pos: np.ndarray
     corner_ori: np.ndarray
+    path_pos: np.ndarray
+    path_ori: np.ndarray
     free_corner: np.ndarray
     origin: float
     first_tick: int
@@ -1166,7 +1185,7 @@ class _Blending:
         moves = self.win.program.move_count
         ratios = limit_ratio_series(self.win.machine, measured.trajectory.joints, self.win.options.servo_rate)
         shrink, excess = _tolerance_shrink(measured.tip_err, measured.axis_err, measured.first, measured.stop,
-                                           self.corner_pos, self.corner_ori, moves)
+                                           self.corner_pos, self.corner_ori, moves, self.path_pos, self.path_ori)
         return _Checked(measured, ratios, shrink, excess, move_limit_ratios(ratios, measured.first, measured.stop, moves))
 
 
@@ -1355,12 +1374,17 @@ def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse
 
 
 def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarray, stop: np.ndarray,
-                      corner_pos: np.ndarray, corner_ori: np.ndarray, moves: int) -> tuple[np.ndarray, float]:
+                      corner_pos: np.ndarray, corner_ori: np.ndarray, moves: int,
+                      path_pos: np.ndarray, path_ori: np.ndarray) -> tuple[np.ndarray, float]:
     """Factor (<= 1) for the overlap of every corner blended at a sample out of tolerance, and
     the worst error over its tolerance (> 1: out of tolerance).
 
     A sample may belong to the corners between the moves ``[first - 1, stop)``; its tolerance
-    is the tightest of theirs. A sample on a single move has nothing to blend.
+    is the tightest of theirs. A sample on a single move has nothing to blend. Where every
+    corner near a sample is an exact stop (tolerance 0 in ``corner_pos`` / ``corner_ori``), the
+    tolerances of the path there hold instead, ``path_pos`` mm / ``path_ori`` rad (K-1, those
+    the program or command line sets at each corner: G61 stops at a corner, it does not tighten
+    the path; a bridged free axis near a singularity tilts the tool axis by up to the cone).
     """
     factor = np.ones(max(moves - 1, 0))
     if moves < 2:
@@ -1374,8 +1398,8 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     # an exact-stop corner (tolerance 0) bounds nothing: the path passes through it
     tp = np.minimum.reduceat(np.where(corner_pos[corner] > 0, corner_pos[corner], np.inf), group)
     to = np.minimum.reduceat(np.where(corner_ori[corner] > 0, corner_ori[corner], np.inf), group)
-    tp = np.where(np.isfinite(tp), tp, 1e-6)
-    to = np.where(np.isfinite(to), to, 1e-6)
+    tp = np.where(np.isfinite(tp), tp, np.maximum(np.minimum.reduceat(path_pos[corner], group), 1e-6))
+    to = np.where(np.isfinite(to), to, np.maximum(np.minimum.reduceat(path_ori[corner], group), 1e-6))
     over = np.maximum(tip_err[blended] / tp, axis_err[blended] / to)
     worst = over[sample]
     np.minimum.at(factor, corner, np.where(worst > 1.0, 0.98 / np.sqrt(np.maximum(worst, 1.0)), 1.0))

@@ -263,9 +263,11 @@ def test_the_exact_stop_on_own_filters_is_kept_where_it_beats_the_blend():
 
     machine = load_machine("head-bc")
     program = parse_program(Path(__file__).parent / "data" / "head-bc-near-pole-stops.nc", machine)
-    blended = plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="contour"))
+    # without the turns at rest on pole waypoints, which spare this program most of its slow moves
+    blended = plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="contour",
+                                                                     pole_turns=False))
     stopped = plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="contour",
-                                                                     position_tolerance=0.0))
+                                                                     position_tolerance=0.0, pole_turns=False))
     assert blended.plan.duration <= 1.01 * stopped.plan.duration
 
 
@@ -273,7 +275,8 @@ def test_a_seam_the_next_window_cannot_continue_is_a_clear_error():
     """With 3-move windows the committed motion of this program ends where C (limited to
     +-360 deg) cannot continue on its solution (the other one is 180 deg away): no repair of the
     new window helps, so the planner says so at once, naming the joint, instead of running 60
-    passes into "did not meet the tolerances and limits"."""
+    passes into "did not meet the tolerances and limits" (without the turns at rest on pole
+    waypoints, with which this program plans)."""
     from pathlib import Path
 
     from fircnc.engine import plan_program
@@ -283,4 +286,11 @@ def test_a_seam_the_next_window_cannot_continue_is_a_clear_error():
     machine = load_machine("head-bc")
     program = parse_program(Path(__file__).parent / "data" / "head-bc-branch-seam.nc", machine)
     with pytest.raises(FircncError, match=r"joint C cannot continue the last planning window's motion.*--window"):
-        plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="corner", window=3))
+        plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="corner", window=3,
+                                                               pole_turns=False))
+    # with the free axis turned at rest on its pole waypoints (the default), C keeps its solution
+    from conftest import fd_ratios
+
+    options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=3)
+    traj = plan_program(program, machine, options).trajectory
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6

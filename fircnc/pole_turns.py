@@ -1,0 +1,115 @@
+"""Turning the free rotary axis at rest where the tool axis stops on a singularity.
+
+Where a program's tool axis comes to the pole of the rotary axes (the vertical of an A/C
+table) and leaves it in another direction, the free axis (C) must turn by the change of
+direction while the tool axis is inside the singular cone, where the inverse kinematics
+bridges it (:func:`fircnc.kinematics.inverse_kinematics`). Inside the cone the path is short,
+so at the programmed feed that turn would be far too fast, and the feed scaling slows both
+moves whole, by up to thousands. Stopping exactly on the pole waypoint and dwelling there for
+the time the turn needs puts the turn where no tool motion waits on it: the bridged run then
+spans the dwell, the moves keep their feeds, and the tool tip stays on the waypoint, so the
+tolerances hold. Pure math, no I/O.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fircnc.gcode import Program
+from fircnc.kinematics import UnreachableError, linear_solve, inverse_kinematics, rotary_solutions
+from fircnc.machine import Machine
+
+TURN_POINTS = 65  # points of the free axis's turn on which the following joints' derivatives are taken
+ALONG_POINTS = 64  # points per move on which the share of the move inside the cone is found
+TURN_MARGIN = 1.1  # the dwell over the quintic turn's own time (the bridge also spans the cone's path)
+TURN_GAIN = 4.0  # the estimated slow-down a turn at rest must beat, over its cost (the estimate is rough)
+# peaks of the quintic smoothstep 10 u^3 - 15 u^4 + 6 u^5 over u in [0, 1] and its derivatives
+QUINTIC_VELOCITY, QUINTIC_ACCELERATION, QUINTIC_JERK = 15.0 / 8.0, 10.0 / np.sqrt(3.0), 60.0
+
+
+def quintic_turn_time(first: np.ndarray, second: np.ndarray, third: np.ndarray, limits: np.ndarray) -> float:
+    """Shortest time (s) of a quintic smoothstep s(t) along a joint path q(s), s from 0 to 1,
+    within each joint's limits ``limits`` (n, 3: V, A, J). ``first``, ``second``, ``third`` (n)
+    are the largest |dq/ds|, |d2q/ds2|, |d3q/ds3| per joint. By the chain rule,
+    |q'| <= |dq/ds| 1.875 / T, |q''| <= (|d2q/ds2| 1.875^2 + |dq/ds| 5.774) / T^2 and
+    |q'''| <= (|d3q/ds3| 1.875^3 + 3 |d2q/ds2| 1.875 * 5.774 + |dq/ds| 60) / T^3."""
+    v, a, j = QUINTIC_VELOCITY, QUINTIC_ACCELERATION, QUINTIC_JERK
+    need_v = v * first / limits[:, 0]
+    need_a = np.sqrt((v * v * second + a * first) / limits[:, 1])
+    need_j = np.cbrt((v ** 3 * third + 3 * v * a * second + j * first) / limits[:, 2])
+    return float(np.max([need_v, need_a, need_j]))
+
+
+def _inside_share(program: Program, move: int, cone: float, machine: Machine, tool_offset: float,
+                  from_end: bool) -> float:
+    """Share (0..1) of ``move``'s length next to its end (``from_end``) or start whose tool axis
+    (interpolated as the planner does, Q = P + H O linear, H = ``tool_offset`` mm) is inside
+    the singular cone."""
+    s = np.linspace(0.0, 1.0, ALONG_POINTS + 1)[:, None]
+    tip = program.tip[move] + s * (program.tip[move + 1] - program.tip[move])
+    q_way = program.tip + tool_offset * program.axis
+    axis = q_way[move] + s * (q_way[move + 1] - q_way[move]) - tip
+    _, free, _ = rotary_solutions(machine, axis / np.linalg.norm(axis, axis=1, keepdims=True), cone)
+    inside = free[:, 0].any(axis=1)
+    run = inside[::-1] if from_end else inside
+    outside = np.where(~run)[0]
+    return float((outside[0] if len(outside) else ALONG_POINTS) / ALONG_POINTS)
+
+
+def pole_turn_dwells(program: Program, machine: Machine, cone: float, tool_offset: float, total_delay: float,
+                     free_from: int = 0) -> np.ndarray:
+    """Dwell (s, per move: at its end, after an exact stop there) for each waypoint where the
+    tool axis stops on a singularity and the free axis turns at rest faster than inside the
+    cone at the programmed feeds; 0 elsewhere.
+
+    A waypoint qualifies where its tool axis is within ``cone`` rad of a singularity and both
+    neighbours are outside it, the moves on both sides are feed moves (G94) and the corner is
+    free (its move index at least ``free_from``, i.e. not committed). The turn is the free
+    axis's change between the neighbours' solutions with the tool tip held on the waypoint
+    (the linear joints following, :func:`quintic_turn_time`). It is taken at rest where that
+    costs less than slowing both moves so that their path inside the cone lasts as long
+    (estimated: the dwell plus ``total_delay`` s of stopping, against the moves' extra time).
+    """
+    moves = program.move_count
+    dwell = np.zeros(moves)
+    if moves < 2:
+        return dwell
+    _, free, unreachable = rotary_solutions(machine, program.axis, cone)
+    singular = free[:, 0].any(axis=1) & ~unreachable
+    corner = np.arange(1, moves)  # waypoint k ends move k - 1
+    candidates = corner[singular[corner] & ~singular[corner - 1] & ~singular[corner + 1]
+                        & (corner - 1 >= free_from)]
+    feed = np.where(program.rapid | ~np.isfinite(program.feed), np.nan, program.feed)
+    candidates = candidates[np.isfinite(feed[candidates - 1]) & np.isfinite(feed[candidates])]
+    if not len(candidates):
+        return dwell
+    limits = machine.limit_table()
+    rot = np.where(machine.rotary_mask)[0]
+    length = np.linalg.norm(np.diff(program.tip, axis=0), axis=1)
+    for k in candidates:
+        try:
+            q = inverse_kinematics(machine, program.tip[k - 1:k + 2], program.axis[k - 1:k + 2])
+        except UnreachableError:
+            continue
+        free_col = rot[int(np.argmax(free[k, 0]))]
+        turn = q[2, free_col] - q[1, free_col]  # the free axis is held on the pole by the solution
+        if abs(turn) < 1e-9:
+            continue
+        path = np.repeat(q[1:2], TURN_POINTS, axis=0)
+        path[:, free_col] += np.linspace(0.0, turn, TURN_POINTS)
+        path = linear_solve(machine, path, np.repeat(program.tip[k:k + 1], TURN_POINTS, axis=0))
+        step = 1.0 / (TURN_POINTS - 1)
+        d1 = np.gradient(path, step, axis=0)
+        d2 = np.gradient(d1, step, axis=0)
+        d3 = np.gradient(d2, step, axis=0)
+        need = TURN_MARGIN * quintic_turn_time(np.abs(d1).max(axis=0), np.abs(d2).max(axis=0),
+                                               np.abs(d3).max(axis=0), limits)
+        inside = (_inside_share(program, k - 1, cone, machine, tool_offset, from_end=True) * length[k - 1] / feed[k - 1]
+                  + _inside_share(program, k, cone, machine, tool_offset, from_end=False) * length[k] / feed[k])
+        if need <= inside:
+            continue  # the turn fits the path inside the cone at the programmed feeds
+        both = length[k - 1] / feed[k - 1] + length[k] / feed[k]
+        slow_down = (need / max(inside, 1e-9) - 1.0) * both
+        if TURN_GAIN * (need + total_delay) < slow_down:
+            dwell[k - 1] = need
+    return dwell
