@@ -48,7 +48,8 @@ class Block:
     M + 1 rows), ``programmed_feed`` (M) mm/s (nan: rapid or G93); ``exact_stop_time`` s their
     share of the G61 cycle; corners ``[first_corner, first_corner + C)``: ``overlap`` s and the
     paper's corner errors at each blend midpoint, ``corner_distance`` mm and ``corner_angle`` rad
-    (Eqs. 10-11); ``delays`` (M, n) s the filters of each new move. ``passes`` the window took.
+    (Eqs. 10-11); ``delays`` (M, n) s the filters of each new move. ``passes`` the window took;
+    ``pole_turns`` how many new moves end in a stop to turn the free axis at rest on a pole.
     """
 
     t: np.ndarray
@@ -76,6 +77,7 @@ class Block:
     corner_distance: np.ndarray
     corner_angle: np.ndarray
     delays: np.ndarray
+    pole_turns: int = 0
 
     @property
     def end(self) -> np.ndarray:
@@ -203,6 +205,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             exact_stop_time=float((result.exact_stop_pulse + result.exact_stop_delay).sum()
                                   + result.dwell[frozen:end - 1 if last else end].sum()),
             delays=plan.move_delays[frozen:end],
+            pole_turns=int((result.dwell[frozen:end] > buffer.dwell[frozen:end]).sum()),
             programmed_feed=buffer.feed[frozen:end],
             corner_distance=np.linalg.norm(mid_tip - buffer.tip[corners + 1], axis=1),
             corner_angle=angle_between(mid_axis, buffer.axis[corners + 1]))

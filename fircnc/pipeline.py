@@ -27,7 +27,7 @@ class StreamSummary:
 
     def __init__(self, machine: Machine, options: PlanOptions, source: str) -> None:
         self.machine, self.options, self.source = machine, options, source
-        self.moves = self.blended = self.corners = self.scaled = 0
+        self.moves = self.blended = self.corners = self.scaled = self.pole_turns = 0
         self.exact_stop_duration = self.duration = 0.0
         self.max_scale = 1.0
         self.passes = self.windows = 0
@@ -40,6 +40,7 @@ class StreamSummary:
         self.moves += len(block.pulse)
         self.blended += int((block.overlap > 0).sum())
         self.corners += len(block.overlap)
+        self.pole_turns += block.pole_turns
         self.scaled += int((block.feed_scale > 1.0 + 1e-9).sum())
         if len(block.feed_scale):
             self.max_scale = max(self.max_scale, float(block.feed_scale.max()))
@@ -95,7 +96,8 @@ class StreamSummary:
         delays = " + ".join(f"{d * 1e3:g}" for d in o.fir_delays)
         out = [
             f"program   {self.source}: {self.moves} moves, {self.blended} corners blended, "
-            f"{self.corners - self.blended} exact stops",
+            f"{self.corners - self.blended} exact stops"
+            + (f" ({self.pole_turns} to turn the free rotary axis at rest on a pole)" if self.pole_turns else ""),
             f"machine   {self.machine.name}, FIR {delays} ms, {o.tolerance_mode} tolerance "
             f"{o.position_tolerance:g} mm / {o.orientation_tolerance:g} rad",
             f"cycle     {self.duration:.4f} s (exact stop {self.exact_stop_duration:.4f} s), "

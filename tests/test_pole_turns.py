@@ -101,3 +101,21 @@ def test_g61_near_the_pole_keeps_the_path_tolerance(tmp_path):
     assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
     assert brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis).max() \
         <= options.orientation_tolerance + 1e-6
+
+
+def test_the_command_line_counts_the_turns_and_can_switch_them_off(tmp_path):
+    import re
+
+    from click.testing import CliRunner
+
+    from fircnc.cli import main
+
+    program = write_program(tmp_path, INTO_THE_POLE)
+    cycles = []
+    for flag in ("--pole-turns", "--no-pole-turns"):
+        result = CliRunner().invoke(main, ["interpolate", str(program), "-o", str(tmp_path / f"{flag}.csv"), flag])
+        assert result.exit_code == 0, result.output
+        turned = "1 to turn the free rotary axis at rest on a pole" in result.output
+        assert turned == (flag == "--pole-turns")
+        cycles.append(float(re.search(r"cycle\s+([0-9.]+) s", result.output).group(1)))
+    assert cycles[0] < 0.5 * cycles[1]
