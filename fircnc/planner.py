@@ -21,8 +21,8 @@ from fircnc.machine import Machine
 from fircnc.pole_turns import pole_turn_dwells
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
-from fircnc.trajectory import (Plan, Trajectory, active_range, evaluate, first_tick_at, layout, poses, resample,
-                               sample, sample_times)
+from fircnc.trajectory import (Plan, Trajectory, active_range, dilate, evaluate, first_tick_at, layout, poses,
+                               resample, sample, sample_times)
 
 _TINY = 1e-9
 SINGULAR_CONE_SHARE = 0.5  # of the orientation tolerance: the cone where a free axis is bridged
@@ -395,7 +395,7 @@ def near_groups(near: np.ndarray, plan: Plan, rate: float) -> tuple[list[tuple[i
     there), for runs of at most :data:`GROUP_SAMPLES` ticks at ``rate`` Hz; and the mask of the
     near moves in longer runs, which are measured one by one and then in the whole plan (a long
     run re-sampled at every step of the feed scaling would cost more than that)."""
-    edges = np.diff(np.concatenate([[0], _dilated(near).astype(np.int8), [0]]))
+    edges = np.diff(np.concatenate([[0], dilate(near, 1).astype(np.int8), [0]]))
     groups, long = [], np.zeros(len(near), dtype=bool)
     for a, b in zip(np.where(edges == 1)[0].tolist(), np.where(edges == -1)[0].tolist()):
         if (plan.end[b - 1] - plan.start[a]) * rate <= GROUP_SAMPLES:
@@ -777,7 +777,7 @@ def _closed_form_exact_stop(win: _Window, plan: Plan, poly: JointPolynomials) ->
                                                             win.cone, poly.start_joints[a])
         except UnreachableError:
             return None  # the whole plan's run names the line
-    redo = np.where(~poly.holds & ~_dilated(poly.near))[0]
+    redo = np.where(~poly.holds & ~dilate(poly.near, 1))[0]
     if len(redo):
         try:
             ratio[redo], _ = sampled_rest_to_rest_ratios(plan, redo, win.machine, win.options.servo_rate, win.cone,
@@ -785,11 +785,6 @@ def _closed_form_exact_stop(win: _Window, plan: Plan, poly: JointPolynomials) ->
         except UnreachableError as exc:
             raise _leaves_reach(exc, win.program, int(plan.lines[redo[exc.index]])) from None
     return ratio, start_joints
-
-
-def _dilated(mask: np.ndarray) -> np.ndarray:
-    """The moves in ``mask`` and one more on each side (the moves of :func:`near_groups`)."""
-    return _moves_of(_corners_of(mask)) if len(mask) > 1 else mask.copy()
 
 
 def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray | None,

@@ -199,7 +199,8 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.where(edges == 1)[0].tolist(), np.where(edges == -1)[0].tolist()))
 
 
-def _dilate(mask: np.ndarray, reach: int) -> np.ndarray:
+def dilate(mask: np.ndarray, reach: int) -> np.ndarray:
+    """The mask grown by ``reach`` entries on each side (samples, or moves)."""
     out = mask.copy()
     for k in range(1, reach + 1):
         out[k:] |= mask[:-k]
@@ -242,16 +243,16 @@ def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate
     old_first, old_stop = active_range(old_plan, old.t[at]) if old_range is None else (old_range[0][at],
                                                                                          old_range[1][at])
     reuse &= (old_first == first) & (old_stop == stop)
-    fresh = _dilate(~reuse, RESAMPLE_MARGIN)
+    fresh = dilate(~reuse, RESAMPLE_MARGIN)
     old_bridged = np.where(reuse, old.bridged[at], False)
     for _ in range(8):  # a fresh stretch takes in, with its margin, the whole bridged run it comes near
-        near = old_bridged & ~fresh & _dilate(fresh, RESAMPLE_MARGIN + 1)
+        near = old_bridged & ~fresh & dilate(fresh, RESAMPLE_MARGIN + 1)
         if not near.any():
             break
         for a, b in _runs(old_bridged & ~fresh):
             if near[a:b].any():
                 fresh[a:b] = True
-        fresh = _dilate(fresh, RESAMPLE_MARGIN)
+        fresh = dilate(fresh, RESAMPLE_MARGIN)
     else:
         return None
     for a, b in _runs(~fresh):
