@@ -322,12 +322,21 @@ def programmed_pulses(program: Program, machine: Machine, waypoints: np.ndarray)
 
 
 def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, moves: int) -> np.ndarray:
-    """(K, 3): worst velocity, acceleration and jerk ratio of any joint while each move is under way."""
+    """(K, 3): worst velocity, acceleration and jerk ratio of any joint while each move is under way.
+
+    A sample with no move under way counts for the next one. ``first`` is non-decreasing over
+    the samples, so each offset d of the moves under way, ``first + d``, is too: one segmented
+    maximum (reduceat) per offset instead of an unbuffered scatter per (sample, move) pair."""
     worst = ratios.max(axis=2)
     out = np.zeros((moves, 3))
-    sample, move, _ = _ranges_to_pairs(first, np.maximum(stop, first + 1).clip(max=moves))
-    for q in range(3):
-        np.maximum.at(out[:, q], move, worst[sample, q])
+    stop = np.maximum(stop, first + 1).clip(max=moves)
+    count = stop - first
+    for offset in range(int(count.max(initial=0))):
+        rows = np.where(count > offset)[0]
+        move = first[rows] + offset
+        starts = np.concatenate([[0], np.where(np.diff(move) != 0)[0] + 1])
+        peak = np.maximum.reduceat(worst[rows], starts, axis=0)
+        out[move[starts]] = np.maximum(out[move[starts]], peak)
     return out
 
 

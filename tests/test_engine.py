@@ -294,3 +294,21 @@ def test_a_seam_the_next_window_cannot_continue_is_a_clear_error():
     options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=3)
     traj = plan_program(program, machine, options).trajectory
     assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+
+
+def test_move_limit_ratios_equal_a_brute_force_scan():
+    """Each move's worst ratios over the samples where it is under way (a sample with none under
+    way counting for the next move), against a loop over every (sample, move) pair."""
+    from fircnc.planner import move_limit_ratios
+
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        n, moves = int(rng.integers(1, 200)), int(rng.integers(1, 15))
+        first = np.sort(rng.integers(0, moves + 1, n))
+        stop = np.minimum(first + rng.integers(0, 5, n), moves + 2)
+        ratios = rng.random((n, 3, 4))
+        expected = np.zeros((moves, 3))
+        for i in range(n):
+            for move in range(first[i], min(max(stop[i], first[i] + 1), moves)):
+                expected[move] = np.maximum(expected[move], ratios[i].max(axis=1))
+        np.testing.assert_array_equal(move_limit_ratios(ratios, first, stop, moves), expected)
