@@ -26,7 +26,7 @@ INCH = 25.4
 
 # Modal groups of the G codes we accept (RS274/NGC numbering where it exists).
 _G_GROUPS = {
-    0.0: "motion", 1.0: "motion", 4.0: "non-modal",
+    0.0: "motion", 1.0: "motion", 2.0: "motion", 3.0: "motion", 4.0: "non-modal",
     17.0: "plane", 18.0: "plane", 19.0: "plane",
     20.0: "units", 21.0: "units",
     40.0: "cutter", 49.0: "tool-length", 43.4: "tool-length", 43.5: "tool-length",
@@ -36,8 +36,6 @@ _G_GROUPS = {
     80.0: "motion-cancel", 90.0: "distance", 91.0: "distance", 93.0: "feed", 94.0: "feed",
 }
 _G_UNSUPPORTED = {
-    2.0: "circular arcs (G2/G3) are not supported: post the arc as linear moves",
-    3.0: "circular arcs (G2/G3) are not supported: post the arc as linear moves",
     28.0: "G28 (return to home) is not supported: program the moves explicitly",
     92.0: "G92 (coordinate offset) is not supported",
     41.0: "cutter radius compensation (G41/G42) is not supported",
@@ -48,6 +46,11 @@ _IGNORED_LETTERS = {"S", "T", "D", "H"}
 _AXIS_LETTERS = ("X", "Y", "Z")
 _VECTOR_LETTERS = ("I", "J", "K")
 _ROTARY_LETTERS = ("A", "B", "C")
+ARC_CHORD_TOLERANCE = 0.001  # mm: an arc becomes chords whose midpoints are this close to it
+ARC_RADIUS_TOLERANCE = 0.002  # mm (or 0.1 % of the radius): the end point's distance from the centre
+# plane (G17, G18, G19) -> the in-plane axes (first, second: CCW from first to second seen from
+# the normal's positive side), the normal, and the centre-offset letters of the first two
+_ARC_PLANES = {17.0: (0, 1, 2, "I", "J"), 18.0: (2, 0, 1, "K", "I"), 19.0: (1, 2, 0, "J", "K")}
 
 
 @dataclass(frozen=True)
@@ -110,6 +113,7 @@ def join_programs(head: Program, tail: Program) -> Program:
 @dataclass
 class _State:
     motion: float | None = None
+    plane: float = 17.0
     incremental: bool = False
     scale: float = 1.0  # mm per program unit
     inverse_time: bool = False
@@ -304,6 +308,117 @@ def iter_program(path: str | Path, machine: Machine, lines: Iterable[tuple[int, 
         yield out.take(len(out.move["feed"]), where, counts)
 
 
+def _end_point(values: dict[str, tuple[float, str]], state: _State) -> np.ndarray:
+    """The tool tip (mm) a motion block ends at: X Y Z absolute (G90) or incremental (G91)."""
+    tip = state.tip.copy()
+    for i, letter in enumerate(_AXIS_LETTERS):
+        if letter in values:
+            v = values[letter][0] * state.scale
+            tip[i] = tip[i] + v if state.incremental else v
+    return tip
+
+
+def _feed_of(state: _State, word: str, fail) -> tuple[float, float]:
+    """(feed mm/s, nan) under G94, (nan, duration s) under G93, for a feed move starting at ``word``."""
+    if state.feed is None:
+        if state.inverse_time:
+            raise fail(f"{word}: G93 inverse time needs F on every feed move")
+        raise fail(f"{word}: no feed: give F (mm/min) before or on the first feed move")
+    return (math.nan, 60.0 / state.feed) if state.inverse_time else (state.feed, math.nan)
+
+
+def arc_points(start: np.ndarray, end: np.ndarray, center: np.ndarray, clockwise: bool, plane: float,
+               chord_tolerance: float = ARC_CHORD_TOLERANCE) -> np.ndarray:
+    """Chord end points (n, 3, mm) of the arc from ``start`` to ``end`` about ``center`` (its
+    in-plane coordinates count) in ``plane`` (17, 18, 19), clockwise (G2) or not (G3), seen
+    from the positive side of the plane's normal; start == end is a full circle. The radius
+    goes linearly from the start's to the end's and the normal axis linearly (a helix), so
+    the last point is ``end`` exactly; each chord's midpoint is within ``chord_tolerance`` mm
+    of the arc (sagitta r (1 - cos(step / 2)))."""
+    a, b, _, _, _ = _ARC_PLANES[plane]
+    u0, u1 = start[[a, b]] - center[[a, b]], end[[a, b]] - center[[a, b]]
+    r0, r1 = float(np.hypot(*u0)), float(np.hypot(*u1))
+    angle0, angle1 = math.atan2(u0[1], u0[0]), math.atan2(u1[1], u1[0])
+    if clockwise:
+        sweep = -((angle0 - angle1) % (2 * math.pi))
+    else:
+        sweep = (angle1 - angle0) % (2 * math.pi)
+    if abs(sweep) < 1e-12:
+        sweep = -2 * math.pi if clockwise else 2 * math.pi
+    radius = max(r0, r1)
+    step = 2 * math.acos(max(1.0 - chord_tolerance / radius, -1.0)) if radius > chord_tolerance else math.pi
+    n = max(1, math.ceil(abs(sweep) / max(step, 1e-9)))
+    f = np.arange(1, n + 1) / n
+    angle = angle0 + sweep * f
+    r = r0 + (r1 - r0) * f
+    points = start + f[:, None] * (end - start)  # the normal axis (and, at f = 1, the whole end point)
+    points[:, a] = center[a] + r * np.cos(angle)
+    points[:, b] = center[b] + r * np.sin(angle)
+    points[-1] = end
+    return points
+
+
+def _apply_arc(values: dict[str, tuple[float, str]], state: _State, out: _Builder, counts: Counter, fail,
+               line: int, dwell: bool) -> bool:
+    """A G2/G3 block: the arc as chords (:func:`arc_points`), at the feed, the tool axis kept."""
+    clockwise = state.motion == 2.0
+    code = "G2" if clockwise else "G3"
+    a, b, normal, first, second = _ARC_PLANES[state.plane]
+    given = [k for k in values if k in _AXIS_LETTERS + _VECTOR_LETTERS + ("R",)]
+    if not given:
+        return False
+    if dwell:
+        raise fail("G4: a dwell block must not also move")
+    if any(k in values for k in _ROTARY_LETTERS):
+        raise fail(f"{code}: an arc keeps the tool axis: give rotary angles on a G1 move")
+    off_plane = "IJK"[normal]
+    if off_plane in values:
+        raise fail(f"{values[off_plane][1]}: {code} in G{state.plane:g} takes {first} and {second} "
+                   f"as the centre, not {off_plane}")
+    start, end = state.tip.copy(), _end_point(values, state)
+    feed, duration = _feed_of(state, values[given[0]][1], fail)
+    center = start.copy()
+    if "R" in values:
+        if first in values or second in values:
+            raise fail(f"{values['R'][1]}: give the arc's centre as {first} {second} or its radius as R, not both")
+        r_value, r_text = values["R"]
+        radius = abs(r_value) * state.scale
+        chord = end[[a, b]] - start[[a, b]]
+        d = float(np.hypot(*chord))
+        if d < 1e-9:
+            raise fail(f"{r_text}: an R arc cannot be a full circle: give the centre as {first} {second}")
+        if d > 2 * radius + ARC_RADIUS_TOLERANCE:
+            raise fail(f"{r_text}: radius {radius:g} mm is too small for an end point {d:g} mm away")
+        h = math.sqrt(max(radius * radius - d * d / 4, 0.0))
+        # the centre left of the chord for G3 with R > 0 (at most half a turn), right for G2
+        left = np.array([-chord[1], chord[0]]) / d
+        side = (1.0 if not clockwise else -1.0) * (1.0 if r_value > 0 else -1.0)
+        mid = 0.5 * (start[[a, b]] + end[[a, b]]) + side * h * left
+        center[a], center[b] = mid
+    else:
+        if first not in values and second not in values:
+            raise fail(f"{values[given[0]][1]}: {code} needs the centre ({first} {second}) or the radius (R)")
+        center[a] += values[first][0] * state.scale if first in values else 0.0
+        center[b] += values[second][0] * state.scale if second in values else 0.0
+        r0 = float(np.hypot(*(start[[a, b]] - center[[a, b]])))
+        r1 = float(np.hypot(*(end[[a, b]] - center[[a, b]])))
+        if r0 < 1e-9:
+            raise fail(f"{code}: the centre is the start point")
+        if abs(r1 - r0) > max(ARC_RADIUS_TOLERANCE, 1e-3 * r0):
+            raise fail(f"{code}: the end point is not on the arc (radius {r0:.4f} mm at the start, "
+                       f"{r1:.4f} mm at the end)")
+    points = arc_points(start, end, center, clockwise, state.plane)
+    lengths = np.linalg.norm(np.diff(np.vstack([start, points]), axis=0), axis=1)
+    share = lengths / max(float(lengths.sum()), 1e-300)
+    for point, part in zip(points, share):
+        out.add(point, state.axis, line, feed, duration * part, False, state)
+    counts["arcs (G2/G3) as chords"] += 1
+    if state.inverse_time:
+        state.feed = None
+    state.tip = end
+    return False
+
+
 def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Builder, machine: Machine,
                  rotary_names: dict[str, int], counts: Counter, where: str, line: int) -> bool:
     """Apply one block to the modal state; add a waypoint for a motion. True at program end."""
@@ -332,7 +447,7 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             m_codes.append(value)
         elif letter in _IGNORED_LETTERS:
             counts[f"{letter} words ignored"] += 1
-        elif letter in "XYZIJKABCFPQ":
+        elif letter in "XYZIJKABCFPQR":
             if letter in values:
                 raise fail(f"{original}: {letter} appears twice in the block")
             if letter in _ROTARY_LETTERS and letter not in rotary_names:
@@ -343,8 +458,10 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             raise fail(f"{original}: unknown word {letter}")
 
     for code in g_codes:
-        if code in (0.0, 1.0):
+        if code in (0.0, 1.0, 2.0, 3.0):
             state.motion = code
+        elif code in _ARC_PLANES:
+            state.plane = code
         elif code == 80.0:
             state.motion = None
         elif code in (20.0, 21.0):
@@ -395,6 +512,10 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
     for letter in ("P", "Q"):
         if letter in values:
             raise fail(f"{values[letter][1]}: {letter} belongs with G4 or G64")
+    if "R" in values and state.motion not in (2.0, 3.0):
+        raise fail(f"{values['R'][1]}: R (arc radius) belongs with G2/G3")
+    if state.motion in (2.0, 3.0):
+        return _apply_arc(values, state, out, counts, fail, line, 4.0 in g_codes)
 
     moved = [k for k in values if k in _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS]
     if not moved:
@@ -404,11 +525,7 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
     if 4.0 in g_codes:
         raise fail("G4: a dwell block must not also move")
 
-    tip = state.tip.copy()
-    for i, letter in enumerate(_AXIS_LETTERS):
-        if letter in values:
-            v = values[letter][0] * state.scale
-            tip[i] = tip[i] + v if state.incremental else v
+    tip = _end_point(values, state)
     axis = state.axis
     has_vector = any(k in values for k in _VECTOR_LETTERS)
     has_rotary = any(k in values for k in _ROTARY_LETTERS)
@@ -437,17 +554,7 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
         axis = forward_kinematics(machine, q[None, :])[1][0]
 
     rapid = state.motion == 0.0
-    feed, duration = math.nan, math.nan
-    if not rapid:
-        if state.feed is None:
-            word = values[moved[0]][1]
-            if state.inverse_time:
-                raise fail(f"{word}: G93 inverse time needs F on every feed move")
-            raise fail(f"{word}: no feed: give F (mm/min) before or on the first feed move")
-        if state.inverse_time:
-            duration = 60.0 / state.feed
-        else:
-            feed = state.feed
+    feed, duration = (math.nan, math.nan) if rapid else _feed_of(state, values[moved[0]][1], fail)
     if out.add(tip, axis, line, feed, duration, rapid, state):
         counts["blocks with motion"] += 1
     else:

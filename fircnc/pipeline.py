@@ -111,7 +111,8 @@ class StreamSummary:
         ]
         for key, value in sorted(self.counts.items()):
             if key != "blocks with motion":
-                out.append(f"ignored   {value} {key}")
+                kind = "ignored" if any(w in key for w in ("ignored", "dropped", "skipped")) else "read"
+                out.append(f"{kind:<9} {value} {key}")
         return out
 
 

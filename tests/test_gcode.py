@@ -24,7 +24,14 @@ BAD_PROGRAMS = [
     ("rotary angle out of range", GOOD_START + "X10 A-45\n", 3, "A-45: A is outside its range -30..120 deg"),
     ("rotary axis the machine lacks", GOOD_START + "X10 B10\n", 3, "the machine has no rotary axis B"),
     ("no motion", "G21 G90\nG1 X0 Y0 Z0 F100\n", 2, "no motion"),
-    ("arc", GOOD_START + "G3 X10 Y10 I5 J5\n", 3, "G3: circular arcs"),
+    ("arc end off the arc", GOOD_START + "G3 X10 Y10 I5 J6\n", 3, "G3: the end point is not on the arc"),
+    ("arc radius too small", GOOD_START + "G2 X10 Y10 R5\n", 3, "R5: radius 5 mm is too small"),
+    ("R full circle", GOOD_START + "G2 X0 Y0 R5\n", 3, "an R arc cannot be a full circle"),
+    ("arc centre off the plane", GOOD_START + "G2 X10 Y0 I5 K1\n", 3, "K1: G2 in G17 takes I and J"),
+    ("arc with rotary angles", GOOD_START + "G2 X10 Y0 I5 A10\n", 3, "an arc keeps the tool axis"),
+    ("arc without a centre", GOOD_START + "G2 X10 Y0\n", 3, "G2 needs the centre (I J) or the radius (R)"),
+    ("R without an arc", GOOD_START + "G1 X10 R5\n", 3, "R5: R (arc radius) belongs with G2/G3"),
+    ("centre and radius", GOOD_START + "G3 X10 Y0 I5 R5\n", 3, "not both"),
     ("subroutine", GOOD_START + "O100 SUB\n", 3, "O-word subroutines are not supported"),
     ("parameter", GOOD_START + "#1=5\n", 3, "parameters (#) are not supported"),
     ("G92", GOOD_START + "G92 X0\n", 3, "G92"),
@@ -121,3 +128,63 @@ def test_rapid_moves_are_blended_and_fast(tmp_path):
     r = interpolate(write_program(tmp_path, text), "trunnion-ac").result
     assert r.plan.overlap[0] > 0  # blended, not an exact stop
     assert r.plan.feed.max() > 0.9 * 30.0  # near the 30 mm/s axis limit
+
+
+ARCS = GOOD_START + """G3 X10 Y10 I5 J5
+G2 X20 Y0 R10
+G2 X20 Y0 I5 J0
+G18 G3 X30 Z-5 K-2.5 I5
+G19 G2 Y10 Z0 R-8
+G17 G91 G3 X-10 Y0 Z-3 I-5 J0
+G90 G1 X0 Y0 Z0
+"""
+
+
+def test_arcs_become_chords_on_the_arc(tmp_path):
+    """Chord end points on the circle, chord midpoints within the chord tolerance of it but not
+    needlessly close (fewest chords), the sense of G2/G3 seen from the plane's normal (G18: ZX),
+    R > 0 the short arc and R < 0 the long one, a full circle, a helix (the normal axis linear
+    in the angle), every arc ending exactly on its end point, the feed and tool axis kept."""
+    from fircnc.gcode import ARC_CHORD_TOLERANCE
+
+    machine = load_machine("trunnion-ac")
+    program = parse_program(write_program(tmp_path, ARCS), machine)
+    way, line_of = program.tip, program.lines
+    expected = {  # program line: centre (mm), in-plane axes, clockwise, sweep (rad), end point
+        3: ((5.0, 5.0, 0.0), (0, 1), False, np.pi, (10, 10, 0)),
+        4: ((10.0, 0.0, 0.0), (0, 1), True, -np.pi / 2, (20, 0, 0)),
+        5: ((25.0, 0.0, 0.0), (0, 1), True, -2 * np.pi, (20, 0, 0)),
+        6: ((25.0, 0.0, -2.5), (2, 0), False, None, (30, 0, -5)),
+        8: ((25.0, 10.0, 0.0), (0, 1), False, np.pi, (20, 10, -3)),
+    }
+
+    def arc(line):
+        rows = np.where(line_of == line)[0]
+        return way[np.concatenate([[rows[0] - 1], rows])]
+
+    for line, (centre, (a, b), clockwise, sweep, end) in expected.items():
+        points = arc(line)
+        np.testing.assert_allclose(points[-1], end, atol=1e-12)
+        u = points[:, [a, b]] - np.array(centre)[[a, b]]
+        radius = np.hypot(u[:, 0], u[:, 1])
+        np.testing.assert_allclose(radius, radius[0], rtol=1e-9)
+        mid = 0.5 * (u[1:] + u[:-1])
+        sagitta = radius[0] - np.hypot(mid[:, 0], mid[:, 1])
+        assert sagitta.max() <= ARC_CHORD_TOLERANCE + 1e-12
+        turn = np.arctan2(u[:-1, 0] * u[1:, 1] - u[:-1, 1] * u[1:, 0], np.sum(u[:-1] * u[1:], axis=1))
+        chords = len(turn)  # fewest: one chord fewer would stray further than the tolerance
+        assert radius[0] * (1 - np.cos(abs(turn.sum()) / (2 * (chords - 1)))) > ARC_CHORD_TOLERANCE
+        assert (turn < 0).all() if clockwise else (turn > 0).all()
+        if sweep is not None:
+            assert turn.sum() == pytest.approx(sweep, abs=1e-9)
+    # G19 G2 R-8 from (30, 0, -5) to (30, 10, 0): the long way round, more than half a turn
+    yz = arc(7)[:, [1, 2]]
+    assert np.linalg.norm(np.diff(yz, axis=0), axis=1).sum() > 0.5 * np.pi * np.linalg.norm(yz[-1] - yz[0])
+    # the helix (G91) descends 3 mm linearly in the angle
+    helix = arc(8)
+    angle = np.unwrap(np.arctan2(helix[:, 1] - 10.0, helix[:, 0] - 25.0))
+    np.testing.assert_allclose(helix[:, 2], -3.0 * (angle - angle[0]) / np.pi, atol=1e-9)
+    arc_moves = np.isin(program.move_lines, [3, 4, 5, 6, 7, 8])
+    np.testing.assert_allclose(program.feed[arc_moves], 20.0)
+    np.testing.assert_allclose(program.axis, np.tile([0.0, 0.0, 1.0], (len(program.axis), 1)))
+    assert program.counts["arcs (G2/G3) as chords"] == 6

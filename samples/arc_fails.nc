@@ -1,4 +1,0 @@
-( expect: 4: G2 )
-G21 G90
-G1 X0 Y0 Z0 F1200
-G2 X10 Y0 I5 J0
