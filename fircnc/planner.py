@@ -38,6 +38,8 @@ STALL_STEP = 1.05  # the largest step of a move whose ratios do not answer its s
 LARGEST_STEP = 8.0  # the largest slow-down of one exact-stop step: a few steps reach any feed
 SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters are chosen again
 OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its model estimate is this close
+SHARP_SHARE = 0.5  # a sample out of tolerance shrinks the corners near it turning this share of the sharpest
+OWN_STOP_GIVE_UP = 4.0  # the own-filter exact stop is given up where a step's plan is this many blends long
 STOP_TRIES = 6  # measurements of that exact stop in sequence, each stretching the moves over a limit
 REFINE_TRIES = 3  # measured trials of speeding up moves the repair cut deeper than needed
 REFINE_GAP = 1.05  # a move is sped up while its scale is this far above the programmed feed or its last cut
@@ -798,7 +800,8 @@ def _closed_form_exact_stop(win: _Window, plan: Plan, poly: JointPolynomials) ->
 
 def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray | None,
                       progress: Callable[[str, int, int], None] | None,
-                      rest_moves: np.ndarray | None = None, resume: _ExactStop | None = None) -> _ExactStop:
+                      rest_moves: np.ndarray | None = None, resume: _ExactStop | None = None,
+                      max_duration: float = np.inf) -> _ExactStop | None:
     """Feed scale per move (>= 1) at which each move, from rest to rest, meets the joint limits:
     Eqs. (14)-(15) iterated on the peaks of the exact-stop plan. The first step takes each
     move's peaks in closed form (:func:`_closed_form_exact_stop`), or samples the whole plan
@@ -839,6 +842,8 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         if progress:
             progress("feed scaling", step + 1, FEED_STEPS)
         plan = win.make_plan(win.pulses(scale), zero, 0.0)
+        if plan.duration > max_duration:
+            return None  # slower than what it is meant to beat: not worth sampling
         closed = _closed_form_exact_stop(win, plan, poly) if step == 0 and resume is None else None
         if step == 0 and resume is not None:
             ratio, move_start_joints = resume.ratio.copy(), resume.start_joints
@@ -935,11 +940,13 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
 
 
 def _with_own_filters(base: _ExactStop, moves: np.ndarray, start_joints: np.ndarray | None,
-                      progress: Callable[[str, int, int], None] | None) -> _ExactStop:
+                      progress: Callable[[str, int, int], None] | None, max_duration: float = np.inf) -> _ExactStop:
     """``base`` with the moves of the mask ``moves`` (exact stops on both sides) on their own
-    filters where that measures faster from rest to rest than ``base`` has them; the others kept."""
-    own = _exact_stop_scale(base.window, base.scale, start_joints, progress, moves, resume=base)
-    if own.window.filter_share is None:  # none took own filters
+    filters where that measures faster from rest to rest than ``base`` has them; the others kept.
+    The scaling gives up (``base`` returned) where a step's plan lasts over ``max_duration`` s."""
+    own = _exact_stop_scale(base.window, base.scale, start_joints, progress, moves, resume=base,
+                            max_duration=max_duration)
+    if own is None or own.window.filter_share is None:  # given up, or none took own filters
         return base
     slower = moves & (own.move_time >= base.move_time)
     if not slower.any():
@@ -1013,8 +1020,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     # Corners timed on the scaled feeds, then measured and repaired locally: a sample out of
     # tolerance or over a limit while a corner is blended shortens that corner's overlap (towards
     # the exact stop, which the feed scaling made feasible); one over a limit on a lone move slows it.
-    run = _Blending(win, corner_pos, corner_ori, pos_tol[:-1], ori_tol[:-1], free_corner, origin, first_tick,
-                    history, start_joints)
+    run = _Blending(win, corner_pos, corner_ori, pos_tol[:-1], ori_tol[:-1], corner_turns(program.tip), free_corner,
+                    origin, first_tick, history, start_joints)
     shrink = np.ones(moves - 1)
     passes = 0
     timed_pulse, timed = np.full(moves, np.nan), np.zeros(moves - 1)
@@ -1034,7 +1041,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         measured = run.measure(pulse, overlap, scale, measured)
         if not options.repair:
             break
-        checked = run.check(measured)
+        # early passes shrink only the sharpest corners near a sample out of tolerance, later all
+        checked = run.check(measured, sharpest_only=passes <= options.max_passes // 4)
         ratios, first, stop = checked.ratios, measured.first, measured.stop
         corner_shrink = np.where(free_corner, checked.corner_shrink, 1.0)
         limit_shrink, stuck = _limit_shrink(ratios, first, stop, np.where(free_move, pulse, np.inf),
@@ -1087,7 +1095,9 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             estimate = stopped.duration - float((stopped.pulse + stopped.total_delay)[own_stop].sum()) \
                 + float((widths * (1.0 + share.sum(axis=1))).sum())
             if estimate < OWN_STOP_MARGIN * measured.plan.duration:
-                own = _with_own_filters(exact_stop, own_stop, near, progress)
+                # a heavily slowed move's own filters can overshoot by far: give up beyond a few blends
+                own = _with_own_filters(exact_stop, own_stop, near, progress,
+                                        OWN_STOP_GIVE_UP * measured.plan.duration)
                 stopped_wins.insert(0, (own.window, own.scale, STOP_TRIES))
         for stop_win, stop_scale, tries in stopped_wins:
             accepted = _measured_exact_stop(replace(run, win=stop_win), stop_scale, tries, scale, timed,
@@ -1149,6 +1159,7 @@ class _Blending:
     corner_ori: np.ndarray
     path_pos: np.ndarray
     path_ori: np.ndarray
+    corner_turn: np.ndarray
     free_corner: np.ndarray
     origin: float
     first_tick: int
@@ -1184,12 +1195,15 @@ class _Blending:
         plan = win.make_plan(pulse, overlap, self.origin, None if previous is None else previous.plan)
         return win.measure(plan, scale, self.first_tick, self.history, self.start_joints, previous)
 
-    def check(self, measured: _Measured) -> _Checked:
-        """``measured`` against the tolerances and the joint limits."""
+    def check(self, measured: _Measured, sharpest_only: bool = False) -> _Checked:
+        """``measured`` against the tolerances and the joint limits; ``sharpest_only``: a sample
+        out of the position tolerance shrinks only the sharpest corners near it (see
+        :func:`_tolerance_shrink`)."""
         moves = self.win.program.move_count
         ratios = limit_ratio_series(self.win.machine, measured.trajectory.joints, self.win.options.servo_rate)
         shrink, excess = _tolerance_shrink(measured.tip_err, measured.axis_err, measured.first, measured.stop,
-                                           self.corner_pos, self.corner_ori, moves, self.path_pos, self.path_ori)
+                                           self.corner_pos, self.corner_ori, moves, self.path_pos, self.path_ori,
+                                           self.corner_turn if sharpest_only else None)
         return _Checked(measured, ratios, shrink, excess, move_limit_ratios(ratios, measured.first, measured.stop, moves))
 
 
@@ -1377,9 +1391,19 @@ def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse
     return factor, stuck
 
 
+def corner_turns(tip: np.ndarray) -> np.ndarray:
+    """(K-1) angle (rad) by which the tool tip's direction turns at each corner of the
+    waypoints ``tip`` (W, 3, mm); pi next to a move that does not move the tip."""
+    d = np.diff(tip, axis=0)
+    length = np.linalg.norm(d, axis=1)
+    cos = np.einsum("ki,ki->k", d[:-1], d[1:]) / np.maximum(length[:-1] * length[1:], 1e-300)
+    return np.where((length[:-1] > 1e-12) & (length[1:] > 1e-12), np.arccos(np.clip(cos, -1.0, 1.0)), np.pi)
+
+
 def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarray, stop: np.ndarray,
                       corner_pos: np.ndarray, corner_ori: np.ndarray, moves: int,
-                      path_pos: np.ndarray, path_ori: np.ndarray) -> tuple[np.ndarray, float]:
+                      path_pos: np.ndarray, path_ori: np.ndarray,
+                      corner_turn: np.ndarray | None = None) -> tuple[np.ndarray, float]:
     """Factor (<= 1) for the overlap of every corner blended at a sample out of tolerance, and
     the worst error over its tolerance (> 1: out of tolerance).
 
@@ -1389,6 +1413,11 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     tolerances of the path there hold instead, ``path_pos`` mm / ``path_ori`` rad (K-1, those
     the program or command line sets at each corner: G61 stops at a corner, it does not tighten
     the path; a bridged free axis near a singularity tilts the tool axis by up to the cone).
+    With ``corner_turn`` (K-1, rad: how far the tool tip's direction turns at each corner), a
+    sample out of the position tolerance shrinks only the corners near it that turn at least
+    ``SHARP_SHARE`` of the sharpest one there: on a curve of short moves dozens of nearly
+    straight corners are under way with the one that pulls the path off, and shrinking their
+    full overlaps costs time without moving the path.
     """
     factor = np.ones(max(moves - 1, 0))
     if moves < 2:
@@ -1404,7 +1433,12 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     to = np.minimum.reduceat(np.where(corner_ori[corner] > 0, corner_ori[corner], np.inf), group)
     tp = np.where(np.isfinite(tp), tp, np.maximum(np.minimum.reduceat(path_pos[corner], group), 1e-6))
     to = np.where(np.isfinite(to), to, np.maximum(np.minimum.reduceat(path_ori[corner], group), 1e-6))
-    over = np.maximum(tip_err[blended] / tp, axis_err[blended] / to)
+    tip_over, axis_over = tip_err[blended] / tp, axis_err[blended] / to
+    over = np.maximum(tip_over, axis_over)
     worst = over[sample]
+    if corner_turn is not None:
+        sharpest = np.maximum.reduceat(corner_turn[corner], group)
+        minor = (tip_over >= axis_over)[sample] & (corner_turn[corner] < SHARP_SHARE * sharpest[sample])
+        worst = np.where(minor, 1.0, worst)
     np.minimum.at(factor, corner, np.where(worst > 1.0, 0.98 / np.sqrt(np.maximum(worst, 1.0)), 1.0))
     return factor, float(over.max())

@@ -66,7 +66,8 @@ def pole_turn_dwells(program: Program, machine: Machine, cone: float, tool_offse
     neighbours are outside it, the moves on both sides are feed moves (G94) and the corner is
     free (its move index at least ``free_from``, i.e. not committed). The turn is the free
     axis's change between the neighbours' solutions with the tool tip held on the waypoint
-    (the linear joints following, :func:`quintic_turn_time`). It is taken at rest where that
+    (the linear joints following, :func:`quintic_turn_time`): from its value on the waypoint
+    before to its value on the one after, which the bridge spans. It is taken at rest where that
     costs less than slowing both moves so that their path inside the cone lasts as long
     (estimated: the dwell plus ``total_delay`` s of stopping, against the moves' extra time).
     """
@@ -92,11 +93,12 @@ def pole_turn_dwells(program: Program, machine: Machine, cone: float, tool_offse
         except UnreachableError:
             continue
         free_col = rot[int(np.argmax(free[k, 0]))]
-        turn = q[2, free_col] - q[1, free_col]  # the free axis is held on the pole by the solution
+        # the bridge carries the free axis from its value before the cone to its value after
+        turn = q[2, free_col] - q[0, free_col]
         if abs(turn) < 1e-9:
             continue
         path = np.repeat(q[1:2], TURN_POINTS, axis=0)
-        path[:, free_col] += np.linspace(0.0, turn, TURN_POINTS)
+        path[:, free_col] = q[0, free_col] + np.linspace(0.0, turn, TURN_POINTS)
         path = linear_solve(machine, path, np.repeat(program.tip[k:k + 1], TURN_POINTS, axis=0))
         step = 1.0 / (TURN_POINTS - 1)
         d1 = np.gradient(path, step, axis=0)

@@ -312,3 +312,18 @@ def test_move_limit_ratios_equal_a_brute_force_scan():
             for move in range(first[i], min(max(stop[i], first[i] + 1), moves)):
                 expected[move] = np.maximum(expected[move], ratios[i].max(axis=1))
         np.testing.assert_array_equal(move_limit_ratios(ratios, first, stop, moves), expected)
+
+
+def test_a_blend_out_of_tolerance_shrinks_its_sharp_corner_not_the_arc_beside_it():
+    """samples/arcs-pocket.nc: where a line turns 90 degrees into an arc of 0.18 mm chords, the
+    first pass in contour mode is out of tolerance there. Shrinking every corner under way
+    (sixty chords' full overlaps) made contour mode 17 % slower than corner mode (8.09 against
+    6.92 s); the early passes now shrink only the corners turning at least half as much as the
+    sharpest one near the sample, and contour mode, the looser of the two, is the faster."""
+    from conftest import SAMPLES
+    from fircnc.pipeline import interpolate
+
+    machine = load_machine("trunnion-ac")
+    cycles = {mode: interpolate(SAMPLES / "arcs-pocket.nc", machine, tolerance_mode=mode).result.plan.duration
+              for mode in ("corner", "contour")}
+    assert cycles["contour"] < cycles["corner"]
