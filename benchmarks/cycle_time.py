@@ -58,21 +58,26 @@ def joint_line_deviation(machine, program) -> float:
     return worst
 
 
+def along_moves(program, points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Tool tips (mm) and unit axes on ``points`` steps of each move from its start point, the
+    program's end appended (tip and Q = P + O linear, as the planner interpolates)."""
+    s = np.arange(points)[:, None] / points
+
+    def along(way: np.ndarray) -> np.ndarray:
+        inner = way[:-1, None, :] + np.diff(way, axis=0)[:, None, :] * s
+        return np.concatenate([inner.reshape(-1, 3), way[-1:]])
+
+    tip = along(program.tip)
+    axis = along(program.tip + program.axis) - tip
+    return tip, axis / np.linalg.norm(axis, axis=1, keepdims=True)
+
+
 def line_velocity_bound(machine, program, cone: float, points: int = 400) -> float:
     """Time (s) to run the programmed lines with every joint velocity within its limit and the
     tool tip within the programmed feed: the integral over the path of the largest of
     |dq_j/ds| / V_j and 1 / F, on ``points`` steps per move (tip and Q = P + O linear, as
     the planner interpolates; the free axis bridged within ``cone`` rad of a singularity)."""
-    s = np.arange(points) / points  # each move from its start point; the program's end appended
-    q_way = program.tip + program.axis
-
-    def along(way: np.ndarray) -> np.ndarray:
-        inner = way[:-1, None, :] + np.diff(way, axis=0)[:, None, :] * s[:, None]
-        return np.concatenate([inner.reshape(-1, 3), way[-1:]])
-
-    tip = along(program.tip)
-    axis = along(q_way) - tip
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    tip, axis = along_moves(program, points)
     q = inverse_kinematics(machine, tip, axis, singular_cone=cone)
     step_time = np.abs(np.diff(q, axis=0)) / machine.limit_table()[:, 0]
     length = np.linalg.norm(np.diff(tip, axis=0), axis=1)
@@ -173,14 +178,8 @@ def tolerance_pieces(machine, program, position_tolerance: np.ndarray, orientati
     (a, b, feed) for :func:`ruckig_rest_to_rest`; also the worst tip and axis errors left
     (a single step still over its tolerance is kept). The free axis is bridged within ``cone``
     rad of a singularity, as fircnc's inverse kinematics does."""
-    s = np.arange(points) / points
     q_way = program.tip + program.axis
-    tip = np.concatenate([(program.tip[:-1, None] + np.diff(program.tip, axis=0)[:, None] * s[:, None]).reshape(-1, 3),
-                          program.tip[-1:]])
-    q_along = np.concatenate([(q_way[:-1, None] + np.diff(q_way, axis=0)[:, None] * s[:, None]).reshape(-1, 3),
-                              q_way[-1:]])
-    axis = q_along - tip
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    tip, axis = along_moves(program, points)
     joints = inverse_kinematics(machine, tip, axis, singular_cone=cone)
     feeds = move_feeds(program)
     pieces, worst_tip, worst_axis = [], 0.0, 0.0

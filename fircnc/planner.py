@@ -1283,7 +1283,7 @@ def _measured_exact_stop(run: _Blending, stop_scale: np.ndarray, tries: int, sca
             learn = (last[1] > 1.0)[:, None] & (over > 0)
             order = np.where(learn, observed_order(last[0], over, last[1], 0.5, order), order)
         alpha = np.where(win.free_move, feed_scale_step(over, order, min_step=1.001), 1.0)
-        if last is not None:
+        if last is not None:  # a ratio that did not fall is quantised by the ticks: two ticks at least
             stalled = (alpha > 1.0) & (over.max(axis=1) >= last[0].max(axis=1) * (1.0 - 1e-6))
             alpha = np.where(stalled, np.maximum(alpha, 1.0 + 2.0 / (rate * np.maximum(pulse, 1e-9))), alpha)
         last = (over, alpha)

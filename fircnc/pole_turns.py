@@ -47,8 +47,8 @@ def _inside_share(program: Program, move: int, cone: float, machine: Machine, to
     the singular cone."""
     s = np.linspace(0.0, 1.0, ALONG_POINTS + 1)[:, None]
     tip = program.tip[move] + s * (program.tip[move + 1] - program.tip[move])
-    q_way = program.tip + tool_offset * program.axis
-    axis = q_way[move] + s * (q_way[move + 1] - q_way[move]) - tip
+    q_way = program.tip[move:move + 2] + tool_offset * program.axis[move:move + 2]  # Q of this move only
+    axis = q_way[0] + s * (q_way[1] - q_way[0]) - tip
     _, free, _ = rotary_solutions(machine, axis / np.linalg.norm(axis, axis=1, keepdims=True), cone)
     inside = free[:, 0].any(axis=1)
     run = inside[::-1] if from_end else inside
