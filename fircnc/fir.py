@@ -30,6 +30,36 @@ def _subsets(n: int) -> np.ndarray:
                      for size in range(n + 1) for subset in combinations(range(n), size)]).reshape(-1, n)
 
 
+def _powered(x: np.ndarray, power: int) -> np.ndarray:
+    """max(x, 0)^power (power >= 1) by repeated products (faster than ``**``), or the unit step for 0."""
+    if power == 0:
+        return (x >= 0).astype(float)
+    base = np.maximum(x, 0.0)
+    out = base
+    for _ in range(power - 1):
+        out = out * base
+    return out
+
+
+def _shifted_sum(t: np.ndarray, delays: np.ndarray, power: int) -> np.ndarray:
+    """sum over subsets S of (-1)^|S| max(t - sum_{i in S} T_i, 0)^power (times ``t`` (N); ``delays``
+    (n,) or (N, n))."""
+    subsets = _subsets(delays.shape[-1])
+    signs = subsets.sum(axis=1) % 2
+    columns = np.ascontiguousarray(np.moveaxis(delays, -1, 0))  # (n,) or (n, N): one row per filter
+    out = np.zeros(np.broadcast_shapes(t.shape, delays.shape[:-1]))
+    for k, subset in enumerate(subsets):
+        shifted = t
+        for i in np.flatnonzero(subset):
+            shifted = shifted - columns[i]
+        term = _powered(shifted, power)
+        if signs[k]:
+            out -= term
+        else:
+            out += term
+    return out
+
+
 def chain_step(t: np.ndarray, delays: np.ndarray, derivative: int = 0) -> np.ndarray:
     """Response at times ``t`` (s, shape N) of a chain of box filters with ``delays`` (s): one
     chain (n,) for all times, or one per time (N, n). See :meth:`FirChain.step`."""
@@ -39,10 +69,7 @@ def chain_step(t: np.ndarray, delays: np.ndarray, derivative: int = 0) -> np.nda
     power = n + 1 - derivative
     if power < 0:
         raise ValueError(f"a chain of {n} filters has no derivative {derivative} of its displacement")
-    subsets = _subsets(n)
-    shifted = t[..., None] - delays @ subsets.T
-    terms = (shifted >= 0).astype(float) if power == 0 else np.maximum(shifted, 0.0) ** power
-    value = (terms * (-1.0) ** subsets.sum(axis=1)).sum(axis=-1) / (math.factorial(power) * delays.prod(axis=-1))
+    value = _shifted_sum(t, delays, power) / (math.factorial(power) * delays.prod(axis=-1))
     td = delays.sum(axis=-1)
     if derivative == 0:  # the exact linear form once the step response is complete
         return np.where(t >= td, t - 0.5 * td, value)

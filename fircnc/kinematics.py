@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fircnc.machine import Joint, Machine
+from fircnc.rows import cross_rows, row_dot, unit_rows
 
 _SINGULAR = 1e-9
 BRIDGE_RAMP = 100  # samples over which a free axis at the start or end of a run ramps
@@ -93,25 +94,16 @@ def _rotary_factor(machine: Machine) -> _RotaryFactor:
     return _RotaryFactor(u1, u2, s1, s2, c1, c2)
 
 
-def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product a x b of (N, 3) arrays (either may be one (3,) vector); the same
-    as ``np.cross``, without its general-axis overhead (about 3x faster here)."""
-    a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
-    out = np.empty(a.shape)
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
-
-
 def _rotation_angle(u: np.ndarray, x: np.ndarray, y: np.ndarray,
                     cone: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """Paden-Kahan subproblem 1: angle (N) rotating x onto y about u (the nearest one when y is
-    off x's cone); and where it is free: x within ``cone`` rad of the axis u."""
-    xp = x - np.outer(x @ u, u)
-    yp = y - np.outer(y @ u, u)
-    free = np.linalg.norm(xp, axis=1) < max(_SINGULAR, np.sin(cone))
-    angle = np.arctan2(cross_rows(xp, yp) @ u, np.einsum("ni,ni->n", xp, yp))
+    off x's cone); and where it is free: x within ``cone`` rad of the axis u. ``x`` may be one
+    (3,) vector for all rows of ``y`` (N, 3)."""
+    along = x @ u
+    xp = x - along[..., None] * u
+    free = np.broadcast_to(row_dot(xp, xp) < max(_SINGULAR, np.sin(cone)) ** 2, (len(y),))
+    # with xp and yp the projections normal to u: (xp x yp) . u = y . (u x x), xp . yp = xp . y
+    angle = np.arctan2(row_dot(y, cross_rows(u, x)), row_dot(xp, y))
     return angle, free
 
 
@@ -126,7 +118,7 @@ def rotary_solutions(machine: Machine, axis: np.ndarray,
     """
     f = _rotary_factor(machine)
     p = np.array(machine.tool_axis)
-    q = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+    q = unit_rows(axis)
     u12 = float(f.u1 @ f.u2)
     cross = np.cross(f.u1, f.u2)
     denom = u12 * u12 - 1.0
@@ -140,8 +132,8 @@ def rotary_solutions(machine: Machine, axis: np.ndarray,
     cols = (f.col1, f.col2)
     order = np.argsort(cols)  # output columns in joint order
     for b, sign in enumerate((1.0, -1.0)):
-        c = np.outer(alpha, f.u1) + np.outer(beta, f.u2) + np.outer(sign * gamma, cross)
-        phi2, free2 = _rotation_angle(f.u2, np.broadcast_to(p, c.shape), c, singular_cone)
+        c = alpha[:, None] * f.u1 + beta[:, None] * f.u2 + (sign * gamma)[:, None] * cross
+        phi2, free2 = _rotation_angle(f.u2, p, c, singular_cone)
         phi1, free1 = _rotation_angle(f.u1, c, q, singular_cone)
         theta = np.stack([f.sign1 * phi1, f.sign2 * phi2], axis=1)
         frees = np.stack([free1, free2], axis=1)
@@ -213,29 +205,55 @@ def _shift_into_range(seq: np.ndarray, low: np.ndarray, high: np.ndarray, start:
     return out
 
 
-def _chain_affine(joints: list[tuple[int, Joint]], q: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[int, np.ndarray]]:
+def _rotate(axis: np.ndarray, cos: np.ndarray, sin: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rodrigues' formula applied to vectors: v (N, 3, or one (3,)) rotated about the unit
+    ``axis`` by the angles whose cosines and sines are ``cos``, ``sin`` (N); (N, 3)."""
+    nonzero = np.flatnonzero(axis)
+    if len(nonzero) == 1:  # about a coordinate axis (most machines): two components turn
+        i = int(nonzero[0])
+        j, k = (i + 1) % 3, (i + 2) % 3
+        sin = sin if axis[i] > 0 else -sin
+        out = np.empty((len(cos), 3))
+        out[:, i] = v[..., i]
+        out[:, j] = cos * v[..., j] - sin * v[..., k]
+        out[:, k] = sin * v[..., j] + cos * v[..., k]
+        return out
+    along = (v @ axis)[..., None] * axis
+    return along + cos[:, None] * (v - along) + sin[:, None] * cross_rows(axis, v)
+
+
+def _chain_affine(joints: list[tuple[int, Joint]], q: np.ndarray) -> tuple[list, np.ndarray, dict[int, np.ndarray]]:
     """A chain's pose with its linear joints at zero, and the (N,3) translation per unit of each
-    linear joint: for fixed rotary angles the chain's translation is affine in the linear joints."""
+    linear joint: for fixed rotary angles the chain's translation is affine in the linear joints.
+    The rotation is returned as its factors (axis, cos, sin), first applied last."""
     n = q.shape[0]
-    rot = None
+    rotations: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
     trans = np.zeros((n, 3))
     columns = {}
     for col, joint in joints:
         axis = np.array(joint.axis)
         if joint.is_rotary:
-            r = rotation_matrices(axis, q[:, col])
-            local_t = np.array(joint.origin) - r @ np.array(joint.origin)
-            if rot is None:
-                trans = trans + local_t
-                rot = r
-            else:
-                trans = trans + np.einsum("nij,nj->ni", rot, local_t)
-                rot = rot @ r
+            cos, sin = np.cos(q[:, col]), np.sin(q[:, col])
+            origin = np.array(joint.origin)
+            trans = trans + _apply(rotations, origin - _rotate(axis, cos, sin, origin))
+            rotations.append((axis, cos, sin))
         else:
-            columns[col] = np.broadcast_to(axis, (n, 3)) if rot is None else rot @ axis
-    if rot is None:
-        rot = np.broadcast_to(np.eye(3), (n, 3, 3))
-    return rot, trans, columns
+            columns[col] = np.broadcast_to(axis, (n, 3)) if not rotations else _apply(rotations, axis)
+    return rotations, trans, columns
+
+
+def _apply(rotations: list[tuple[np.ndarray, np.ndarray, np.ndarray]], v: np.ndarray) -> np.ndarray:
+    """The product of ``rotations`` (factors as :func:`_chain_affine` returns them) applied to v."""
+    for axis, cos, sin in reversed(rotations):
+        v = _rotate(axis, cos, sin, v)
+    return v
+
+
+def _solve3(a: np.ndarray, b: np.ndarray, c: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """x (N, 3) with x0 a + x1 b + x2 c = r per row (Cramer's rule on (N, 3) columns)."""
+    bc, ca, ab = cross_rows(b, c), cross_rows(c, a), cross_rows(a, b)
+    det = row_dot(a, bc)
+    return np.stack([row_dot(r, bc), row_dot(r, ca), row_dot(r, ab)], axis=1) / det[:, None]
 
 
 def linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarray:
@@ -249,10 +267,10 @@ def linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarray
     _, trans_t, cols_t = _chain_affine(tool, q)
     rot_w, trans_w, cols_w = _chain_affine(work, q)
     lin = np.where(~machine.rotary_mask)[0]
-    columns = np.stack([cols_t[c] if c in cols_t else -cols_w[c] for c in lin], axis=2)  # base frame
-    rhs = np.einsum("nij,nj->ni", rot_w, tip) - (trans_t - trans_w)  # both sides in the base frame
+    columns = [cols_t[c] if c in cols_t else -cols_w[c] for c in lin]  # base frame
+    rhs = _apply(rot_w, tip) - (trans_t - trans_w)  # both sides in the base frame
     out = q.copy()
-    out[:, lin] = np.linalg.solve(columns, rhs[:, :, None])[:, :, 0]
+    out[:, lin] = _solve3(*columns, rhs)
     return out
 
 
@@ -323,7 +341,7 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
             continue
         out[:, free_col] = _bridge(q[:, free_col], mask)
         rows = np.where(mask)[0]
-        target = axis[rows] / np.linalg.norm(axis[rows], axis=1, keepdims=True)
+        target = unit_rows(axis[rows])
         p = np.broadcast_to(np.array(machine.tool_axis), target.shape)
         phi_free = sign_free * out[rows, free_col]
         if first:  # q = R(u1, phi1) R(u2, phi2) p: rotate the target back by phi1, then solve phi2

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fircnc.kinematics import cross_rows
+from fircnc.rows import cross_rows, row_dot, row_norm, unit_rows
 from fircnc.machine import Machine
 
 
@@ -144,17 +144,16 @@ def _candidate_pairs(first: np.ndarray, stop: np.ndarray, move_count: int) -> tu
 def segment_projection(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Parameter s in [0, 1] of the nearest point of segments a-b (N,3) to ``points``, and distance."""
     d = b - a
-    length2 = np.einsum("ni,ni->n", d, d)
-    s = np.where(length2 > 0, np.einsum("ni,ni->n", points - a, d) / np.where(length2 > 0, length2, 1.0), 0.0)
+    length2 = row_dot(d, d)
+    s = np.where(length2 > 0, row_dot(points - a, d) / np.where(length2 > 0, length2, 1.0), 0.0)
     s = np.clip(s, 0.0, 1.0)
-    return s, np.linalg.norm(points - (a + s[:, None] * d), axis=1)
+    return s, row_norm(points - (a + s[:, None] * d))
 
 
 def angle_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Angle (rad) between rows of u and v, accurate for small angles."""
-    u = u / np.linalg.norm(u, axis=1, keepdims=True)
-    v = v / np.linalg.norm(v, axis=1, keepdims=True)
-    return np.arctan2(np.linalg.norm(cross_rows(u, v), axis=1), np.einsum("ni,ni->n", u, v))
+    u, v = unit_rows(u), unit_rows(v)
+    return np.arctan2(row_norm(cross_rows(u, v)), row_dot(u, v))
 
 
 def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis: np.ndarray,
@@ -168,13 +167,18 @@ def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis
     """
     moves = len(way_tip) - 1
     sample, seg, group = _candidate_pairs(first, stop, moves)
-    s, dist = segment_projection(tip[sample], way_tip[seg], way_tip[seg + 1])
+    chord = np.diff(way_tip, axis=0)  # per move, gathered per pair below
+    length2 = row_dot(chord, chord)
+    inverse = np.where(length2 > 0, 1.0 / np.where(length2 > 0, length2, 1.0), 0.0)
+    rel = tip[sample] - way_tip[seg]
+    d = chord[seg]
+    s = np.clip(row_dot(rel, d) * inverse[seg], 0.0, 1.0)
+    dist = row_norm(rel - s[:, None] * d)
     # the nearest segment by tip distance, ties (within what the angle term can add) broken by
     # the smaller angle: only those pairs need the angle
     near = dist <= np.minimum.reduceat(dist, group)[sample] + 4e-12
     sample, seg, s, dist = sample[near], seg[near], s[near], dist[near]
-    tip_len = np.linalg.norm(way_tip[seg + 1] - way_tip[seg], axis=1)
-    turn = tip_len <= 1e-9
+    turn = length2[seg] <= 1e-18
     if turn.any():
         q = tip[sample[turn]] + axis[sample[turn]]
         s[turn], _ = segment_projection(q, way_tip[seg[turn]] + way_axis[seg[turn]],

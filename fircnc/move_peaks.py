@@ -25,6 +25,7 @@ import numpy as np
 from fircnc.fir import chain_pulse_fraction, _subsets
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
+from fircnc.rows import unit_rows
 
 NODES = 9  # Chebyshev-Lobatto nodes of the joint polynomial q(s) along a move
 TIMES = 64  # uniform times per move at which the peaks are taken, besides the knots
@@ -49,12 +50,13 @@ def _derivative_coefficients(coef: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def _horner(coef: np.ndarray, s: np.ndarray) -> np.ndarray:
+def _power_series(coef: np.ndarray, s: np.ndarray) -> np.ndarray:
     """sum_i coef[..., i] s^i for coefficients (K, J, m) at fractions s (K, T): (K, T, J)."""
-    out = np.zeros(s.shape + coef.shape[1:2])
-    for i in range(coef.shape[-1] - 1, -1, -1):
-        out = out * s[..., None] + coef[:, None, :, i]
-    return out
+    powers = np.empty(s.shape + coef.shape[-1:])  # (K, T, m) s^i, then one batched product
+    powers[..., 0] = 1.0
+    for i in range(1, coef.shape[-1]):
+        np.multiply(powers[..., i - 1], s, out=powers[..., i])
+    return np.matmul(powers, np.swapaxes(coef, 1, 2))
 
 
 @dataclass(frozen=True)
@@ -85,7 +87,7 @@ def joint_polynomials(machine: Machine, start: np.ndarray, end: np.ndarray, cone
     disp = end - start
     pq = start[:, None, :] + fractions[None, :, None] * disp[:, None, :]  # (M, F, 6)
     tip, axis = pq[..., :3].reshape(-1, 3), (pq[..., 3:] - pq[..., :3]).reshape(-1, 3)
-    axis = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+    axis = unit_rows(axis)
     dense = np.linspace(0.0, 1.0, _CHECK)
     dense_axis = (start[:, None, 3:] - start[:, None, :3]) + dense[None, :, None] * (disp[:, None, 3:] - disp[:, None, :3])
     _, free, _ = rotary_solutions(machine, dense_axis.reshape(-1, 3), cone)
@@ -98,7 +100,7 @@ def joint_polynomials(machine: Machine, start: np.ndarray, end: np.ndarray, cone
     vandermonde = nodes[:, None] ** np.arange(NODES)
     coef = np.einsum("in,mnj->mji", np.linalg.inv(vandermonde), joints[:, is_node])
     s_check = np.broadcast_to(fractions[~is_node], (m, int((~is_node).sum())))
-    misfit = np.abs(_horner(coef, s_check) - joints[:, ~is_node]).max(axis=1)  # (M, J)
+    misfit = np.abs(_power_series(coef, s_check) - joints[:, ~is_node]).max(axis=1)  # (M, J)
     travel = np.abs(np.diff(joints, axis=1)).sum(axis=1)
     fits = (misfit <= FIT_TOLERANCE * travel + 1e-9).all(axis=1)
     return JointPolynomials(coef, ~near & fits, near, joints[:, 0])
@@ -123,7 +125,7 @@ def polynomial_peaks(machine: Machine, poly: JointPolynomials, pulse: np.ndarray
     filters = delays.reshape(m, -1)
     chains = filters[0] if (filters == filters[:1]).all() else filters[rows]  # one chain for all: faster
     s, s1, s2, s3 = (chain_pulse_fraction(flat, pulse[rows], chains, d).reshape(tau.shape) for d in range(4))
-    q1, q2, q3 = _horner(dq, s), _horner(ddq, s), _horner(dddq, s)
+    q1, q2, q3 = _power_series(dq, s), _power_series(ddq, s), _power_series(dddq, s)
     s1, s2, s3 = s1[..., None], s2[..., None], s3[..., None]
     v = q1 * s1
     a = q2 * s1**2 + q1 * s2

@@ -19,6 +19,7 @@ from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.pole_turns import pole_turn_dwells
+from fircnc.rows import max_last, row_norm, unit_rows
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
 from fircnc.trajectory import (Plan, Trajectory, active_range, dilate, evaluate, first_tick_at, layout, poses,
@@ -173,7 +174,7 @@ def _blend_deviation(d1: np.ndarray, d2: np.ndarray, tv1: np.ndarray, tv2: np.nd
             l2 = np.maximum(np.einsum("ki,ki->k", seg, seg), 1e-300)[:, None]
             rel = p - seg_start[:, None, :]
             s = np.clip(np.einsum("kmi,ki->km", rel, seg) / l2, 0, 1)
-            dist.append(np.linalg.norm(rel - s[..., None] * seg[:, None, :], axis=2))
+            dist.append(row_norm(rel - s[..., None] * seg[:, None, :]))
         return np.minimum(*dist)
 
     def deviation(tk: np.ndarray) -> np.ndarray:
@@ -329,7 +330,7 @@ def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, m
     A sample with no move under way counts for the next one. ``first`` is non-decreasing over
     the samples, so each offset d of the moves under way, ``first + d``, is too: one segmented
     maximum (reduceat) per offset instead of an unbuffered scatter per (sample, move) pair."""
-    worst = ratios.max(axis=2)
+    worst = max_last(ratios)
     out = np.zeros((moves, 3))
     stop = np.maximum(stop, first + 1).clip(max=moves)
     count = stop - first
@@ -457,7 +458,7 @@ def sampled_rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine,
     t = (np.repeat(first, counts) + np.arange(counts.sum()) - np.repeat(begins, counts)) / rate
     pq = evaluate(plan, t)
     tip, axis = pq[:, :3], pq[:, 3:] - pq[:, :3]
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    axis = unit_rows(axis)
     _, free, _ = rotary_solutions(machine, axis, cone)
     singular = np.zeros(len(moves), dtype=bool)
     np.logical_or.at(singular, segment, free.any(axis=(1, 2)))

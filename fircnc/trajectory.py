@@ -15,6 +15,7 @@ import numpy as np
 from fircnc.fir import FirChain, chain_pulse_fraction
 from fircnc.kinematics import forward_kinematics, inverse_kinematics
 from fircnc.machine import Machine
+from fircnc.rows import unit_rows
 
 BLOCK = 16384  # samples evaluated at once: bounds the memory of the (sample, move) pairs
 
@@ -166,7 +167,7 @@ def poses(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     pq = evaluate(plan, t)
     tip = pq[:, :3]
     axis = pq[:, 3:] - tip
-    return tip, axis / np.linalg.norm(axis, axis=1, keepdims=True)
+    return tip, unit_rows(axis)
 
 
 def sample(plan: Plan, machine: Machine, rate: float, singular_cone: float = 0.0, first_tick: int = 0,

@@ -104,7 +104,7 @@ def test_unreachable_axis_is_an_error():
 
 
 def test_cross_rows_is_the_cross_product():
-    from fircnc.kinematics import cross_rows
+    from fircnc.rows import cross_rows
 
     rng = np.random.default_rng(3)
     a, b = rng.normal(size=(50, 3)), rng.normal(size=(50, 3))

@@ -1,0 +1,42 @@
+"""Row-wise vector operations on (..., 3) arrays, without the general-axis overhead of
+``np.cross``, ``np.linalg.norm`` and reductions over a short last axis (several times faster
+on the (N, 3) sample arrays of the planner). No I/O.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product a x b of (..., 3) arrays (either may be one (3,) vector); the same
+    as ``np.cross``."""
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    out = np.empty(a.shape)
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def row_dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot product of (..., 3) arrays (either may be one (3,) vector)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def row_norm(a: np.ndarray) -> np.ndarray:
+    """Euclidean length of each (..., 3) row."""
+    return np.sqrt(row_dot(a, a))
+
+
+def unit_rows(a: np.ndarray) -> np.ndarray:
+    """Each (..., 3) row divided by its length."""
+    return a / row_norm(a)[..., None]
+
+
+def max_last(a: np.ndarray) -> np.ndarray:
+    """Maximum over the (short) last axis."""
+    out = a[..., 0].copy()
+    for k in range(1, a.shape[-1]):
+        np.maximum(out, a[..., k], out=out)
+    return out
