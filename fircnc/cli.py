@@ -69,7 +69,8 @@ def main() -> None:
               help="FIR filter delays in s (e.g. 0.1,0.06), or 'auto': matched to the program's feed and the "
                    "joint limits (T1 = F/A, T2 = A/J). [default: the machine's]")
 @click.option("--window", type=click.IntRange(min=2), default=None,
-              help="Moves planned at once; memory is bounded by the window, not the program. [default: 400]")
+              help="Moves planned at once (fewer where their motion would last over 500,000 servo ticks); memory "
+                   "is bounded by the window, not the program. [default: 400]")
 @click.option("--own-filters/--fixed-filters", default=True, show_default=True,
               help="Moves with exact stops on both sides (G61, rapids between stops, zero tolerance) take the "
                    "shortest filters their joint limits allow; --fixed-filters keeps every move on the --fir "

@@ -26,7 +26,8 @@ from fircnc.fir import FirChain
 from fircnc.gcode import Program, join_programs, program_slice
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
-from fircnc.planner import FixedPrefix, PlanOptions, WindowPlan, plan_window
+from fircnc.planner import (FixedPrefix, PlanOptions, WindowPlan, WindowTooLong, plan_window, programmed_pulses,
+                             waypoints_pq)
 from fircnc.measure import angle_between
 from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 
@@ -98,27 +99,40 @@ class PlanResult(WindowPlan):
     corner_angle: np.ndarray = field(default_factory=lambda: np.empty(0), repr=False)
 
 
-def _clear_of_singularity(machine: Machine, program: Program, margin: float) -> np.ndarray:
+def _clear_of_singularity(machine: Machine, program: Program, margin: float, held: bool = False) -> np.ndarray:
     """(K) moves whose tool axis stays ``margin`` rad away from a singularity, at both ends and
-    halfway: a window seam there has no bridged free axis running across it."""
-    ends = rotary_solutions(machine, program.axis, margin)[1].any(axis=(1, 2))
+    halfway: a window seam there has no bridged free axis running across it. ``held``: moves
+    with the tool axis exactly on the singularity (the free axis held, not bridged) count too."""
     middle = program.axis[:-1] + program.axis[1:]
     norm = np.linalg.norm(middle, axis=1, keepdims=True)
-    mids = rotary_solutions(machine, middle / np.where(norm > 0, norm, 1.0), margin)[1].any(axis=(1, 2))
-    return ~(ends[:-1] | ends[1:] | mids | (norm[:, 0] == 0))
+    middle = middle / np.where(norm > 0, norm, 1.0)
+
+    def near(cone: float) -> tuple[np.ndarray, np.ndarray]:
+        ends = rotary_solutions(machine, program.axis, cone)[1].any(axis=(1, 2))
+        return ends, rotary_solutions(machine, middle, cone)[1].any(axis=(1, 2))
+
+    ends, mids = near(margin)
+    clear = ~(ends[:-1] | ends[1:] | mids | (norm[:, 0] == 0))
+    if held:
+        on_ends, on_mids = near(0.0)
+        clear |= on_ends[:-1] & on_ends[1:] & on_mids
+    return clear
 
 
-def _seam(machine: Machine, program: Program, lowest: int, highest: int, furthest: int, margin: float) -> int | None:
+def _seam(machine: Machine, program: Program, lowest: int, highest: int, furthest: int, margin: float,
+          near_start: bool = False) -> int | None:
     """Number of moves of the window: the largest in [lowest, highest] whose seam (the last move,
     the three before it and the next) is clear of singularities, else the smallest such up to
-    ``furthest``, else None (a long stretch near the singularity, as a 3-axis program)."""
+    ``furthest``, else None (a long stretch near the singularity, as a 3-axis program).
+    ``near_start`` (the windows the sample budget makes short): a seam fewer than three moves
+    after the program's start may be clear too, and so may moves exactly on the singularity."""
     offset = max(lowest - 4, 0)
     clear = _clear_of_singularity(machine, program_slice(program, offset, min(furthest + 1, program.move_count)),
-                                  margin)
+                                  margin, held=near_start)
 
     def ok(end: int) -> bool:
         lo, hi = end - 4 - offset, end + 1 - offset
-        return lo >= 0 and hi <= len(clear) and bool(clear[lo:hi].all())
+        return (lo >= 0 or (offset == 0 and near_start)) and hi <= len(clear) and bool(clear[max(lo, 0):hi].all())
 
     for end in range(highest, lowest - 1, -1):
         if ok(end):
@@ -127,6 +141,15 @@ def _seam(machine: Machine, program: Program, lowest: int, highest: int, furthes
         if ok(end):
             return end
     return None
+
+
+def _moves_within(program: Program, machine: Machine, options: PlanOptions, frozen: int) -> int:
+    """How many moves after the first ``frozen`` of ``program`` (at least one) last, at their programmed
+    feeds from rest to rest, within ``options.window_samples`` servo ticks: a window's samples
+    are held while it is planned, so long slow moves make a window of fewer moves."""
+    pulse = programmed_pulses(program, machine, waypoints_pq(program, options.tool_offset))[frozen:]
+    seconds = np.cumsum(pulse + FirChain(options.fir_delays).total_delay + program.dwell[frozen:])
+    return max(int((seconds * options.servo_rate <= options.window_samples).sum()), 1)
 
 
 def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOptions,
@@ -143,6 +166,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
     first_move = 0  # global index of the buffer's first move
     committed_moves = 0
     cone = options.cone(np.array([options.orientation_tolerance]))
+    lasting: int | None = None  # new moves the last try of this window found within the sample budget
 
     def fill(need: int) -> None:
         nonlocal buffer, exhausted
@@ -161,16 +185,23 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             return
         reach = frozen + SEAM_REACH * window
         end = buffer.move_count if exhausted and buffer.move_count <= frozen + window else None
+        # the blend may bring the tool axis nearer the singularity than the program by the
+        # tolerance; the free axis is bridged within the cone
+        tolerance = np.nanmax(np.append(buffer.orientation_tolerance, options.orientation_tolerance))
+        seam_margin = cone + float(tolerance) + 0.005
         if end is None:
-            # the blend may bring the tool axis nearer the singularity than the program by the
-            # tolerance; the free axis is bridged within the cone
-            tolerance = np.nanmax(np.append(buffer.orientation_tolerance, options.orientation_tolerance))
-            seam_margin = cone + float(tolerance) + 0.005
             # a small window looks further: a seam cut where the free axis is bridged would not join up
             end = _seam(machine, buffer, frozen + max(window // 2, 1), frozen + window,
                         min(far, buffer.move_count - 1), seam_margin)
         if end is None:  # no clear seam in reach: the whole stretch, or as much of it as allowed
             end = buffer.move_count if exhausted and buffer.move_count <= reach else reach
+        # a window's samples are held while it is planned: fewer moves where they would last long,
+        # at a seam clear of singularities (else the window as chosen, which the hard limit guards)
+        retry, cap = lasting is not None, frozen + (lasting or _moves_within(buffer, machine, options, frozen))
+        lasting = None
+        shorter = _seam(machine, buffer, frozen + 1, cap, cap, seam_margin, near_start=True) if end > cap else None
+        end = end if shorter is None else shorter
+        shrinkable = end > frozen + 1 and not (retry and shorter is None)  # else it would only fail again
         last = exhausted and end == buffer.move_count
         start_joints = None
         if fixed is None:  # branch and turns of the rotary axes chosen for all the motion in sight
@@ -178,8 +209,12 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
                 start_joints = inverse_kinematics(machine, buffer.tip, buffer.axis)[0]
             except UnreachableError:
                 pass  # plan_window names the line
-        result: WindowPlan = plan_window(program_slice(buffer, 0, end), machine, options, fixed, progress,
-                                         start_joints, ends_program=last)
+        try:
+            result: WindowPlan = plan_window(program_slice(buffer, 0, end), machine, options, fixed, progress,
+                                             start_joints, ends_program=last, shrinkable=shrinkable)
+        except WindowTooLong as too_long:  # slowed by the limits beyond the sample budget: fewer moves
+            lasting = min(too_long.moves, end - frozen - 1)
+            continue
         plan = result.plan
         tick_from = 0 if fixed is None else first_tick_at(fixed.check_from, rate)
         next_from = np.inf if last else float(plan.start[end - 1] + plan.pulse[end - 1])

@@ -51,12 +51,15 @@ def _derivative_coefficients(coef: np.ndarray) -> list[np.ndarray]:
 
 
 def _power_series(coef: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """sum_i coef[..., i] s^i for coefficients (K, J, m) at fractions s (K, T): (K, T, J)."""
-    powers = np.empty(s.shape + coef.shape[-1:])  # (K, T, m) s^i, then one batched product
-    powers[..., 0] = 1.0
-    for i in range(1, coef.shape[-1]):
-        np.multiply(powers[..., i - 1], s, out=powers[..., i])
-    return np.matmul(powers, np.swapaxes(coef, 1, 2))
+    """sum_i coef[..., i] s^i for coefficients (K, J, m) at fractions s (K, T): (K, T, J), by
+    Horner's rule (no BLAS: the same rounding on every machine and thread count)."""
+    coef_t = np.ascontiguousarray(np.moveaxis(coef, 2, 0))[:, :, None, :]  # (m, K, 1, J)
+    s = s[..., None]
+    out = np.broadcast_to(coef_t[-1], s.shape[:-1] + coef.shape[1:2]).copy()
+    for i in range(coef.shape[-1] - 2, -1, -1):
+        out *= s
+        out += coef_t[i]
+    return out
 
 
 @dataclass(frozen=True)

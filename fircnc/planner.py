@@ -56,7 +56,8 @@ class PlanOptions:
     program gives none); ``tolerance_mode`` is ``"corner"`` (the paper: distance from the corner
     point to the blend) or ``"contour"`` (deviation from the programmed path). ``fir_delays``
     in s, ``servo_rate`` Hz, ``tool_offset`` H mm. ``repair`` runs the measured guarantee;
-    ``window`` is the number of moves planned at once (see :mod:`fircnc.engine`);
+    ``window`` is the number of moves planned at once (see :mod:`fircnc.engine`), fewer where
+    their motion would last over ``window_samples`` servo ticks (memory grows with a window's samples);
     ``own_filters``: a move with exact stops on both sides takes the shortest filters its
     limits allow (off: every move on ``fir_delays``, the paper's scheme); ``refine``: after the
     repair, moves it cut deeper than needed are sped up again in measured trials;
@@ -75,6 +76,7 @@ class PlanOptions:
     max_passes: int = 60
     singular_cone: float | None = None
     window: int = 400
+    window_samples: int = 500_000
     own_filters: bool = True
     refine: bool = True
     pole_turns: bool = True
@@ -327,19 +329,28 @@ def programmed_pulses(program: Program, machine: Machine, waypoints: np.ndarray)
 def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, moves: int) -> np.ndarray:
     """(K, 3): worst velocity, acceleration and jerk ratio of any joint while each move is under way.
 
-    A sample with no move under way counts for the next one. ``first`` is non-decreasing over
-    the samples, so each offset d of the moves under way, ``first + d``, is too: one segmented
-    maximum (reduceat) per offset instead of an unbuffered scatter per (sample, move) pair."""
+    A sample with no move under way counts for the next one. ``first`` and ``stop`` are
+    non-decreasing over the samples, so the samples where move k is under way are one run
+    [a_k, b_k): a range maximum, taken on a sparse table of maxima over 2^j samples."""
     worst = max_last(ratios)
-    out = np.zeros((moves, 3))
     stop = np.maximum(stop, first + 1).clip(max=moves)
-    count = stop - first
-    for offset in range(int(count.max(initial=0))):
-        rows = np.where(count > offset)[0]
-        move = first[rows] + offset
-        starts = np.concatenate([[0], np.where(np.diff(move) != 0)[0] + 1])
-        peak = np.maximum.reduceat(worst[rows], starts, axis=0)
-        out[move[starts]] = np.maximum(out[move[starts]], peak)
+    if len(stop) > 1 and ((np.diff(first) < 0).any() or (np.diff(stop) < 0).any()):
+        raise ValueError("the moves under way must not go back over the samples (see active_range)")
+    k = np.arange(moves)
+    a = np.searchsorted(stop, k, side="right")  # the first sample with move k (or a later one) under way
+    b = np.searchsorted(first, k, side="right")  # the first sample with move k complete
+    length = np.maximum(b - a, 0)
+    out = np.zeros((moves, 3))
+    if not length.any():
+        return out
+    level = np.frexp(np.maximum(length, 1))[1] - 1  # floor(log2(length)), exact on integers
+    table = worst  # table[i]: the maximum over samples [i, i + 2^j)
+    for j in range(int(level.max()) + 1):
+        span = 1 << j
+        rows = np.where((level == j) & (length > 0))[0]
+        out[rows] = np.maximum(table[a[rows]], table[b[rows] - span])
+        if j < level.max():
+            table = np.maximum(table[:-span], table[span:])
     return out
 
 
@@ -607,7 +618,8 @@ class _Window:
     ``filter_share`` (K, n): for a move with its own filters (rest to rest, see
     :func:`~fircnc.fir.rest_to_rest_widths`) their delays per second of its pulse, so that a
     feed scale stretches the whole motion in time (Eq. 14); NaN rows use the chain ``fir``.
-    Own filters are never shorter than ``min_delay`` s.
+    Own filters are never shorter than ``min_delay`` s. ``shrinkable``: a plan over the sample
+    budget raises :class:`WindowTooLong` (the engine plans fewer moves).
     """
 
     program: Program
@@ -621,6 +633,7 @@ class _Window:
     cone: float
     filter_share: np.ndarray | None = None
     min_delay: float = 0.0
+    shrinkable: bool = True
 
     def delays(self, pulse: np.ndarray) -> np.ndarray | None:
         """(K, n) filter delays (s) of each move at pulses ``pulse`` (s); None: the chain's for all."""
@@ -703,11 +716,21 @@ class _Window:
         """Sample ``plan`` with inverse kinematics; a plan too slow to sample, or one leaving the
         rotary axes' reach, is a one-line error naming the program line."""
         program, rate = self.program, self.options.servo_rate
-        if (plan.duration - plan.start[0]) * rate > 2e8:
+        budget = self.options.window_samples
+        ticks = (plan.duration - plan.start[0]) * rate
+        frozen = 0 if self.fixed is None else len(self.fixed.pulse)
+        if ticks > budget and self.shrinkable and program.move_count - frozen > 1:
+            fit = int(((plan.end[frozen:] - plan.start[0]) * rate <= budget).sum())
+            raise WindowTooLong(max(fit, 1))  # the engine plans fewer moves at once
+        if ticks > HARD_SAMPLE_LIMIT * budget:
             slow = int(np.argmax(scale))
-            raise FircncError(f"the joint limits would need the feed cut to {100 / scale[slow]:.2g} % of programmed "
-                              f"(a singularity or a move the machine cannot follow)", program.source,
-                              int(plan.lines[slow]))
+            if scale[slow] > 10.0:
+                raise FircncError(f"the joint limits would need the feed cut to {100 / scale[slow]:.2g} % of "
+                                  f"programmed (a singularity or a move the machine cannot follow)", program.source,
+                                  int(plan.lines[slow]))
+            raise FircncError(f"a move lasting {plan.duration - plan.start[0]:.0f} s is too long to sample in one "
+                              f"window (at most {HARD_SAMPLE_LIMIT * budget / rate:.0f} s at {rate:g} Hz: split it)",
+                              program.source, int(plan.lines[-1]))
         try:
             return sample(plan, self.machine, rate, singular_cone=self.cone, first_tick=tick, history=past,
                           start_joints=near)
@@ -716,6 +739,18 @@ class _Window:
             first, _ = active_range(plan, when)
             line = int(plan.lines[min(int(first[0]), program.move_count - 1)])
             raise _leaves_reach(exc, program, line) from None
+
+
+class WindowTooLong(Exception):
+    """A window's plan lasts over ``PlanOptions.window_samples`` servo ticks before it is sampled:
+    ``moves`` of its new moves (at least one) end within that many ticks of their first start."""
+
+    def __init__(self, moves: int) -> None:
+        super().__init__(f"window too long to sample; {moves} new moves fit")
+        self.moves = moves
+
+
+HARD_SAMPLE_LIMIT = 8  # window budgets a window that cannot be made smaller may last; beyond, it is refused
 
 
 @dataclass(frozen=True)
@@ -960,11 +995,13 @@ def _with_own_filters(base: _ExactStop, moves: np.ndarray, start_joints: np.ndar
 
 def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None = None,
                 progress: Callable[[str, int, int], None] | None = None,
-                start_joints: np.ndarray | None = None, ends_program: bool = True) -> WindowPlan:
+                start_joints: np.ndarray | None = None, ends_program: bool = True,
+                shrinkable: bool = False) -> WindowPlan:
     """Plan consecutive moves (a whole program, or one window of it after ``fixed``).
 
     The window ends at rest on its last waypoint (the program's end if ``ends_program``). Without ``fixed`` the joint solution starts
-    nearest ``start_joints`` (mm, rad). Raises FircncError for bad input.
+    nearest ``start_joints`` (mm, rad). Raises FircncError for bad input; with ``shrinkable``,
+    :class:`WindowTooLong` where its plan would last over ``options.window_samples`` ticks.
     ``progress(stage, step, of)`` is called once per pass when given.
     """
     if options.tolerance_mode not in ("corner", "contour"):
@@ -1003,7 +1040,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     if fixed is not None:
         scale[:frozen] = fixed.scale
     win = _Window(program, machine, options, fir, way, base_pulse, fixed, free_move, cone,
-                  min_delay=max(machine.controller.fir_min_delay, 2.0 / rate))
+                  min_delay=max(machine.controller.fir_min_delay, 2.0 / rate), shrinkable=shrinkable)
     # a move with exact stops on both sides (G61, G9, zero tolerance; the program's start, and
     # its end where this window reaches it) runs on its own filters: nothing blends with it
     stop_before = np.concatenate([[fixed is None], (corner_pos <= 0) | (corner_ori <= 0)])
@@ -1101,8 +1138,11 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                                         OWN_STOP_GIVE_UP * measured.plan.duration)
                 stopped_wins.insert(0, (own.window, own.scale, STOP_TRIES))
         for stop_win, stop_scale, tries in stopped_wins:
-            accepted = _measured_exact_stop(replace(run, win=stop_win), stop_scale, tries, scale, timed,
-                                            measured.plan.duration)
+            try:
+                accepted = _measured_exact_stop(replace(run, win=stop_win), stop_scale, tries, scale, timed,
+                                                measured.plan.duration)
+            except WindowTooLong:  # over the sample budget, so slower than the blends measured within it
+                accepted = None
             if accepted is not None:
                 measured, scale = accepted
                 break
@@ -1441,5 +1481,6 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
         sharpest = np.maximum.reduceat(corner_turn[corner], group)
         minor = (tip_over >= axis_over)[sample] & (corner_turn[corner] < SHARP_SHARE * sharpest[sample])
         worst = np.where(minor, 1.0, worst)
-    np.minimum.at(factor, corner, np.where(worst > 1.0, 0.98 / np.sqrt(np.maximum(worst, 1.0)), 1.0))
+    out = worst > 1.0  # (unbuffered minimum.at is slow: only the pairs that shrink)
+    np.minimum.at(factor, corner[out], 0.98 / np.sqrt(worst[out]))
     return factor, float(over.max())

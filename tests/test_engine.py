@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from conftest import write_program
+from conftest import brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios, write_program
 from fircnc.engine import LOOKAHEAD_WINDOWS, SEAM_REACH, stream_plan
 from fircnc.gcode import iter_program
 from fircnc.machine import load_machine
@@ -298,14 +298,15 @@ def test_a_seam_the_next_window_cannot_continue_is_a_clear_error():
 
 def test_move_limit_ratios_equal_a_brute_force_scan():
     """Each move's worst ratios over the samples where it is under way (a sample with none under
-    way counting for the next move), against a loop over every (sample, move) pair."""
+    way counting for the next move), against a loop over every (sample, move) pair; ranges of
+    moves under way non-decreasing over the samples, as active_range gives them."""
     from fircnc.planner import move_limit_ratios
 
     rng = np.random.default_rng(7)
     for _ in range(100):
         n, moves = int(rng.integers(1, 200)), int(rng.integers(1, 15))
         first = np.sort(rng.integers(0, moves + 1, n))
-        stop = np.minimum(first + rng.integers(0, 5, n), moves + 2)
+        stop = np.minimum(np.maximum.accumulate(first + rng.integers(0, 5, n)), moves + 2)  # as active_range
         ratios = rng.random((n, 3, 4))
         expected = np.zeros((moves, 3))
         for i in range(n):
@@ -327,3 +328,61 @@ def test_a_blend_out_of_tolerance_shrinks_its_sharp_corner_not_the_arc_beside_it
     cycles = {mode: interpolate(SAMPLES / "arcs-pocket.nc", machine, tolerance_mode=mode).result.plan.duration
               for mode in ("corner", "contour")}
     assert cycles["contour"] < cycles["corner"]
+
+
+def _planned_blocks(path, machine, **options):
+    from fircnc.gcode import parse_program
+
+    opts = PlanOptions.for_machine(machine, **options)
+    return list(stream_plan([parse_program(path, machine)], machine, opts)), opts
+
+
+def _assert_within_bounds(blocks, path, machine, opts):
+    """Every sample of ``blocks`` within the tolerances and joint limits, by brute force."""
+    from fircnc.gcode import parse_program
+
+    program = parse_program(path, machine)
+    tip, axis = np.concatenate([b.tip for b in blocks]), np.concatenate([b.axis for b in blocks])
+    assert brute_force_tip_deviation(tip, program.tip).max() <= opts.position_tolerance * (1 + 1e-9)
+    assert brute_force_axis_deviation(tip, axis, program.tip, program.axis).max() <= \
+        opts.orientation_tolerance * (1 + 1e-6)
+    joints = np.concatenate([b.joints for b in blocks]) * machine.user_scale
+    assert fd_ratios(joints, opts.servo_rate, machine).max() <= 1.0 + 1e-9
+
+
+def test_windows_of_long_slow_moves_hold_a_bounded_number_of_samples(tmp_path, ac_machine, monkeypatch):
+    """A window's samples are held while it is planned, and 400 moves of 300 mm at F100 would be
+    72,000 s of motion (about 60 GB). Moves whose programmed motion would last over
+    window_samples ticks go to the next window: here 18 s moves and a 20,000-tick budget, one
+    move a window, each block within the budget, every sample within bounds, and the cycle
+    that of one window of all within 0.1 % (that one stops at the reversals on the moves' own
+    filters, which a window of one move cannot choose for its last corner)."""
+    text = "G90 G94 G21\nG0 X0 Y0 Z0 A0 C0\n" + "".join(
+        f"G1 X{30 if k % 2 == 0 else 0} Y{2.0 * (k + 1)} Z0 F100\n" for k in range(6))
+    import fircnc.engine
+
+    path = write_program(tmp_path, text)
+    tries = []
+    plan_window = fircnc.engine.plan_window
+    monkeypatch.setattr(fircnc.engine, "plan_window", lambda *a, **k: tries.append(1) or plan_window(*a, **k))
+    small, opts = _planned_blocks(path, ac_machine, window_samples=20_000)
+    assert len(tries) == len(small)  # the programmed feeds told the engine: no window planned twice
+    whole, _ = _planned_blocks(path, ac_machine, window_samples=10_000_000)
+    assert len(whole) == 1 and len(small) == 6
+    assert max(len(b.t) for b in small) <= opts.window_samples
+    _assert_within_bounds(small, path, ac_machine, opts)
+    assert abs(small[-1].end[-1] - whole[0].end[-1]) <= 1e-3 * whole[0].end[-1]
+
+
+def test_a_window_slowed_by_the_limits_beyond_its_sample_budget_is_planned_again_smaller(tmp_path, ac_machine):
+    """Rotary moves at F5000 (clear of the pole): programmed, ten of them last under 2 s, but the
+    A and C limits slow them to 4.4 s, so a window of all ten would hold 4,400 samples. With a 3,000-tick
+    budget the planner finds that before sampling and the window is planned again with the moves
+    that fit; every sample still within tolerance and limits (brute force)."""
+    text = "G90 G94 G21\nG0 X0 Y0 Z0 A0 C0\n" + "".join(
+        f"G1 X{2 * k + 2} Y0 Z0 A{60 if k % 2 == 0 else 20} C{30 * k} F5000\n" for k in range(10))
+    path = write_program(tmp_path, text)
+    blocks, opts = _planned_blocks(path, ac_machine, window_samples=3000)
+    assert len(blocks) > 1
+    assert max(len(b.t) for b in blocks) <= opts.window_samples
+    _assert_within_bounds(blocks, path, ac_machine, opts)
