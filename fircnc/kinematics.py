@@ -17,6 +17,7 @@ from fircnc.rows import cross_rows, row_dot, unit_rows
 
 _SINGULAR = 1e-9
 BRIDGE_RAMP = 100  # samples over which a free axis at the start or end of a run ramps
+BRIDGE_TURN = np.pi / 4  # rad a fast free axis at an edge of a long bridged run travels on while it comes to rest
 TWO_PI = 2.0 * np.pi
 
 
@@ -308,18 +309,37 @@ def _bridge(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
             out[min(right, stop):stop] = y1
         else:
             y0, y1 = values[left], values[right]
-        d0, d1, c0, c1 = v0 * h, v1 * h, a0 * h * h, a1 * h * h
         start, stop = max(start, left + 1), min(stop, right)
-        s = (np.arange(start, stop) - left) / h
-        # quintic Hermite basis
-        h0 = 1 - 10 * s**3 + 15 * s**4 - 6 * s**5
-        h1 = s - 6 * s**3 + 8 * s**4 - 3 * s**5
-        h2 = 0.5 * (s**2 - 3 * s**3 + 3 * s**4 - s**5)
-        h3 = 10 * s**3 - 15 * s**4 + 6 * s**5
-        h4 = -4 * s**3 + 7 * s**4 - 3 * s**5
-        h5 = 0.5 * (s**3 - 2 * s**4 + s**5)
-        out[start:stop] = y0 * h0 + d0 * h1 + c0 * h2 + y1 * h3 + d1 * h4 + c1 * h5
+        steps = np.arange(start, stop) - left  # samples after the one before the run
+        if max(abs(v0), abs(v1)) * h <= 2.0 * BRIDGE_TURN:
+            out[start:stop] = _hermite5(steps / h, y0, v0 * h, a0 * h * h, y1, v1 * h, a1 * h * h)
+            continue
+        # a fast free axis at an edge of a long run: one quintic continuing its speed across the
+        # whole run would wind it round many turns. Each edge's motion comes to rest within
+        # BRIDGE_TURN instead (over at most a third of the run), and a rest-to-rest quintic joins them
+        ramp0 = min(h / 3.0, 2.0 * BRIDGE_TURN / max(abs(v0), 1e-300))
+        ramp1 = min(h / 3.0, 2.0 * BRIDGE_TURN / max(abs(v1), 1e-300))
+        rest0, rest1 = y0 + 0.5 * v0 * ramp0, y1 - 0.5 * v1 * ramp1
+        first, middle = steps <= ramp0, (steps > ramp0) & (steps < h - ramp1)
+        last = steps >= h - ramp1
+        out[start:stop][first] = _hermite5(steps[first] / ramp0, y0, v0 * ramp0, a0 * ramp0**2, rest0, 0.0, 0.0)
+        out[start:stop][middle] = _hermite5((steps[middle] - ramp0) / (h - ramp0 - ramp1), rest0, 0.0, 0.0,
+                                            rest1, 0.0, 0.0)
+        out[start:stop][last] = _hermite5((steps[last] - (h - ramp1)) / ramp1, rest1, 0.0, 0.0,
+                                          y1, v1 * ramp1, a1 * ramp1**2)
     return out
+
+
+def _hermite5(s: np.ndarray, y0: float, d0: float, c0: float, y1: float, d1: float, c1: float) -> np.ndarray:
+    """Quintic Hermite at s in [0, 1]: value, first and second derivative (per unit of s) y0, d0,
+    c0 at s = 0 and y1, d1, c1 at s = 1."""
+    h0 = 1 - 10 * s**3 + 15 * s**4 - 6 * s**5
+    h1 = s - 6 * s**3 + 8 * s**4 - 3 * s**5
+    h2 = 0.5 * (s**2 - 3 * s**3 + 3 * s**4 - s**5)
+    h3 = 10 * s**3 - 15 * s**4 + 6 * s**5
+    h4 = -4 * s**3 + 7 * s**4 - 3 * s**5
+    h5 = 0.5 * (s**3 - 2 * s**4 + s**5)
+    return y0 * h0 + d0 * h1 + c0 * h2 + y1 * h3 + d1 * h4 + c1 * h5
 
 
 def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, free: np.ndarray) -> np.ndarray:

@@ -1,5 +1,7 @@
 """The streaming engine: lazy reading, bounded read-ahead, and seams that match up."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -271,29 +273,49 @@ def test_the_exact_stop_on_own_filters_is_kept_where_it_beats_the_blend():
     assert blended.plan.duration <= 1.01 * stopped.plan.duration
 
 
-def test_a_seam_the_next_window_cannot_continue_is_a_clear_error():
-    """With 3-move windows the committed motion of this program ends where C (limited to
-    +-360 deg) cannot continue on its solution (the other one is 180 deg away): no repair of the
-    new window helps, so the planner says so at once, naming the joint, instead of running 60
-    passes into "did not meet the tolerances and limits" (without the turns at rest on pole
-    waypoints, with which this program plans)."""
+@pytest.mark.parametrize("pole_turns", [False, True])
+def test_a_seam_where_c_had_to_change_solution_plans_with_small_windows(pole_turns):
+    """tests/data/head-bc-branch-seam.nc with 3-move windows: the committed motion of a window
+    ended where C (limited to +-360 deg) could not continue on its solution, which was the
+    one-line error "joint C cannot continue the last planning window's motion" without the turns
+    at rest on pole waypoints. The bridge across the pole had wound C towards its limit (one
+    quintic continuing a fast exit across a long run); with the edges brought to rest within 45
+    deg it plans, every sample within the joint limits and tolerances (brute force)."""
     from pathlib import Path
 
+    from conftest import fd_ratios
     from fircnc.engine import plan_program
-    from fircnc.errors import FircncError
     from fircnc.gcode import parse_program
 
     machine = load_machine("head-bc")
     program = parse_program(Path(__file__).parent / "data" / "head-bc-branch-seam.nc", machine)
-    with pytest.raises(FircncError, match=r"joint C cannot continue the last planning window's motion.*--window"):
-        plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="corner", window=3,
-                                                               pole_turns=False))
-    # with the free axis turned at rest on its pole waypoints (the default), C keeps its solution
-    from conftest import fd_ratios
-
-    options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=3)
+    options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=3, pole_turns=pole_turns)
     traj = plan_program(program, machine, options).trajectory
     assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
+    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+
+
+def test_a_seam_sample_over_a_limit_under_committed_moves_only_is_a_clear_error():
+    """Where the seam is already an exact stop and a sample over a limit has only committed moves
+    under way, no repair of the new window helps: one line naming the joint, the quantity and
+    how far over, not 60 passes. Samples over a limit elsewhere (a new move under way) are left
+    to the repair."""
+    from fircnc.errors import FircncError
+    from fircnc.gcode import parse_program
+    from fircnc.planner import _raise_at_a_stuck_seam
+
+    machine = load_machine("head-bc")
+    program = parse_program(Path(__file__).parent / "data" / "head-bc-branch-seam.nc", machine)
+    ratios = np.full((6, 3, 5), 0.5)
+    committed_only = np.array([True, True, True, False, False, False])
+    ratios[4, 2, 0] = 3.0  # X's jerk over, but a new move is under way there
+    _raise_at_a_stuck_seam(ratios, committed_only, program, machine, 7)  # nothing raised
+    ratios[1, 1, machine.joint_names.index("C")] = 1.7  # C's acceleration over where only committed moves run
+    with pytest.raises(FircncError, match=r"joint C cannot continue the last planning window's motion "
+                                          r"within its limits \(acceleration x1\.7; try a larger --window\)"):
+        _raise_at_a_stuck_seam(ratios, committed_only, program, machine, 7)
 
 
 def test_move_limit_ratios_equal_a_brute_force_scan():

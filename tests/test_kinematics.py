@@ -111,3 +111,30 @@ def test_cross_rows_is_the_cross_product():
     np.testing.assert_allclose(cross_rows(a, b), np.cross(a, b), atol=1e-15)
     np.testing.assert_allclose(cross_rows(a, b[0]), np.cross(a, b[0]), atol=1e-15)
     np.testing.assert_allclose(cross_rows(a[0], b), np.cross(a[0], b), atol=1e-15)
+
+
+@pytest.mark.parametrize("speed", [0.001, 0.02])
+def test_a_bridge_continues_the_motion_without_winding_the_free_axis(speed):
+    """A free axis bridged across a run of 7,000 samples, leaving it at ``speed`` rad per sample
+    (0.02: about the C of an A/C table just outside the cone where the tool axis passes 0.45
+    degrees from the pole). One quintic matching that speed over the whole run wound C by 43
+    turns (found by the property test); the bridge stays within BRIDGE_TURN of its two ends,
+    has no jump of speed at its edges, and its acceleration is that of coming to rest within
+    BRIDGE_TURN (at most 2 speed^2 / BRIDGE_TURN per sample^2, the quintic's peak included)."""
+    from fircnc.kinematics import BRIDGE_TURN, _bridge
+
+    n, a, b = 9000, 1000, 8000
+    values = np.zeros(n)
+    values[:a] = 0.2 + 1e-4 * np.arange(a) - 1e-7 * np.arange(a) ** 2  # slowing into the run
+    values[b:] = 2.0 + speed * np.arange(n - b)  # fast out of it
+    mask = np.zeros(n, dtype=bool)
+    mask[a:b] = True
+    out = _bridge(values, mask)
+    np.testing.assert_array_equal(out[~mask], values[~mask])
+    low, high = min(out[a - 1], out[b]), max(out[a - 1], out[b])
+    assert out[a:b].min() >= low - BRIDGE_TURN - 1e-9 and out[a:b].max() <= high + BRIDGE_TURN + 1e-9
+    v, acc = np.diff(out), np.diff(out, 2)
+    peak = max(2.0 * speed ** 2 / BRIDGE_TURN, 2e-7)
+    assert np.abs(acc).max() <= peak
+    for edge in (a - 1, b - 1):  # the first differences on both sides of each edge
+        assert abs(v[edge] - v[edge - 1]) <= peak

@@ -119,3 +119,24 @@ def test_the_command_line_counts_the_turns_and_can_switch_them_off(tmp_path):
         assert turned == (flag == "--pole-turns")
         cycles.append(float(re.search(r"cycle\s+([0-9.]+) s", result.output).group(1)))
     assert cycles[0] < 0.5 * cycles[1]
+
+
+def test_a_stop_inside_the_cone_between_two_near_passes_of_the_pole_plans():
+    """tests/data/trunnion-ac-pole-stop-wind.nc (found by the property test): the tool axis passes
+    0.07 deg from the pole into a waypoint 0.57 deg off it (a turn at rest there) and leaves it
+    passing 0.45 deg from the pole, so C spins fast just outside the cone. The bridge across the
+    turn continued that speed over the whole run and wound C 43 turns; slowing the feed never
+    helped, and the exact-stop plan grew to 48 million samples (24 GB, then a one-line error).
+    It now plans, every sample within the tolerances and joint limits (brute force)."""
+    from pathlib import Path
+
+    machine = load_machine("trunnion-ac")
+    program = parse_program(Path(__file__).parent / "data" / "trunnion-ac-pole-stop-wind.nc", machine)
+    options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=2)
+    result = plan_program(program, machine, options)
+    traj = result.trajectory
+    assert result.plan.duration < 1000.0  # 202 s, against about 48,000 s before
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
+    assert axis_error.max() <= options.orientation_tolerance + 1e-6
