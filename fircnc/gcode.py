@@ -29,19 +29,30 @@ _G_GROUPS = {
     0.0: "motion", 1.0: "motion", 2.0: "motion", 3.0: "motion", 4.0: "non-modal",
     17.0: "plane", 18.0: "plane", 19.0: "plane",
     20.0: "units", 21.0: "units",
-    40.0: "cutter", 49.0: "tool-length", 43.4: "tool-length", 43.5: "tool-length",
+    40.0: "cutter", 49.0: "tool-length", 43.0: "tool-length", 43.4: "tool-length", 43.5: "tool-length",
+    28.0: "non-modal", 53.0: "non-modal", 9.0: "exact-stop-block",
+    5.1: "controller-smoothing", 187.0: "controller-smoothing",
+    # Siemens: G70/G71 inch/metric, G60 exact stop modal, G641-G645 continuous path with blending
+    70.0: "units", 71.0: "units", 60.0: "path", 641.0: "path", 642.0: "path", 643.0: "path",
+    644.0: "path", 645.0: "path",
     54.0: "coordinate", 55.0: "coordinate", 56.0: "coordinate", 57.0: "coordinate",
     58.0: "coordinate", 59.0: "coordinate",
     61.0: "path", 64.0: "path",
     80.0: "motion-cancel", 90.0: "distance", 91.0: "distance", 93.0: "feed", 94.0: "feed",
 }
 _G_UNSUPPORTED = {
-    28.0: "G28 (return to home) is not supported: program the moves explicitly",
     92.0: "G92 (coordinate offset) is not supported",
     41.0: "cutter radius compensation (G41/G42) is not supported",
     42.0: "cutter radius compensation (G41/G42) is not supported",
     95.0: "G95 (feed per revolution) is not supported: use G94 (mm/min) or G93",
 }
+# Siemens words for the controller's own transformation, smoothing and compressors: fircnc plans
+# the tool tip and axis itself (TCP as with TRAORI), so they are accepted and counted, not applied
+_SIEMENS_KEYWORDS = {"TRAORI", "TRAFOOF", "ORIWKS", "ORIMKS", "ORIAXES", "ORIVECT", "ORICONCW", "ORICONCCW",
+                     "SOFT", "BRISK", "FFWON", "FFWOF", "COMPCAD", "COMPCURV", "COMPSURF", "COMPOF", "CYCLE832",
+                     "UPATH", "SPATH"}
+_KEYWORD = re.compile(r"([A-Za-z_]{2}[A-Za-z_0-9]*)\s*(\([^)]*\))?(?=\s|$)")
+_PROGRAM_NUMBER = re.compile(r"[oO]\s*\d+")  # a program number alone on its line (not a subroutine)
 _IGNORED_LETTERS = {"S", "T", "D", "H"}
 _AXIS_LETTERS = ("X", "Y", "Z")
 _VECTOR_LETTERS = ("I", "J", "K")
@@ -141,6 +152,18 @@ def tokenize(text: str, where: str, line: int) -> list[tuple[str, float, str]]:
             continue
         if ch == "#":
             raise FircncError(f"{text[pos:].split()[0]!r}: parameters (#) are not supported", where, line)
+        keyword = _KEYWORD.match(text, pos) if ch.isalpha() and pos + 1 < n and (
+            text[pos + 1].isalpha() or text[pos + 1] == "_") else None
+        if keyword:
+            name = keyword.group(1).upper()
+            if name not in _SIEMENS_KEYWORDS:
+                raise FircncError(f"{keyword.group(0)!r}: unknown word", where, line)
+            words.append(("KEYWORD", 0.0, name))
+            pos = keyword.end()
+            continue
+        if ch in "oO" and not words and _PROGRAM_NUMBER.fullmatch(text[pos:].strip()):
+            words.append(("O", float(text[pos + 1:].strip()), text[pos:].strip()))  # Fanuc/Haas O1234
+            break
         if ch in "oO":
             raise FircncError(f"{text[pos:].split()[0]!r}: O-word subroutines are not supported", where, line)
         if not ch.isalpha():
@@ -432,6 +455,12 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
     for letter, value, original in words:
         if letter == "N":
             continue
+        if letter == "O":
+            counts["program numbers (O) ignored"] += 1
+            continue
+        if letter == "KEYWORD":
+            counts[f"{original} (controller transformation or smoothing) ignored"] += 1
+            continue
         if letter == "G":
             code = round(value, 1)
             if code in _G_UNSUPPORTED:
@@ -447,7 +476,7 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             m_codes.append(value)
         elif letter in _IGNORED_LETTERS:
             counts[f"{letter} words ignored"] += 1
-        elif letter in "XYZIJKABCFPQR":
+        elif letter in "XYZIJKABCFPQRE":
             if letter in values:
                 raise fail(f"{original}: {letter} appears twice in the block")
             if letter in _ROTARY_LETTERS and letter not in rotary_names:
@@ -464,15 +493,18 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             state.plane = code
         elif code == 80.0:
             state.motion = None
-        elif code in (20.0, 21.0):
-            state.scale = INCH if code == 20.0 else 1.0
+        elif code in (20.0, 21.0, 70.0, 71.0):
+            state.scale = INCH if code in (20.0, 70.0) else 1.0
         elif code in (90.0, 91.0):
             state.incremental = code == 91.0
         elif code in (93.0, 94.0):
             state.inverse_time = code == 93.0
             state.feed = None
-        elif code == 61.0:
+        elif code in (61.0, 60.0):
             state.exact = True
+        elif code in (641.0, 642.0, 643.0, 644.0, 645.0):  # Siemens blending: the tolerances in force
+            state.exact = False
+            counts[f"G{int(code)} taken as G64 (the blend within the tolerances in force)"] += 1
         elif code == 64.0:
             state.exact = False
             state.pos_tol = math.nan
@@ -501,6 +533,17 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
         if f_value <= 0:
             raise fail(f"{f_text}: the feed must be positive")
         state.feed = f_value if state.inverse_time else f_value * state.scale / 60.0
+    if 28.0 in g_codes or 53.0 in g_codes:  # home, or machine coordinates: not part of the path
+        out.stop_here()
+        counts["home returns (G28) ignored: stopped there" if 28.0 in g_codes
+               else "machine-coordinate moves (G53) ignored: stopped there"] += 1
+        return False
+    if 5.1 in g_codes or 187.0 in g_codes:  # the controller's own smoothing: fircnc does it
+        for letter in ("P", "Q", "E", "R"):
+            values.pop(letter, None)
+        counts["controller smoothing modes (G5.1, G187) ignored"] += 1
+    if "E" in values:
+        raise fail(f"{values['E'][1]}: E belongs with G187")
     if 4.0 in g_codes:
         if "P" not in values:
             raise fail("G4: a dwell needs P (seconds)")
@@ -557,6 +600,8 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
     feed, duration = (math.nan, math.nan) if rapid else _feed_of(state, values[moved[0]][1], fail)
     if out.add(tip, axis, line, feed, duration, rapid, state):
         counts["blocks with motion"] += 1
+        if 9.0 in g_codes:  # G9: this move ends in an exact stop
+            out.stop_here()
     else:
         counts["zero-length moves dropped"] += 1
     if state.inverse_time:

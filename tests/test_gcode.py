@@ -13,7 +13,7 @@ GOOD_START = "G21 G90 G94\nG1 X0 Y0 Z0 I0 J0 K1 F1200\n"
 
 BAD_PROGRAMS = [
     # (name, program text, line, message fragment)
-    ("unknown word", GOOD_START + "X10 E5\n", 3, "E5: unknown word E"),
+    ("unknown word", GOOD_START + "X10 U5\n", 3, "U5: unknown word U"),
     ("unknown G code", GOOD_START + "G12 X10\n", 3, "G12: unknown or unsupported G code"),
     ("bad number", GOOD_START + "X1.2.3\n", 3, "'X1.2.3': X needs a number"),
     ("letter without number", GOOD_START + "X10 F\n", 3, "'F': F needs a number"),
@@ -33,6 +33,11 @@ BAD_PROGRAMS = [
     ("R without an arc", GOOD_START + "G1 X10 R5\n", 3, "R5: R (arc radius) belongs with G2/G3"),
     ("centre and radius", GOOD_START + "G3 X10 Y0 I5 R5\n", 3, "not both"),
     ("subroutine", GOOD_START + "O100 SUB\n", 3, "O-word subroutines are not supported"),
+    ("program number with words", GOOD_START + "O100 X5\n", 3, "O-word subroutines are not supported"),
+    ("G28 and G4", GOOD_START + "G28 G4 P1\n", 3, "same modal group"),
+    ("unknown keyword", GOOD_START + "TRAFOON\n", 3, "'TRAFOON': unknown word"),
+    ("E without G187", GOOD_START + "X10 E5\n", 3, "E5: E belongs with G187"),
+    ("tilted plane", GOOD_START + "G68.2 X0 Y0 Z0 I0 J45 K0\n", 3, "G68.2: unknown or unsupported G code"),
     ("parameter", GOOD_START + "#1=5\n", 3, "parameters (#) are not supported"),
     ("G92", GOOD_START + "G92 X0\n", 3, "G92"),
     ("same modal group", GOOD_START + "G0 G1 X10\n", 3, "same modal group"),
@@ -188,3 +193,36 @@ def test_arcs_become_chords_on_the_arc(tmp_path):
     np.testing.assert_allclose(program.feed[arc_moves], 20.0)
     np.testing.assert_allclose(program.axis, np.tile([0.0, 0.0, 1.0], (len(program.axis), 1)))
     assert program.counts["arcs (G2/G3) as chords"] == 6
+
+
+def test_post_processor_preamble_program_number_home_returns_and_g43(tmp_path, ac):
+    """What Fanuc/Haas posts emit around the cut: an O program number alone on its line, G28
+    home returns (with G91 on the same block), G43 H tool length, T M06, S M03. The program
+    number and G28 are counted and ignored; G28's X Y Z are the point the machine goes home
+    through, not a waypoint, and it stops the path there; the G91 of its block applies."""
+    text = ("%\nO1234 (PART)\nG90 G94 G17 G21 G49 G40 G80\nG28 G91 Z0.\nG90\nT1 M06\nS12000 M03\n"
+            "G54\nG00 X10. Y5. A0. C0.\nG43 Z50. H01 M08\nG01 Z5. F600.\nX12. Y5.\n"
+            "G28 G91 Z20.\nX1.\nG90 X20. Y8.\nM30\n%\n")
+    prog = parse_program(write_program(tmp_path, text), ac)
+    np.testing.assert_allclose(prog.tip, [[10, 5, 0], [10, 5, 50], [10, 5, 5], [12, 5, 5], [13, 5, 5], [20, 8, 5]])
+    assert prog.counts["program numbers (O) ignored"] == 1
+    assert prog.counts["home returns (G28) ignored: stopped there"] == 2
+    assert prog.exact_stop.tolist() == [False, False, True, False, False]  # the move before the G28
+
+
+def test_siemens_fanuc_and_haas_controller_modes(tmp_path, ac):
+    """Siemens: G71 (mm), TRAORI / TRAFOOF and CYCLE832(...) (the controller's transformation and
+    compressor: fircnc plans the tool tip and axis itself), G642 blending (as G64, with the
+    tolerances in force), G60 exact stop (as G61); Fanuc G05.1 Q1 and Haas G187 P1 E0.01 (their
+    smoothing) ignored and counted; G9 an exact stop at the end of its block's move only; G53
+    (machine coordinates) ignored with a stop, like G28."""
+    text = ("N10 G17 G90 G71 G94\nN20 TRAORI\nN30 G642\nN40 CYCLE832(0.01,_ORI_FINISH,1)\nG05.1 Q1\n"
+            "G187 P1 E0.01\nN50 G1 X0 Y0 Z0 A3=0 B3=0 C3=1 F600\nG9 X10\nX20\nX30\nG60 X40\nX50\n"
+            "G642 X60\nG53 G0 Z0\nG1 X70\nTRAFOOF\nM30\n")
+    prog = parse_program(write_program(tmp_path, text), ac)
+    np.testing.assert_allclose(prog.tip[:, 0], [0, 10, 20, 30, 40, 50, 60, 70])
+    assert prog.exact_stop.tolist() == [True, False, False, True, True, True, False]
+    assert prog.counts["TRAORI (controller transformation or smoothing) ignored"] == 1
+    assert prog.counts["CYCLE832 (controller transformation or smoothing) ignored"] == 1
+    assert prog.counts["controller smoothing modes (G5.1, G187) ignored"] == 2
+    assert prog.counts["machine-coordinate moves (G53) ignored: stopped there"] == 1
