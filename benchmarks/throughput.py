@@ -18,6 +18,7 @@ import argparse
 import json
 import platform
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -31,6 +32,15 @@ sys.path.insert(0, str(ROOT))
 
 
 def one(size: int, machine_name: str, reference_limit: int = 10000) -> dict:
+    """Measure one size in a temporary folder, removed afterwards (the CSV of 1,000,000 moves is 19 GB)."""
+    folder = Path(tempfile.mkdtemp())
+    try:
+        return _measure(size, machine_name, reference_limit, folder)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def _measure(size: int, machine_name: str, reference_limit: int, folder: Path) -> dict:
     import fircnc
     from fircnc.fir import FirChain
     from fircnc.gcode import parse_program
@@ -42,7 +52,6 @@ def one(size: int, machine_name: str, reference_limit: int = 10000) -> dict:
 
     machine = load_machine(machine_name)
     tip, axis = wavy_raster(size, step=0.5)
-    folder = Path(tempfile.mkdtemp())
     program_path = folder / "raster.nc"
     program_path.write_text("\n".join(moves_to_gcode(tip, axis, 1800)) + "\n")
     del tip, axis

@@ -120,19 +120,19 @@ def _clear_of_singularity(machine: Machine, program: Program, margin: float, hel
 
 
 def _seam(machine: Machine, program: Program, lowest: int, highest: int, furthest: int, margin: float,
-          near_start: bool = False) -> int | None:
+          for_budget: bool = False) -> int | None:
     """Number of moves of the window: the largest in [lowest, highest] whose seam (the last move,
     the three before it and the next) is clear of singularities, else the smallest such up to
     ``furthest``, else None (a long stretch near the singularity, as a 3-axis program).
-    ``near_start`` (the windows the sample budget makes short): a seam fewer than three moves
+    ``for_budget`` (the windows the sample budget makes short): a seam fewer than three moves
     after the program's start may be clear too, and so may moves exactly on the singularity."""
     offset = max(lowest - 4, 0)
     clear = _clear_of_singularity(machine, program_slice(program, offset, min(furthest + 1, program.move_count)),
-                                  margin, held=near_start)
+                                  margin, held=for_budget)
 
     def ok(end: int) -> bool:
         lo, hi = end - 4 - offset, end + 1 - offset
-        return (lo >= 0 or (offset == 0 and near_start)) and hi <= len(clear) and bool(clear[max(lo, 0):hi].all())
+        return (lo >= 0 or (offset == 0 and for_budget)) and hi <= len(clear) and bool(clear[max(lo, 0):hi].all())
 
     for end in range(highest, lowest - 1, -1):
         if ok(end):
@@ -199,7 +199,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         # at a seam clear of singularities (else the window as chosen, which the hard limit guards)
         retry, cap = lasting is not None, frozen + (lasting or _moves_within(buffer, machine, options, frozen))
         lasting = None
-        shorter = _seam(machine, buffer, frozen + 1, cap, cap, seam_margin, near_start=True) if end > cap else None
+        shorter = _seam(machine, buffer, frozen + 1, cap, cap, seam_margin, for_budget=True) if end > cap else None
         end = end if shorter is None else shorter
         shrinkable = end > frozen + 1 and not (retry and shorter is None)  # else it would only fail again
         last = exhausted and end == buffer.move_count
