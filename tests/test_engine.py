@@ -297,6 +297,25 @@ def test_a_seam_where_c_had_to_change_solution_plans_with_small_windows(pole_tur
     assert axis_error.max() <= options.orientation_tolerance + 1e-6
 
 
+def test_a_seam_the_next_window_cannot_continue_is_a_clear_error():
+    """tests/data/mixed-bc-seam-continue.nc (a random program the fuzz found): with 3-move
+    windows the committed motion of a window ends where X cannot continue within its velocity
+    limit, and no repair of the new window helps, so the planner says so at once, naming the
+    joint, instead of running 60 passes; the default window plans it within the limits."""
+    from conftest import fd_ratios
+    from fircnc.engine import plan_program
+    from fircnc.errors import FircncError
+    from fircnc.gcode import parse_program
+
+    machine = load_machine("mixed-bc")
+    program = parse_program(Path(__file__).parent / "data" / "mixed-bc-seam-continue.nc", machine)
+    with pytest.raises(FircncError, match=r"joint X cannot continue the last planning window's motion.*--window"):
+        plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="corner", window=3))
+    options = PlanOptions.for_machine(machine, tolerance_mode="corner")
+    traj = plan_program(program, machine, options).trajectory
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+
+
 def test_a_seam_sample_over_a_limit_under_committed_moves_only_is_a_clear_error():
     """Where the seam is already an exact stop and a sample over a limit has only committed moves
     under way, no repair of the new window helps: one line naming the joint, the quantity and
