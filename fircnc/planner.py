@@ -713,8 +713,23 @@ class _Window:
 
     def run(self, plan: Plan, scale: np.ndarray, tick: int = 0, past: np.ndarray | None = None,
             near: np.ndarray | None = None) -> Trajectory:
-        """Sample ``plan`` with inverse kinematics; a plan too slow to sample, or one leaving the
-        rotary axes' reach, is a one-line error naming the program line."""
+        """Sample ``plan`` with inverse kinematics; a plan too slow to sample (:meth:`guard`), or
+        one leaving the rotary axes' reach, is a one-line error naming the program line."""
+        program, rate = self.program, self.options.servo_rate
+        self.guard(plan, scale)
+        try:
+            return sample(plan, self.machine, rate, singular_cone=self.cone, first_tick=tick, history=past,
+                          start_joints=near)
+        except UnreachableError as exc:
+            when = sample_times(plan.duration, rate, tick)[exc.index:exc.index + 1]
+            first, _ = active_range(plan, when)
+            line = int(plan.lines[min(int(first[0]), program.move_count - 1)])
+            raise _leaves_reach(exc, program, line) from None
+
+    def guard(self, plan: Plan, scale: np.ndarray) -> None:
+        """Before ``plan`` (at feed scale ``scale``) is sampled: over ``window_samples`` ticks a
+        shrinkable window raises :class:`WindowTooLong`; over :data:`HARD_SAMPLE_LIMIT` budgets any
+        window is a one-line error."""
         program, rate = self.program, self.options.servo_rate
         budget = self.options.window_samples
         ticks = (plan.duration - plan.start[0]) * rate
@@ -731,14 +746,6 @@ class _Window:
             raise FircncError(f"a move lasting {plan.duration - plan.start[0]:.0f} s is too long to sample in one "
                               f"window (at most {HARD_SAMPLE_LIMIT * budget / rate:.0f} s at {rate:g} Hz: split it)",
                               program.source, int(plan.lines[-1]))
-        try:
-            return sample(plan, self.machine, rate, singular_cone=self.cone, first_tick=tick, history=past,
-                          start_joints=near)
-        except UnreachableError as exc:
-            when = sample_times(plan.duration, rate, tick)[exc.index:exc.index + 1]
-            first, _ = active_range(plan, when)
-            line = int(plan.lines[min(int(first[0]), program.move_count - 1)])
-            raise _leaves_reach(exc, program, line) from None
 
 
 class WindowTooLong(Exception):
@@ -880,6 +887,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         plan = win.make_plan(win.pulses(scale), zero, 0.0)
         if plan.duration > max_duration:
             return None  # slower than what it is meant to beat: not worth sampling
+        win.guard(plan, scale)  # the moves measured alone or in sequence are samples of this plan too
         closed = _closed_form_exact_stop(win, plan, poly) if step == 0 and resume is None else None
         if step == 0 and resume is not None:
             ratio, move_start_joints = resume.ratio.copy(), resume.start_joints
