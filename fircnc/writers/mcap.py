@@ -69,6 +69,30 @@ def _scene(points_mm: np.ndarray) -> dict:
                    "color": {"r": 0.2, "g": 0.4, "b": 1.0, "a": 1.0}, "colors": [], "indices": []}]}]}
 
 
+def _json_rows(parts: list) -> list[bytes]:
+    """One JSON text per row, joined from ``parts``: literal strings, (N) number columns and
+    (N, k) columns written as arrays. The numbers are formatted by pyarrow, vectorised (text that
+    reads back to the same double, as json.dumps writes it, though not always the same text):
+    the per-message json.dumps was half of the MCAP writer's time."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    def text(column: np.ndarray) -> pa.Array:
+        return pc.cast(pa.array(column), pa.string())
+
+    pieces = []
+    for part in parts:
+        if isinstance(part, str):
+            pieces.append(pa.scalar(part))
+        elif part.ndim == 1:
+            pieces.append(text(part))
+        else:
+            pieces.append(pa.scalar("["))
+            for k in range(part.shape[1]):
+                pieces.extend([text(part[:, k]), pa.scalar("," if k < part.shape[1] - 1 else "]")])
+    return pc.cast(pc.binary_join_element_wise(*pieces, ""), pa.binary()).to_pylist()
+
+
 class McapSink:
     """Writes blocks of samples to an MCAP stream; the programmed path (the blocks' waypoints,
     or ``programmed_tip``) goes in once at the end, at log time 0."""
@@ -102,19 +126,20 @@ class McapSink:
         if getattr(samples, "programmed_tip", None) is not None:
             self.path.append(samples.programmed_tip)
         quat = quaternions_from_z_to(samples.axis)
-        tip_m = samples.tip * 1e-3
-        writer, names = self.writer, self.names
-        for i, t_ns in enumerate(np.round(samples.t * 1e9).astype(np.int64).tolist()):
-            stamp = {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
-            joint_msg = {"timestamp": stamp, "name": names, "position": pos[i].tolist(),
-                         "velocity": vel[i].tolist(), "acceleration": acc[i].tolist()}
-            writer.add_message(self.joint_ch, t_ns, json.dumps(joint_msg).encode(), t_ns)
-            x, y, z = tip_m[i].tolist()
-            qx, qy, qz, qw = quat[i].tolist()
-            pose_msg = {"timestamp": stamp, "frame_id": "workpiece",
-                        "pose": {"position": {"x": x, "y": y, "z": z},
-                                 "orientation": {"x": qx, "y": qy, "z": qz, "w": qw}}}
-            writer.add_message(self.pose_ch, t_ns, json.dumps(pose_msg).encode(), t_ns)
+        t_ns = np.round(samples.t * 1e9).astype(np.int64)
+        stamp = [t_ns // 1_000_000_000, t_ns % 1_000_000_000]
+        names = json.dumps(self.names, separators=(",", ":"))
+        joint_msgs = _json_rows(['{"timestamp":{"sec":', stamp[0], ',"nsec":', stamp[1], '},"name":' + names,
+                                 ',"position":', pos, ',"velocity":', vel, ',"acceleration":', acc, "}"])
+        pose_msgs = _json_rows(['{"timestamp":{"sec":', stamp[0], ',"nsec":', stamp[1],
+                                '},"frame_id":"workpiece","pose":{"position":{"x":', samples.tip[:, 0] * 1e-3,
+                                ',"y":', samples.tip[:, 1] * 1e-3, ',"z":', samples.tip[:, 2] * 1e-3,
+                                '},"orientation":{"x":', quat[:, 0], ',"y":', quat[:, 1], ',"z":', quat[:, 2],
+                                ',"w":', quat[:, 3], "}}}"])
+        writer, joint_ch, pose_ch = self.writer, self.joint_ch, self.pose_ch
+        for t, joint_msg, pose_msg in zip(t_ns.tolist(), joint_msgs, pose_msgs):
+            writer.add_message(joint_ch, t, joint_msg, t)
+            writer.add_message(pose_ch, t, pose_msg, t)
 
     def close(self, programmed_tip: np.ndarray | None = None) -> None:
         path = programmed_tip if programmed_tip is not None else (np.concatenate(self.path) if self.path else None)
