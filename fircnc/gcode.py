@@ -33,8 +33,7 @@ _G_GROUPS = {
     28.0: "non-modal", 53.0: "non-modal", 9.0: "exact-stop-block",
     5.1: "controller-smoothing", 187.0: "controller-smoothing",
     # Siemens: G70/G71 inch/metric, G60 exact stop modal, G641-G645 continuous path with blending
-    70.0: "units", 71.0: "units", 60.0: "path", 641.0: "path", 642.0: "path", 643.0: "path",
-    644.0: "path", 645.0: "path",
+    70.0: "units", 71.0: "units", 60.0: "path", **{code: "path" for code in (641.0, 642.0, 643.0, 644.0, 645.0)},
     54.0: "coordinate", 55.0: "coordinate", 56.0: "coordinate", 57.0: "coordinate",
     58.0: "coordinate", 59.0: "coordinate",
     61.0: "path", 64.0: "path",
@@ -502,7 +501,7 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             state.feed = None
         elif code in (61.0, 60.0):
             state.exact = True
-        elif code in (641.0, 642.0, 643.0, 644.0, 645.0):  # Siemens blending: the tolerances in force
+        elif 641.0 <= code <= 645.0:  # Siemens blending (G641-G645): the tolerances in force
             state.exact = False
             counts[f"G{int(code)} taken as G64 (the blend within the tolerances in force)"] += 1
         elif code == 64.0:

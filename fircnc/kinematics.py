@@ -41,36 +41,33 @@ def rotation_matrices(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return out
 
 
-def _chain_pose(joints: list[tuple[int, Joint]], q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation (N,3,3) and translation (N,3) of a chain's product of exponentials."""
-    n = q.shape[0]
-    rot = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()
-    trans = np.zeros((n, 3))
-    for col, joint in joints:
-        axis = np.array(joint.axis)
-        if joint.is_rotary:
-            r = rotation_matrices(axis, q[:, col])
-            local_t = np.array(joint.origin) - r @ np.array(joint.origin)
-            trans = trans + np.einsum("nij,nj->ni", rot, local_t)
-            rot = rot @ r
-        else:
-            trans = trans + np.einsum("nij,j->ni", rot, axis) * q[:, col:col + 1]
-    return rot, trans
+def _chains(machine: Machine) -> tuple[list[tuple[int, Joint]], list[tuple[int, Joint]]]:
+    """(column, joint) of the tool chain and of the workpiece chain, base outwards."""
+    tool = [(i, j) for i, j in enumerate(machine.joints) if j.chain == "tool"]
+    work = [(i, j) for i, j in enumerate(machine.joints) if j.chain == "workpiece"]
+    return tool, work
+
+
+def _chain_translation(joints: list[tuple[int, Joint]], q: np.ndarray) -> tuple[list, np.ndarray]:
+    """A chain's rotation factors (:func:`_chain_affine`) and its translation (N, 3) at ``q``."""
+    rotations, trans, columns = _chain_affine(joints, q)
+    for col, unit in columns.items():
+        trans = trans + unit * q[:, col:col + 1]
+    return rotations, trans
 
 
 def forward_kinematics(machine: Machine, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Tool tip (N,3, mm) and unit tool axis (N,3) in the workpiece frame for joints ``q`` (N,5).
 
-    ``q`` is in internal units (mm, rad), columns in ``machine.joints`` order.
+    ``q`` is in internal units (mm, rad), columns in ``machine.joints`` order:
+    tip = R_w^T (t_tool - t_work), axis = R_w^T R_tool a.
     """
     q = np.atleast_2d(np.asarray(q, dtype=float))
-    tool = [(i, j) for i, j in enumerate(machine.joints) if j.chain == "tool"]
-    work = [(i, j) for i, j in enumerate(machine.joints) if j.chain == "workpiece"]
-    rot_t, trans_t = _chain_pose(tool, q)
-    rot_w, trans_w = _chain_pose(work, q)
-    tip = np.einsum("nji,nj->ni", rot_w, trans_t - trans_w)
-    axis = np.einsum("nji,nj->ni", rot_w, rot_t @ np.array(machine.tool_axis))
-    return tip, axis
+    tool, work = _chains(machine)
+    rot_t, trans_t = _chain_translation(tool, q)
+    rot_w, trans_w = _chain_translation(work, q)
+    tool_axis = np.broadcast_to(np.array(machine.tool_axis, dtype=float), (len(q), 3))
+    return _apply_inverse(rot_w, trans_t - trans_w), _apply_inverse(rot_w, _apply(rot_t, tool_axis))
 
 
 @dataclass(frozen=True)
@@ -250,6 +247,13 @@ def _apply(rotations: list[tuple[np.ndarray, np.ndarray, np.ndarray]], v: np.nda
     return v
 
 
+def _apply_inverse(rotations: list[tuple[np.ndarray, np.ndarray, np.ndarray]], v: np.ndarray) -> np.ndarray:
+    """The inverse (transpose) of the product of ``rotations`` applied to v."""
+    for axis, cos, sin in rotations:
+        v = _rotate(axis, cos, -sin, v)
+    return v
+
+
 def _solve3(a: np.ndarray, b: np.ndarray, c: np.ndarray, r: np.ndarray) -> np.ndarray:
     """x (N, 3) with x0 a + x1 b + x2 c = r per row (Cramer's rule on (N, 3) columns)."""
     bc, ca, ab = cross_rows(b, c), cross_rows(c, a), cross_rows(a, b)
@@ -263,8 +267,7 @@ def linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarray
     tip_w = R_w^T (t_tool - t_work) is affine in the linear joints for fixed rotary angles:
     one pass over both chains gives its offset and matrix, then a 3x3 solve per sample.
     """
-    tool = [(i, j) for i, j in enumerate(machine.joints) if j.chain == "tool"]
-    work = [(i, j) for i, j in enumerate(machine.joints) if j.chain == "workpiece"]
+    tool, work = _chains(machine)
     _, trans_t, cols_t = _chain_affine(tool, q)
     rot_w, trans_w, cols_w = _chain_affine(work, q)
     lin = np.where(~machine.rotary_mask)[0]
@@ -365,10 +368,10 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
         p = np.broadcast_to(np.array(machine.tool_axis), target.shape)
         phi_free = sign_free * out[rows, free_col]
         if first:  # q = R(u1, phi1) R(u2, phi2) p: rotate the target back by phi1, then solve phi2
-            back = np.einsum("nij,nj->ni", rotation_matrices(u_free, -phi_free), target)
+            back = _rotate(u_free, np.cos(phi_free), -np.sin(phi_free), target)
             phi, _ = _rotation_angle(u_other, p, back)
         else:  # q = R(u1, phi1) c with c = R(u2, phi2) p fixed: solve phi1
-            c = np.einsum("nij,nj->ni", rotation_matrices(u_free, phi_free), p)
+            c = _rotate(u_free, np.cos(phi_free), np.sin(phi_free), p)
             phi, _ = _rotation_angle(u_other, c, target)
         new = sign_other * phi
         old = q[rows, other_col]
