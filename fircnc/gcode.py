@@ -435,10 +435,16 @@ def _apply_arc(values: dict[str, tuple[float, str]], state: _State, out: _Builde
     for point, part in zip(points, share):
         out.add(point, state.axis, line, feed, duration * part, False, state)
     counts["arcs (G2/G3) as chords"] += 1
+    _end_move(state, end, state.axis)
+    return False
+
+
+def _end_move(state: _State, tip: np.ndarray, axis: np.ndarray) -> None:
+    """After a move: the machine is at ``tip``, ``axis``; a G93 feed holds for one block only."""
     if state.inverse_time:
         state.feed = None
-    state.tip = end
-    return False
+    state.tip = tip
+    state.axis = axis
 
 
 def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Builder, machine: Machine,
@@ -603,8 +609,5 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             out.stop_here()
     else:
         counts["zero-length moves dropped"] += 1
-    if state.inverse_time:
-        state.feed = None
-    state.tip = tip
-    state.axis = axis
+    _end_move(state, tip, axis)
     return False

@@ -29,18 +29,6 @@ class UnreachableError(ValueError):
         self.index = index
 
 
-def rotation_matrices(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rodrigues' formula: (N, 3, 3) rotations by ``angle`` (rad, shape N) about unit ``axis``."""
-    x, y, z = axis
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    s = np.sin(angle)[:, None, None]
-    c = np.cos(angle)[:, None, None]
-    out = (1.0 - c) * (k @ k)  # in place from here: one (N, 3, 3) array
-    out += s * k
-    out += np.eye(3)
-    return out
-
-
 def _chains(machine: Machine) -> tuple[list[tuple[int, Joint]], list[tuple[int, Joint]]]:
     """(column, joint) of the tool chain and of the workpiece chain, base outwards."""
     tool = [(i, j) for i, j in enumerate(machine.joints) if j.chain == "tool"]

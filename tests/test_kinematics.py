@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from conftest import MACHINE_FILES
-from fircnc.kinematics import UnreachableError, forward_kinematics, inverse_kinematics, rotation_matrices
+from fircnc.kinematics import UnreachableError, _rotate, forward_kinematics, inverse_kinematics
 from fircnc.machine import load_machine
 
 
@@ -46,9 +46,18 @@ def test_ik_follows_a_continuous_joint_motion(path):
     assert step.max() < 5 * np.abs(np.diff(q, axis=0)).max() + 1e-9  # no jump between samples
 
 
-def test_rotation_matrices_are_right_handed():
-    r = rotation_matrices(np.array([0.0, 0.0, 1.0]), np.array([np.pi / 2]))
-    np.testing.assert_allclose(r[0] @ [1, 0, 0], [0, 1, 0], atol=1e-15)
+@pytest.mark.parametrize("axis", [[0.0, 0.0, 1.0], [0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.6, 0.8]])
+def test_vector_rotation_is_rodrigues_right_handed(axis):
+    u = np.array(axis)
+    rng = np.random.default_rng(3)
+    angle, v = rng.uniform(-4, 4, 50), rng.normal(size=(50, 3))
+    k = np.array([[0.0, -u[2], u[1]], [u[2], 0.0, -u[0]], [-u[1], u[0], 0.0]])
+    matrices = np.eye(3) + np.sin(angle)[:, None, None] * k + (1 - np.cos(angle))[:, None, None] * (k @ k)
+    expected = np.einsum("nij,nj->ni", matrices, v)
+    np.testing.assert_allclose(_rotate(u, np.cos(angle), np.sin(angle), v), expected, atol=1e-12)
+    # a quarter turn about +z takes x to y (right-handed); one (3,) vector for all rows works too
+    quarter = _rotate(np.array([0.0, 0.0, 1.0]), np.array([0.0]), np.array([1.0]), np.array([1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(quarter[0], [0.0, 1.0, 0.0], atol=1e-15)
 
 
 def test_table_rotation_moves_the_tip_in_machine_coordinates():
