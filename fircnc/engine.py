@@ -11,8 +11,10 @@ last waypoint, and emits the samples that only committed moves and corners shape
 where b-1 is the window's last move (no later move can start before E_c+1, since T_k <= Td).
 Every emitted sample was measured by the window that emitted it with exactly the values it is
 made of, so the guarantee (tolerances, joint limits) holds on the whole output; the window's
-exact stop at its end is the fall-back the next window can always return to. Memory is bounded
-by the window, not the program. No I/O: input is an iterable of program pieces.
+exact stop at its end is the fall-back the next window can always return to; where even that
+cannot continue the committed motion within the limits (a stuck seam), the window before is
+planned again, longer, so each window's block is handed on only once the next has planned.
+Memory is bounded by the window, not the program. No I/O: input is an iterable of program pieces.
 """
 
 from __future__ import annotations
@@ -26,8 +28,8 @@ from fircnc.fir import FirChain
 from fircnc.gcode import Program, join_programs, program_slice
 from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
-from fircnc.planner import (FixedPrefix, PlanOptions, WindowPlan, WindowTooLong, plan_window, programmed_pulses,
-                             waypoints_pq)
+from fircnc.planner import (FixedPrefix, PlanOptions, StuckSeam, WindowPlan, WindowTooLong, plan_window,
+                             programmed_pulses, waypoints_pq)
 from fircnc.measure import angle_between
 from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 
@@ -152,6 +154,18 @@ def _moves_within(program: Program, machine: Machine, options: PlanOptions, froz
     return max(int((seconds * options.servo_rate <= options.window_samples).sum()), 1)
 
 
+@dataclass(frozen=True)
+class _Held:
+    """A planned window's block not yet handed on, the engine's state before it was planned
+    (buffer, fixed prefix, history, first move, committed moves), the moves it planned (``end``,
+    in that buffer) and the moves of that buffer the next one dropped."""
+
+    block: Block
+    before: tuple
+    end: int
+    dropped: Program
+
+
 def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOptions,
                 progress: Callable[[str, int, int], None] | None = None) -> Iterator[Block]:
     """Plan consecutive program pieces (each starting at the last waypoint of the one before)
@@ -167,6 +181,11 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
     committed_moves = 0
     cone = options.cone(np.array([options.orientation_tolerance]))
     lasting: int | None = None  # new moves the last try of this window found within the sample budget
+    # the last window's block, held until the next window plans: where that one cannot continue
+    # its motion (a stuck seam), the last window is planned again, longer, from where it began
+    held: _Held | None = None
+    beyond: int | None = None  # a window planned again must end after this move (of its buffer)
+    backtracked_at = -1
 
     def fill(need: int) -> None:
         nonlocal buffer, exhausted
@@ -178,6 +197,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
                 buffer = piece if buffer is None else join_programs(buffer, piece)
 
     while True:
+        before = (buffer, fixed, history, first_move, committed_moves)
         frozen = 0 if fixed is None else len(fixed.pulse)
         far = frozen + max(SEAM_REACH * window, SEAM_REACH_MOVES)
         fill(far + 1 if fixed is not None else max(LOOKAHEAD_WINDOWS * window, far + 1))
@@ -195,6 +215,10 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
                         min(far, buffer.move_count - 1), seam_margin)
         if end is None:  # no clear seam in reach: the whole stretch, or as much of it as allowed
             end = buffer.move_count if exhausted and buffer.move_count <= reach else reach
+        if beyond is not None:  # planned again after a stuck seam at ``beyond``: a window further on
+            end = _seam(machine, buffer, beyond + 1, beyond + window, min(far, buffer.move_count - 1), seam_margin) \
+                or beyond + window
+            end, beyond = min(end, buffer.move_count), None
         # a window's samples are held while it is planned: fewer moves where they would last long,
         # at a seam clear of singularities (else the window as chosen, which the hard limit guards)
         retry, cap = lasting is not None, frozen + (lasting or _moves_within(buffer, machine, options, frozen))
@@ -214,6 +238,14 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
                                              start_joints, ends_program=last, shrinkable=shrinkable)
         except WindowTooLong as too_long:  # slowed by the limits beyond the sample budget: fewer moves
             lasting = min(too_long.moves, end - frozen - 1)
+            continue
+        except StuckSeam:
+            if held is None or backtracked_at == held.before[4]:
+                raise
+            backtracked_at = held.before[4]
+            buffer = join_programs(held.dropped, buffer)
+            _, fixed, history, first_move, committed_moves = held.before
+            beyond, held, lasting = held.end, None, None
             continue
         plan = result.plan
         tick_from = 0 if fixed is None else first_tick_at(fixed.check_from, rate)
@@ -244,9 +276,11 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             programmed_feed=buffer.feed[frozen:end],
             corner_distance=np.linalg.norm(mid_tip - buffer.tip[corners + 1], axis=1),
             corner_angle=angle_between(mid_axis, buffer.axis[corners + 1]))
-        yield block
+        if held is not None:
+            yield held.block
         committed_moves += end - frozen
         if last:
+            yield block
             return
         history = np.concatenate([history, block.joints])[-HISTORY_TICKS:]
         first_tick = first_tick_at(next_from, rate) - len(history)
@@ -257,6 +291,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
                             scale=result.feed_scale[keep_from:end], origin=float(plan.start[keep_from]),
                             check_from=next_from, history=history,
                             delays=None if plan.delays is None else plan.delays[keep_from:end])
+        held = _Held(block, before, end, program_slice(buffer, 0, keep_from))
         buffer = program_slice(buffer, keep_from, buffer.move_count)
         first_move += keep_from
 

@@ -748,6 +748,11 @@ class _Window:
                               program.source, int(plan.lines[-1]))
 
 
+class StuckSeam(FircncError):
+    """The window's motion cannot meet the tolerances and limits where it continues the last
+    window's committed motion (its seam): a larger last window might have ended elsewhere."""
+
+
 class WindowTooLong(Exception):
     """A window's plan lasts over ``PlanOptions.window_samples`` servo ticks before it is sampled:
     ``moves`` of its new moves (at least one) end within that many ticks of their first start."""
@@ -1110,7 +1115,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             # out of bounds where only committed moves are under way (a window seam): stop at
             # the seam, after which the committed motion ends as the last window measured it
             if fixed is None or shrink[frozen - 1] == 0.0:
-                raise FircncError("the planner cannot meet the tolerances and limits at a planning-window seam "
+                raise StuckSeam("the planner cannot meet the tolerances and limits at a planning-window seam "
                                   "(try a larger --window)", program.source, int(program.move_lines[frozen]))
             corner_shrink[frozen - 1] = 0.0
         slowed = (over, alpha)
@@ -1172,7 +1177,7 @@ def _raise_at_a_stuck_seam(ratios: np.ndarray, committed_only: np.ndarray, progr
     sample = int(np.argmax(np.where(bad, worst, 0.0)))
     order, joint = np.unravel_index(int(np.argmax(ratios[sample])), ratios[sample].shape)
     what = ("velocity", "acceleration", "jerk")[int(order)]
-    raise FircncError(f"joint {machine.joints[int(joint)].name} cannot continue the last planning window's motion "
+    raise StuckSeam(f"joint {machine.joints[int(joint)].name} cannot continue the last planning window's motion "
                       f"within its limits ({what} x{worst[sample]:.3g}; try a larger --window)", program.source, line)
 
 

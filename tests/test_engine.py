@@ -297,23 +297,29 @@ def test_a_seam_where_c_had_to_change_solution_plans_with_small_windows(pole_tur
     assert axis_error.max() <= options.orientation_tolerance + 1e-6
 
 
-def test_a_seam_the_next_window_cannot_continue_is_a_clear_error():
+def test_a_window_whose_seam_the_next_cannot_continue_is_planned_again_longer():
     """tests/data/mixed-bc-seam-continue.nc (a random program the fuzz found): with 3-move
-    windows the committed motion of a window ends where X cannot continue within its velocity
-    limit, and no repair of the new window helps, so the planner says so at once, naming the
-    joint, instead of running 60 passes; the default window plans it within the limits."""
+    windows the committed motion of the first window ends where X cannot continue within its
+    velocity limit, and no repair of the second window helps (the one-line error "joint X cannot
+    continue the last planning window's motion" before). The engine holds each window's block
+    until the next one plans, so it plans that window again, ending a window further on: every
+    sample within the limits and tolerances (brute force), in fewer windows than the moves allow."""
     from conftest import fd_ratios
     from fircnc.engine import plan_program
-    from fircnc.errors import FircncError
     from fircnc.gcode import parse_program
 
     machine = load_machine("mixed-bc")
     program = parse_program(Path(__file__).parent / "data" / "mixed-bc-seam-continue.nc", machine)
-    with pytest.raises(FircncError, match=r"joint X cannot continue the last planning window's motion.*--window"):
-        plan_program(program, machine, PlanOptions.for_machine(machine, tolerance_mode="corner", window=3))
-    options = PlanOptions.for_machine(machine, tolerance_mode="corner")
-    traj = plan_program(program, machine, options).trajectory
+    options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=3)
+    result = plan_program(program, machine, options)
+    traj = result.trajectory
     assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
+    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+    assert np.all(np.diff(traj.t) > 0) and np.allclose(np.diff(traj.t), 1.0 / options.servo_rate)
+    np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-9)
+    assert len(result.plan.pulse) == program.move_count
 
 
 def test_a_seam_sample_over_a_limit_under_committed_moves_only_is_a_clear_error():
@@ -323,7 +329,9 @@ def test_a_seam_sample_over_a_limit_under_committed_moves_only_is_a_clear_error(
     to the repair."""
     from fircnc.errors import FircncError
     from fircnc.gcode import parse_program
-    from fircnc.planner import _raise_at_a_stuck_seam
+    from fircnc.planner import StuckSeam, _raise_at_a_stuck_seam
+
+    assert issubclass(StuckSeam, FircncError)  # where no window can be planned again: one line, exit 2
 
     machine = load_machine("head-bc")
     program = parse_program(Path(__file__).parent / "data" / "head-bc-branch-seam.nc", machine)

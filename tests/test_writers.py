@@ -149,13 +149,16 @@ def test_live_stream_to_a_headless_viewer(tmp_path, outputs):
 
 
 def test_blocks_arrive_while_planning_proceeds():
-    """The first block is handed on before the later windows are planned (a live viewer sees it)."""
+    """The first block is handed on before the later windows are planned (a live viewer sees it):
+    each window's block once the next window has planned (so that a stuck seam can still be
+    planned again), the last two together at the end."""
     import fircnc
 
     passes = []
-    planned = fircnc.stream(PROGRAM, progress=lambda stage, step, of: passes.append(stage), window=WINDOW)
+    planned = fircnc.stream(SAMPLES / "wavy-raster.nc", progress=lambda stage, step, of: passes.append(stage),
+                            window=40)
     seen = []
     for block in planned:
         seen.append(len(passes))
-    assert len(seen) >= 2 and seen[0] < seen[-1] < len(passes) + 1
-    assert seen == sorted(seen) and len(set(seen)) == len(seen)
+    assert len(seen) >= 3 and seen[0] < seen[-1] < len(passes) + 1
+    assert seen == sorted(seen) and len(set(seen[:-1])) == len(seen) - 1 and seen[-2] == seen[-1]
