@@ -229,7 +229,8 @@ def measure(machine: Machine, program: Program, t: np.ndarray, joints: np.ndarra
 def format_report(report: ProgramReport) -> list[str]:
     """A compact human table of one report."""
     out = [f"{report.program}  on {report.machine}: {'ok' if report.ok else 'FAILED'}",
-           f"  cycle {report.cycle_time:.4f} s, {report.samples} samples, {report.blended_corners} corners blended, "
+           f"  cycle {report.cycle_time:.4f} s (first to last of {report.samples} samples), "
+           f"{report.blended_corners} corners blended, "
            f"{report.exact_stops} exact stops; feed mean {report.feed_mean:.2f} mm/s, "
            f"min {report.feed_min:.2f} mm/s (1st percentile), programmed {report.feed_programmed:.2f} mm/s",
            f"  tool tip  {report.tip_deviation:.4f} mm (tol {report.position_tolerance:g}) at line "
