@@ -36,6 +36,7 @@ EXACT_STOP_AIM = 0.999  # a rest-to-rest move over a limit is slowed to this rat
 # at the servo rate depend on where the ticks fall on the pulses, which shifts with earlier moves' feeds
 SEQUENCE_AIM = 0.995  # the aim of a move once measured over in sequence though within on its own
 STALL_STEP = 1.05  # the largest step of a move whose ratios do not answer its slow-downs
+WEAK_FROM = 10  # exact-stop steps after which a move whose ratios answer weakly takes the step they ask for
 LARGEST_STEP = 8.0  # the largest slow-down of one exact-stop step: a few steps reach any feed
 SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters are chosen again
 OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its model estimate is this close
@@ -926,8 +927,17 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         # that holds and ramps whatever the feed, say) takes twice that step (log scale) next
         measured = np.zeros(moves, dtype=bool)
         measured[redo] = True
-        stalled = (measured | full) & (last_step > 1.0) & ~feasible & (worst >= (1.0 - 1e-4) * last_worst)
+        answered = (measured | full) & (last_step > 1.0) & ~feasible
+        stalled = answered & (worst >= (1.0 - 1e-4) * last_worst)
         alpha = np.where(stalled & free_move, np.maximum(alpha, np.minimum(last_step**2, STALL_STEP)), alpha)
+        # one whose ratio still falls less than its slow-down after WEAK_FROM steps (exponent e < 1/2
+        # of the feed): the step that exponent asks for, (r / aim)^(1/e), at most STALL_STEP (a
+        # move of a random mixed-bc program crept by 0.25 % a step and did not converge in 80)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            exponent = np.log(last_worst / worst) / np.log(last_step)
+            weak = answered & ~stalled & (exponent < 0.5) & (step >= WEAK_FROM)
+            step_asked = np.exp(np.log(worst / aim) / np.maximum(exponent, 1e-3))
+        alpha = np.where(weak & free_move, np.maximum(alpha, np.minimum(step_asked, STALL_STEP)), alpha)
         alpha = np.minimum(alpha, LARGEST_STEP)  # a model far off (a free axis bridged) never asks for hours
         last_worst = np.where(measured | full, worst, last_worst)
         # each move's scale is bracketed between the fastest known over its limits and the slowest

@@ -322,6 +322,26 @@ def test_a_window_whose_seam_the_next_cannot_continue_is_planned_again_longer():
     assert len(result.plan.pulse) == program.move_count
 
 
+def test_exact_stop_scaling_converges_where_a_move_answers_its_slow_downs_weakly():
+    """tests/data/mixed-bc-weak-exact-stop.nc (a random program the fuzz found), 10-move windows:
+    a move whose exact-stop ratio fell by only 0.05 % for each 0.25 % slow-down crept towards its
+    limit and the feed scaling gave up after 80 steps ("did not converge"). After 10 steps such a
+    move takes the step its measured exponent asks for: the program plans, every sample within
+    the limits and tolerances (brute force)."""
+    from conftest import fd_ratios
+    from fircnc.engine import plan_program
+    from fircnc.gcode import parse_program
+
+    machine = load_machine("mixed-bc")
+    program = parse_program(Path(__file__).parent / "data" / "mixed-bc-weak-exact-stop.nc", machine)
+    options = PlanOptions.for_machine(machine, tolerance_mode="contour", window=10)
+    traj = plan_program(program, machine, options).trajectory
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
+    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+
+
 def test_a_seam_sample_over_a_limit_under_committed_moves_only_is_a_clear_error():
     """Where the seam is already an exact stop and a sample over a limit has only committed moves
     under way, no repair of the new window helps: one line naming the joint, the quantity and
