@@ -26,7 +26,7 @@ import numpy as np
 
 from fircnc.fir import FirChain
 from fircnc.gcode import Program, join_programs, program_slice
-from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
+from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.planner import (FixedPrefix, PlanOptions, StuckSeam, WindowPlan, WindowTooLong, plan_window,
                              programmed_pulses, waypoints_pq)
@@ -208,7 +208,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         # the blend may bring the tool axis nearer the singularity than the program by the
         # tolerance; the free axis is bridged within the cone
         tolerance = np.nanmax(np.append(buffer.orientation_tolerance, options.orientation_tolerance))
-        seam_margin = cone + float(tolerance) + 0.005
+        seam_margin = bridge_reach(cone) + float(tolerance) + 0.005
         if end is None:
             # a small window looks further: a seam cut where the free axis is bridged would not join up
             end = _seam(machine, buffer, frozen + max(window // 2, 1), frozen + window,

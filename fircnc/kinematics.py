@@ -13,11 +13,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from fircnc.machine import Joint, Machine
-from fircnc.rows import cross_rows, row_dot, unit_rows
+from fircnc.rows import cross_rows, row_dot, row_norm, true_runs, unit_rows
 
 _SINGULAR = 1e-9
 BRIDGE_RAMP = 100  # samples over which a free axis at the start or end of a run ramps
 BRIDGE_TURN = np.pi / 4  # rad a fast free axis at an edge of a long bridged run travels on while it comes to rest
+BRIDGE_REACH = (3.0, 2.0, 1.5)  # distances from a singularity (in cones) within which a wider bridge is tried
+BRIDGE_REST = 10  # samples of a tool axis at rest within the cone that make a turn at rest
+STOP_SHARE = 0.01  # a run whose tool axis moves this much slower somewhere than its fastest stops there
+STOP_TURN = np.radians(10.0)  # a run with a stop is bridged along the path only if its free axis turns less
+STOP_NEAR = 0.5  # (cones) a stop this near the pole turns the free axis in time
 TWO_PI = 2.0 * np.pi
 
 
@@ -321,6 +326,39 @@ def _bridge(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return out
 
 
+def _bridge_along(values: np.ndarray, a: int, b: int, steps: np.ndarray) -> np.ndarray | None:
+    """The (b - a) samples that replace [a, b) of ``values``: the quintic in the path parameter
+    (the tool axis's path, ``steps`` (N) rad from each sample's predecessor) that continues
+    value, first and second derivative with respect to it on both sides; None where the run has
+    fewer than four samples on a side. A quintic along the path, not in time, keeps the bridge's
+    shape on the tool path when the feed changes, so the joint's speed follows the feed (the
+    feed scaling's premise). Only the four samples on each side are read, and the path is summed
+    from there: a stretch solved again on its own gives the same joints."""
+    left, right = a - 1, b
+    if left < 3 or right + 3 >= len(values):
+        return None
+    along = np.concatenate([[0.0], np.cumsum(steps[left - 2:right + 4])])  # from sample left - 3
+    start, span = along[3], along[right - left + 3] - along[3]
+    if span <= 0:
+        return None
+
+    def slopes(edge: int, away: int) -> tuple[float, float]:
+        """First and second derivative at ``edge`` of the cubic through it and the three samples
+        beyond it (``away`` = -1 or +1): exact to O(h^3) and O(h^2), so the joins add no jerk
+        spike at speed; zero where the path stands still there."""
+        idx = edge + away * np.arange(4)
+        x = along[idx - (left - 3)] - along[edge - (left - 3)]
+        if np.min(np.abs(np.diff(x))) < 1e-12:
+            return 0.0, 0.0
+        c = np.polyfit(x / span, values[idx], 3)
+        return float(c[2]) / span, 2.0 * float(c[1]) / span**2
+
+    v0, a0 = slopes(left, -1)
+    v1, a1 = slopes(right, 1)
+    u = (along[4:b - left + 3] - start) / span
+    return _hermite5(u, values[left], v0 * span, a0 * span**2, values[right], v1 * span, a1 * span**2)
+
+
 def _hermite5(s: np.ndarray, y0: float, d0: float, c0: float, y1: float, d1: float, c1: float) -> np.ndarray:
     """Quintic Hermite at s in [0, 1]: value, first and second derivative (per unit of s) y0, d0,
     c0 at s = 0 and y1, d1, c1 at s = 1."""
@@ -333,38 +371,146 @@ def _hermite5(s: np.ndarray, y0: float, d0: float, c0: float, y1: float, d1: flo
     return y0 * h0 + d0 * h1 + c0 * h2 + y1 * h3 + d1 * h4 + c1 * h5
 
 
-def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, free: np.ndarray) -> np.ndarray:
-    """Across each run of samples near a singularity, move the free rotary axis smoothly from
-    its motion before the run to its motion after it (:func:`_bridge`), and set the other
-    rotary axis to the angle that then comes nearest the wanted tool axis (subproblem 1 on
-    the projection).
+def bridge_reach(cone: float) -> float:
+    """Angle (rad) from a singularity within which the free axis may be bridged for a ``cone``
+    (see :func:`_bridge_singular_runs`): the joints of tool axes that come this near depend on
+    samples beyond their own."""
+    return BRIDGE_REACH[0] * cone
 
-    The tool axis error this leaves is at most about twice the cone angle.
+
+def _solve_other(machine: Machine, free_angle: np.ndarray, old_other: np.ndarray, target: np.ndarray,
+                 first: bool) -> tuple[np.ndarray, np.ndarray]:
+    """With the free rotary joint at ``free_angle`` (rad), the other rotary joint's angle that
+    comes nearest the unit tool axes ``target`` (subproblem 1 on the projection), on the turn
+    nearest ``old_other``, and the tool axis error (rad) that leaves."""
+    f = _rotary_factor(machine)
+    u_free, sign_free, u_other, sign_other = (f.u1, f.sign1, f.u2, f.sign2) if first else (f.u2, f.sign2, f.u1, f.sign1)
+    p = np.broadcast_to(np.array(machine.tool_axis, dtype=float), target.shape)
+    phi_free = sign_free * free_angle
+    cos_free, sin_free = np.cos(phi_free), np.sin(phi_free)
+    if first:  # q = R(u1, phi1) R(u2, phi2) p: rotate the target back by phi1, then solve phi2
+        back = _rotate(u_free, cos_free, -sin_free, target)
+        phi, _ = _rotation_angle(u_other, p, back)
+        reached = _rotate(u_free, cos_free, sin_free, _rotate(u_other, np.cos(phi), np.sin(phi), p))
+    else:  # q = R(u1, phi1) c with c = R(u2, phi2) p fixed: solve phi1
+        c = _rotate(u_free, cos_free, sin_free, p)
+        phi, _ = _rotation_angle(u_other, c, target)
+        reached = _rotate(u_other, np.cos(phi), np.sin(phi), c)
+    new = sign_other * phi
+    error = np.arctan2(row_norm(cross_rows(reached, target)), row_dot(reached, target))
+    return new + TWO_PI * np.round((old_other - new) / TWO_PI), error
+
+
+def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, free: np.ndarray,
+                          cone: float, held: int = 0,
+                          other_branch: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Across each run of samples near a singularity, move the free rotary axis smoothly from
+    its motion before the run to its motion after it, and set the other rotary axis to the angle
+    that then comes nearest the wanted tool axis (subproblem 1 on the projection). Returns the
+    joints and the (N) mask of the samples whose joints depend on the run they are in.
+
+    ``free`` (N, 2): samples within ``cone`` rad of a singularity of each factor; there the free
+    axis is bridged in time (:func:`_bridge`) whatever the error (at most about twice the cone,
+    far less where the path passes beside the pole). Beyond the cone the exact free angle turns
+    at the tool axis's angular speed over its distance from the pole, fast at the cone's edge;
+    so each run of tool axes within ``BRIDGE_REACH[0]`` cones is first bridged whole by a quintic
+    along the tool axis's path (:func:`_bridge_along`), kept where the tool axis error it leaves
+    is at most the cone at every sample; else its runs within the next reach are tried, down to
+    the cone itself. Such a run may also end on the other solution (``other_branch``, (N, n)
+    joints, the rotary ones set), continued from there on, where that turns the free axis less:
+    a pass beside the pole nearer than the cone then keeps the free axis nearly still, the other
+    tilting through zero. A turn at rest on the pole (the tool axis still within the cone for
+    ``BRIDGE_REST`` samples or more), or a stop within ``STOP_NEAR`` cones of it where the free
+    axis would turn over ``STOP_TURN`` along the path (which would follow the stop's deceleration),
+    stays a bridge in time, turning while the tool axis stands. A run that continues the ``held``
+    samples fixed before it (a planning window's seam) is bridged at its widest reach on its
+    branch, as the window before it was. Only the first factor's distance from its pole varies
+    with the tool axis.
     """
     f = _rotary_factor(machine)
     out = q.copy()
-    for free_col, other_col, u_free, sign_free, u_other, sign_other, first in (
-            (f.col1, f.col2, f.u1, f.sign1, f.u2, f.sign2, True),
-            (f.col2, f.col1, f.u2, f.sign2, f.u1, f.sign1, False)):
-        k = 0 if first else 1
+    source = q.copy()  # the solution followed (the other one after a run that switched)
+    alternative = None if other_branch is None else other_branch.copy()
+    n = len(q)
+    rot = [f.col1, f.col2]
+    target = unit_rows(axis)
+    depends = free.any(axis=1)
+    for k, (free_col, other_col, u_free, first) in enumerate(((f.col1, f.col2, f.u1, True),
+                                                             (f.col2, f.col1, f.u2, False))):
         mask = free[:, k]
-        if not mask.any() or mask.all():
+        if mask.all():
             continue
-        out[:, free_col] = _bridge(q[:, free_col], mask)
-        rows = np.where(mask)[0]
-        target = unit_rows(axis[rows])
-        p = np.broadcast_to(np.array(machine.tool_axis), target.shape)
-        phi_free = sign_free * out[rows, free_col]
-        if first:  # q = R(u1, phi1) R(u2, phi2) p: rotate the target back by phi1, then solve phi2
-            back = _rotate(u_free, np.cos(phi_free), -np.sin(phi_free), target)
-            phi, _ = _rotation_angle(u_other, p, back)
-        else:  # q = R(u1, phi1) c with c = R(u2, phi2) p fixed: solve phi1
-            c = _rotate(u_free, np.cos(phi_free), np.sin(phi_free), p)
-            phi, _ = _rotation_angle(u_other, c, target)
-        new = sign_other * phi
-        old = q[rows, other_col]
-        out[rows, other_col] = new + TWO_PI * np.round((old - new) / TWO_PI)
-    return out
+        levels: list[np.ndarray] = []
+        rests = np.zeros(n, dtype=bool)
+        steps = distance = np.zeros(n)
+        if first and cone > 0:
+            distance = row_norm(cross_rows(target, np.broadcast_to(u_free, target.shape)))
+            levels = [distance < np.sin(r * cone) for r in BRIDGE_REACH]
+            for level in levels:
+                level[:held] = False
+            step = row_norm(np.diff(target, axis=0))
+            steps = np.concatenate([step[:1], step])
+            for a, b in true_runs(mask & (np.concatenate([[1.0], step]) < 1e-12)):
+                rests[a:b] = b - a >= BRIDGE_REST
+        reach = (levels[0] | mask) if levels else mask
+        if not reach.any():
+            continue
+        depends |= reach
+
+        def in_time(a: int, b: int) -> None:
+            """The samples of [a, b) within the cone bridged in time (:func:`_bridge`)."""
+            lo, hi = max(a - 3, 0), min(b + 3, n)  # all that _bridge reads around the run
+            inner = np.zeros(hi - lo, dtype=bool)
+            inner[a - lo:b - lo] = mask[a:b]
+            if inner.any():
+                rows = lo + np.flatnonzero(inner)
+                out[rows, free_col] = _bridge(source[lo:hi, free_col], inner)[inner]
+                out[rows, other_col], _ = _solve_other(machine, out[rows, free_col], out[rows, other_col],
+                                                       target[rows], first)
+
+        def along_path(a: int, b: int, level: int) -> None:
+            """[a, b) bridged along the path (on this solution or onto the other one), else its
+            runs within the next reach, down to the cone, bridged in time."""
+            nonlocal alternative
+            if level == len(levels) or rests[a:b].any():
+                in_time(a, b)
+                return
+            ends = [(False, source[b:b + 4, free_col], 0.0)]
+            if alternative is not None and not a == held > 0 and b < n:
+                turns = np.round((source[a - 1, rot] - alternative[b, rot]) / TWO_PI)
+                ends.append((True, alternative[b:b + 4, free_col] + TWO_PI * turns[rot.index(free_col)], turns))
+            tried = []
+            for switch, after, turns in ends if 4 <= a and b + 4 <= n else []:
+                stencil = np.concatenate([source[a - 4:a, free_col], np.zeros(b - a), after])
+                bridged = _bridge_along(stencil, 4, 4 + b - a, steps[a - 4:b + 4])
+                if bridged is None:
+                    continue
+                other, error = _solve_other(machine, bridged, out[a:b, other_col], target[a:b], first)
+                travel = float(np.abs(np.diff(np.concatenate([source[a - 1:a, free_col], bridged, after[:1]]))).sum())
+                if error.max() <= cone or (a == held > 0 and level == 0 and not switch):
+                    tried.append((travel, switch, bridged, other, turns))
+            slowest = a + int(np.argmin(steps[a:b]))
+            if steps[slowest] < STOP_SHARE * steps[a:b].max() and distance[slowest] < np.sin(STOP_NEAR * cone) \
+                    and (not tried or min(t[0] for t in tried) > STOP_TURN):
+                # the tool axis stops at the pole and the free axis must turn: a turn along the path
+                # would follow the stop's deceleration (its jerk), one in time uses the stop
+                in_time(a, b)
+                return
+            if not tried:
+                within = levels[level + 1] if level + 1 < len(levels) else mask
+                for c, d in true_runs(within[a:b]):
+                    along_path(a + c, a + d, level + 1)
+                return
+            _, switch, bridged, other, turns = min(tried, key=lambda t: t[0])
+            out[a:b, free_col], out[a:b, other_col] = bridged, other
+            if switch:  # from here on the other solution is followed, and this one is the alternative
+                shifted = alternative[b:, rot] + TWO_PI * turns
+                alternative[b:, rot] = source[b:, rot]
+                source[b:, rot] = out[b:, rot] = shifted
+
+        for a, b in true_runs(reach):
+            along_path(a, b, 0) if levels else in_time(a, b)
+    return out, depends
 
 
 def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
@@ -377,7 +523,8 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
     the other solution at a singularity, where the free rotary axis is held where it was.
     Endless rotary axes wind freely; limited ones are shifted by whole turns into range.
     Within ``singular_cone`` rad of a singularity the free axis is bridged smoothly (see
-    :func:`_bridge_singular_runs`): the tool axis may then deviate by up to about twice the cone.
+    :func:`_bridge_singular_runs`): the tool axis may then deviate by up to about twice the cone;
+    within :func:`bridge_reach` of it, where a wider bridge is kept, by at most the cone.
     ``history`` (h, 5): joints already taken for the first h samples; they are kept exactly and
     the motion continues from them (``start`` is then ``history[0]``). ``return_bridged`` also
     returns the (N) mask of bridged samples.
@@ -403,12 +550,16 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
     ref = None if start is None else np.asarray(start)[rot]
     bridged = np.zeros(len(tip), dtype=bool)
     candidates = []
+    labelled = []
     for b in range(2):
         q = np.zeros((len(tip), len(machine.joints)))
         q[:, rot] = _shift_into_range(branches[:, b], low[rot], high[rot], ref)
-        if singular_cone > 0 and free.any():
-            q = _bridge_singular_runs(machine, q, axis, _free_in_factor_order(machine, free[:, 0]))
-            bridged = free[:, 0].any(axis=1)
+        labelled.append(q)
+    for b in range(2):
+        q = labelled[b]
+        if singular_cone > 0:
+            q, bridged = _bridge_singular_runs(machine, q, axis, _free_in_factor_order(machine, free[:, 0]),
+                                               singular_cone, h, labelled[1 - b])
         if h:
             q[:h, rot] = history[:, rot]
         rot_excess = (np.maximum(low[rot] - q[:, rot], 0) + np.maximum(q[:, rot] - high[rot], 0)).max()

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fircnc.fir import chain_pulse_fraction, _subsets
-from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
+from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.rows import unit_rows
 
@@ -93,7 +93,7 @@ def joint_polynomials(machine: Machine, start: np.ndarray, end: np.ndarray, cone
     axis = unit_rows(axis)
     dense = np.linspace(0.0, 1.0, _CHECK)
     dense_axis = (start[:, None, 3:] - start[:, None, :3]) + dense[None, :, None] * (disp[:, None, 3:] - disp[:, None, :3])
-    _, free, _ = rotary_solutions(machine, dense_axis.reshape(-1, 3), cone)
+    _, free, _ = rotary_solutions(machine, dense_axis.reshape(-1, 3), bridge_reach(cone))
     near = free.any(axis=(1, 2)).reshape(m, _CHECK).any(axis=1)
     try:
         joints = inverse_kinematics(machine, tip, axis, start=start_joints).reshape(m, len(fractions), -1)

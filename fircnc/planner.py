@@ -16,7 +16,7 @@ import numpy as np
 from fircnc.errors import FircncError
 from fircnc.fir import FirChain, rest_to_rest_widths
 from fircnc.gcode import Program
-from fircnc.kinematics import UnreachableError, inverse_kinematics, rotary_solutions
+from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.pole_turns import pole_turn_dwells
 from fircnc.rows import max_last, row_norm, unit_rows
@@ -471,7 +471,7 @@ def sampled_rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine,
     pq = evaluate(plan, t)
     tip, axis = pq[:, :3], pq[:, 3:] - pq[:, :3]
     axis = unit_rows(axis)
-    _, free, _ = rotary_solutions(machine, axis, cone)
+    _, free, _ = rotary_solutions(machine, axis, bridge_reach(cone))
     singular = np.zeros(len(moves), dtype=bool)
     np.logical_or.at(singular, segment, free.any(axis=(1, 2)))
     joints = np.empty((len(t), len(machine.joints)))

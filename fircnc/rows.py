@@ -40,3 +40,9 @@ def max_last(a: np.ndarray) -> np.ndarray:
     for k in range(1, a.shape[-1]):
         np.maximum(out, a[..., k], out=out)
     return out
+
+
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """[start, stop) of each run of True in the 1-D ``mask``."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    return list(zip(np.where(edges == 1)[0].tolist(), np.where(edges == -1)[0].tolist()))

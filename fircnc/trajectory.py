@@ -15,7 +15,7 @@ import numpy as np
 from fircnc.fir import FirChain, chain_pulse_fraction
 from fircnc.kinematics import forward_kinematics, inverse_kinematics
 from fircnc.machine import Machine
-from fircnc.rows import unit_rows
+from fircnc.rows import true_runs, unit_rows
 
 BLOCK = 16384  # samples evaluated at once: bounds the memory of the (sample, move) pairs
 
@@ -190,14 +190,9 @@ def sample(plan: Plan, machine: Machine, rate: float, singular_cone: float = 0.0
     return Trajectory(t, tip, axis, joints, machine.joint_names, rate, bridged)
 
 
-RESAMPLE_MARGIN = 3  # samples recomputed on each side of a changed stretch: a jerk difference's reach
+RESAMPLE_MARGIN = 4  # samples recomputed on each side of a changed stretch: a jerk difference's reach (3),
+# and a bridge along the tool path's, whose edge derivatives come from the 4 samples beside it
 RESAMPLE_JOIN = 256  # fresh stretches closer than this are solved as one (fewer, larger solves)
-
-
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """[start, stop) of each run of True in ``mask``."""
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.where(edges == 1)[0].tolist(), np.where(edges == -1)[0].tolist()))
 
 
 def dilate(mask: np.ndarray, reach: int) -> np.ndarray:
@@ -250,13 +245,13 @@ def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate
         near = old_bridged & ~fresh & dilate(fresh, RESAMPLE_MARGIN + 1)
         if not near.any():
             break
-        for a, b in _runs(old_bridged & ~fresh):
+        for a, b in true_runs(old_bridged & ~fresh):
             if near[a:b].any():
                 fresh[a:b] = True
         fresh = dilate(fresh, RESAMPLE_MARGIN)
     else:
         return None
-    for a, b in _runs(~fresh):
+    for a, b in true_runs(~fresh):
         if 0 < a and b < len(t) and b - a < RESAMPLE_JOIN and not old_bridged[a:b].any():
             fresh[a:b] = True
     if fresh.all():
@@ -271,7 +266,7 @@ def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate
     joints[kept], bridged[kept] = old.joints[source[kept]], old.bridged[source[kept]]
     new_tip, new_axis = poses(plan, t[fresh])
     tip[fresh], axis[fresh] = new_tip, new_axis
-    for a, b in _runs(fresh):
+    for a, b in true_runs(fresh):
         before = joints[max(a - RESAMPLE_MARGIN, 0):a]
         if len(before) < RESAMPLE_MARGIN:
             if h < RESAMPLE_MARGIN - len(before):
@@ -279,8 +274,11 @@ def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate
             before = np.concatenate([history[h - (RESAMPLE_MARGIN - len(before)):], before])
         if bridged[max(a - 1, 0)] and a > 0:
             return None
-        pad_tip = np.repeat(tip[a:a + 1], len(before), axis=0)
-        pad_axis = np.repeat(axis[a:a + 1], len(before), axis=0)
+        # the poses of the joints continued where this trajectory has them (a bridge along the
+        # tool path measures the path from them), else the first fresh one repeated
+        known = min(a, len(before))
+        pad_tip = np.concatenate([np.repeat(tip[a:a + 1], len(before) - known, axis=0), tip[a - known:a]])
+        pad_axis = np.concatenate([np.repeat(axis[a:a + 1], len(before) - known, axis=0), axis[a - known:a]])
         q, run_bridged = inverse_kinematics(machine, np.concatenate([pad_tip, tip[a:b]]),
                                             np.concatenate([pad_axis, axis[a:b]]), singular_cone=singular_cone,
                                             history=before, return_bridged=True)

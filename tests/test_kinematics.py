@@ -147,3 +147,30 @@ def test_a_bridge_continues_the_motion_without_winding_the_free_axis(speed):
     assert np.abs(acc).max() <= peak
     for edge in (a - 1, b - 1):  # the first differences on both sides of each edge
         assert abs(v[edge] - v[edge - 1]) <= peak
+
+
+@pytest.mark.parametrize("miss", [0.008, 0.012, 0.02, 0.03])
+def test_a_pass_beside_the_pole_is_bridged_along_the_path_within_the_cone(miss):
+    """A/C table, the tool axis sweeping past the vertical ``miss`` rad beside it, uniformly in
+    time, cone 0.015 rad. Inside the cone the exact C turns about 165 deg; bridged along the path
+    onto the other solution it turns under 40 deg while A tilts through zero. Just outside (up to
+    three cones) C turns as far as the exact solution but never faster. Everywhere the tool axis
+    the joints give (forward kinematics) is within the cone of the wanted one, without jumps."""
+    machine = load_machine("trunnion-ac")
+    cone, n = 0.015, 2000
+    i = np.linspace(0.09, -0.09, n)
+    axis = np.column_stack([i, np.full(n, miss), np.sqrt(1 - i**2 - miss**2)])
+    tip = np.column_stack([np.linspace(4, 16, n), np.full(n, 24.0), np.zeros(n)])
+    c, a = machine.joint_names.index("C"), machine.joint_names.index("A")
+    q = inverse_kinematics(machine, tip, axis, singular_cone=cone)
+    exact = inverse_kinematics(machine, tip, axis)
+    got_tip, got_axis = forward_kinematics(machine, q)
+    np.testing.assert_allclose(got_tip, tip, atol=1e-9)
+    assert np.arccos(np.clip(np.sum(got_axis * axis, axis=1), -1, 1)).max() <= cone + 1e-9
+    turn, exact_turn = np.ptp(q[:, c]), np.ptp(exact[:, c])
+    assert np.degrees(exact_turn) > 140
+    if miss < cone:
+        assert np.degrees(turn) < 40 and np.sign(q[0, a]) != np.sign(q[-1, a])
+    else:
+        assert np.abs(np.diff(q[:, c])).max() <= np.abs(np.diff(exact[:, c])).max() + 1e-12
+    assert np.abs(np.diff(q[:, [a, c]], axis=0)).max() < 0.01  # no jump between samples

@@ -59,7 +59,7 @@ def test_closed_form_peaks_bound_the_servo_differences_tightly(name, own):
     delays = np.tile([0.1, 0.06], (len(start), 1))
     if own:
         delays = -np.sort(-rng.uniform(0.002, 0.1, size=(len(start), 2)), axis=1)
-    poly = joint_polynomials(machine, start, end, 0.005, None)
+    poly = joint_polynomials(machine, start, end, 0.001, None)  # near: within bridge_reach(cone) = 6 mrad
     ratios, holds, near, joints = polynomial_peaks(machine, poly, pulse, delays), poly.holds, poly.near, poly.start_joints
     assert holds.sum() >= 6 and not near.any()  # the others turn the tool fast for their length: measured
     for k in np.where(holds)[0]:

@@ -20,7 +20,7 @@ def near_pole_line(miss: float) -> str:
     return "\n".join(moves_to_gcode(tip, axis, 1800, rapid_first=False)) + "\n"
 
 
-@pytest.mark.parametrize("miss", [0.006, 0.02])
+@pytest.mark.parametrize("miss", [0.016, 0.02])  # just outside the cone (0.015 rad)
 def test_refinement_is_faster_and_within_bounds(tmp_path, miss):
     machine = load_machine("trunnion-ac")
     program = parse_program(write_program(tmp_path, near_pole_line(miss)), machine)
@@ -31,6 +31,26 @@ def test_refinement_is_faster_and_within_bounds(tmp_path, miss):
     # no move slower than the repair left it, except by the small cuts a trial gives neighbours
     assert np.all(refined.feed_scale <= plain.feed_scale * 1.05)
     traj = refined.trajectory
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
+    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+
+
+@pytest.mark.parametrize("miss", [0.006, 0.012])
+def test_a_pass_beside_the_pole_within_the_cone_costs_little(tmp_path, miss):
+    """A line whose tool axis passes inside the cone beside the A/C table's pole: the free C is
+    bridged along the path onto the other solution (it stays nearly still while A tilts through
+    zero), so the line plans within 7 % of the same line straight through the pole (the bridge
+    that followed C's branch took 1.74 s at 6 mrad, after refinement, against 0.83 s), every
+    sample within the limits and tolerances (brute force)."""
+    machine = load_machine("trunnion-ac")
+    options = PlanOptions.for_machine(machine)
+    through = plan_window(parse_program(write_program(tmp_path, near_pole_line(0.0)), machine), machine, options)
+    program = parse_program(write_program(tmp_path, near_pole_line(miss)), machine)
+    beside = plan_window(program, machine, options)
+    assert beside.plan.duration <= 1.07 * through.plan.duration
+    traj = beside.trajectory
     assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
     assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
     axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)

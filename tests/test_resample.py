@@ -65,7 +65,9 @@ def test_reused_samples_equal_a_full_sampling(tmp_path, miss, changed):
     np.testing.assert_allclose(traj.t, full.t)
     np.testing.assert_allclose(traj.tip, full.tip, atol=1e-9)
     np.testing.assert_allclose(traj.axis, full.axis, atol=1e-9)
-    np.testing.assert_allclose(traj.joints, full.joints, atol=1e-9)
+    # a bridge along the tool path takes its edge derivatives from the samples beside it, which
+    # amplifies their rounding (1e-16 at the same instants) to about 1e-10 rad (3e-9 mm) there
+    np.testing.assert_allclose(traj.joints, full.joints, atol=1e-8)
     np.testing.assert_array_equal(traj.bridged, full.bridged)
 
 

@@ -155,7 +155,7 @@ def test_blocks_arrive_while_planning_proceeds():
     import fircnc
 
     passes = []
-    planned = fircnc.stream(SAMPLES / "wavy-raster.nc", progress=lambda stage, step, of: passes.append(stage),
+    planned = fircnc.stream(SAMPLES / "dense-spiral.nc", progress=lambda stage, step, of: passes.append(stage),
                             window=40)
     seen = []
     for block in planned:
