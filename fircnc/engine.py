@@ -36,7 +36,8 @@ from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start
 SEAM_REACH = 4  # a window may grow to this many times its size to put its seam clear of a singularity
 SEAM_REACH_MOVES = 200  # a small one further, to this many moves, where a clear seam lies there
-HISTORY_TICKS = 3  # joints carried into the next window: enough for the jerk's finite difference
+MAX_BACKTRACKS = 4  # a window planned again after stuck seams at most this often, each time a window longer
+HISTORY_TICKS = 4  # joints carried into the next window: the jerk's finite difference (3), a bridge along the path (4)
 
 
 @dataclass(frozen=True)
@@ -185,7 +186,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
     # its motion (a stuck seam), the last window is planned again, longer, from where it began
     held: _Held | None = None
     beyond: int | None = None  # a window planned again must end after this move (of its buffer)
-    backtracked_at = -1
+    backtracks: dict[int, int] = {}  # times the window starting after this many committed moves was planned again
 
     def fill(need: int) -> None:
         nonlocal buffer, exhausted
@@ -240,9 +241,9 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             lasting = min(too_long.moves, end - frozen - 1)
             continue
         except StuckSeam:
-            if held is None or backtracked_at == held.before[4]:
+            if held is None or backtracks.get(held.before[4], 0) >= MAX_BACKTRACKS:
                 raise
-            backtracked_at = held.before[4]
+            backtracks[held.before[4]] = backtracks.get(held.before[4], 0) + 1
             buffer = join_programs(held.dropped, buffer)
             _, fixed, history, first_move, committed_moves = held.before
             beyond, held, lasting = held.end, None, None

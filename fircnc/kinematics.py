@@ -350,8 +350,12 @@ def _bridge_along(values: np.ndarray, a: int, b: int, steps: np.ndarray) -> np.n
         x = along[idx - (left - 3)] - along[edge - (left - 3)]
         if np.min(np.abs(np.diff(x))) < 1e-12:
             return 0.0, 0.0
-        c = np.polyfit(x / span, values[idx], 3)
-        return float(c[2]) / span, 2.0 * float(c[1]) / span**2
+        y = values[idx]  # Newton's divided differences of the cubic, its derivatives at x[0] = 0
+        f01, f12, f23 = (y[1] - y[0]) / x[1], (y[2] - y[1]) / (x[2] - x[1]), (y[3] - y[2]) / (x[3] - x[2])
+        f012, f123 = (f12 - f01) / x[2], (f23 - f12) / (x[3] - x[1])
+        f0123 = (f123 - f012) / x[3]
+        return (float(f01 - x[1] * f012 + x[1] * x[2] * f0123),
+                float(2.0 * f012 - 2.0 * (x[1] + x[2]) * f0123))
 
     v0, a0 = slopes(left, -1)
     v1, a1 = slopes(right, 1)
@@ -423,9 +427,9 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
     ``BRIDGE_REST`` samples or more), or a stop within ``STOP_NEAR`` cones of it where the free
     axis would turn over ``STOP_TURN`` along the path (which would follow the stop's deceleration),
     stays a bridge in time, turning while the tool axis stands. A run that continues the ``held``
-    samples fixed before it (a planning window's seam) is bridged at its widest reach on its
-    branch, as the window before it was. Only the first factor's distance from its pole varies
-    with the tool axis.
+    samples fixed before it (a planning window's seam) is bridged at its widest reach, as the
+    window before it was, to the end that turns the free axis less. Only the first factor's
+    distance from its pole varies with the tool axis.
     """
     f = _rotary_factor(machine)
     out = q.copy()
@@ -476,7 +480,7 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
                 in_time(a, b)
                 return
             ends = [(False, source[b:b + 4, free_col], 0.0)]
-            if alternative is not None and not a == held > 0 and b < n:
+            if alternative is not None and b < n:
                 turns = np.round((source[a - 1, rot] - alternative[b, rot]) / TWO_PI)
                 ends.append((True, alternative[b:b + 4, free_col] + TWO_PI * turns[rot.index(free_col)], turns))
             tried = []
@@ -487,7 +491,7 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
                     continue
                 other, error = _solve_other(machine, bridged, out[a:b, other_col], target[a:b], first)
                 travel = float(np.abs(np.diff(np.concatenate([source[a - 1:a, free_col], bridged, after[:1]]))).sum())
-                if error.max() <= cone or (a == held > 0 and level == 0 and not switch):
+                if error.max() <= cone or (a == held > 0 and level == 0):
                     tried.append((travel, switch, bridged, other, turns))
             slowest = a + int(np.argmin(steps[a:b]))
             if steps[slowest] < STOP_SHARE * steps[a:b].max() and distance[slowest] < np.sin(STOP_NEAR * cone) \

@@ -740,10 +740,10 @@ class _Window:
             raise WindowTooLong(max(fit, 1))  # the engine plans fewer moves at once
         if ticks > HARD_SAMPLE_LIMIT * budget:
             slow = int(np.argmax(scale))
-            if scale[slow] > 10.0:
-                raise FircncError(f"the joint limits would need the feed cut to {100 / scale[slow]:.2g} % of "
-                                  f"programmed (a singularity or a move the machine cannot follow)", program.source,
-                                  int(plan.lines[slow]))
+            if scale[slow] > 10.0:  # after a seam the last window, planned again longer, may help
+                raise (StuckSeam if frozen else FircncError)(
+                    f"the joint limits would need the feed cut to {100 / scale[slow]:.2g} % of programmed "
+                    f"(a singularity or a move the machine cannot follow)", program.source, int(plan.lines[slow]))
             raise FircncError(f"a move lasting {plan.duration - plan.start[0]:.0f} s is too long to sample in one "
                               f"window (at most {HARD_SAMPLE_LIMIT * budget / rate:.0f} s at {rate:g} Hz: split it)",
                               program.source, int(plan.lines[-1]))

@@ -214,8 +214,9 @@ def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate
     the same pulse and filters in both plans and the same shift of its start, a whole number of
     ticks: then the two samples are the same instant of the same motion. The others, with
     :data:`RESAMPLE_MARGIN` samples on each side and the whole of any bridged run they touch, are
-    evaluated and solved afresh, continuing the joints before them (``history`` (h, n_joints)
-    holds those before the first tick). Returns the samples and, per sample, the index of the old
+    evaluated and solved afresh, continuing the joints before them. ``history`` (h, n_joints):
+    the joints already emitted at the first h ticks, as for :func:`sample`; those samples are never
+    solved again (``old`` holds them). Returns the samples and, per sample, the index of the old
     sample it reuses (-1: computed); None where that cannot be done exactly (the plans' ticks do
     not line up, a changed stretch at the very start, a joint turn that does not join up).
     ``old_range``: :func:`active_range` of ``old_plan`` at ``old.t``, where already known.
@@ -254,9 +255,12 @@ def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate
     for a, b in true_runs(~fresh):
         if 0 < a and b < len(t) and b - a < RESAMPLE_JOIN and not old_bridged[a:b].any():
             fresh[a:b] = True
-    if fresh.all():
-        return None
     h = 0 if history is None else len(history)
+    if fresh[:h].any() and not np.array_equal(old.joints[:h], history):
+        return None  # the old samples must hold the emitted ones
+    fresh[:h] = False  # already emitted: the motion continues from them
+    if fresh.all() or not fresh.any():
+        return None
     tip = np.empty((len(t), 3))
     axis = np.empty((len(t), 3))
     joints = np.empty((len(t), old.joints.shape[1]))
@@ -267,18 +271,10 @@ def resample(old_plan: Plan, old: Trajectory, plan: Plan, machine: Machine, rate
     new_tip, new_axis = poses(plan, t[fresh])
     tip[fresh], axis[fresh] = new_tip, new_axis
     for a, b in true_runs(fresh):
-        before = joints[max(a - RESAMPLE_MARGIN, 0):a]
-        if len(before) < RESAMPLE_MARGIN:
-            if h < RESAMPLE_MARGIN - len(before):
-                return None
-            before = np.concatenate([history[h - (RESAMPLE_MARGIN - len(before)):], before])
-        if bridged[max(a - 1, 0)] and a > 0:
-            return None
-        # the poses of the joints continued where this trajectory has them (a bridge along the
-        # tool path measures the path from them), else the first fresh one repeated
-        known = min(a, len(before))
-        pad_tip = np.concatenate([np.repeat(tip[a:a + 1], len(before) - known, axis=0), tip[a - known:a]])
-        pad_axis = np.concatenate([np.repeat(axis[a:a + 1], len(before) - known, axis=0), axis[a - known:a]])
+        if a < RESAMPLE_MARGIN or (bridged[a - 1] and a > h):
+            return None  # a changed stretch at the very start, or one that would cut a bridged run
+        before = joints[a - RESAMPLE_MARGIN:a]
+        pad_tip, pad_axis = tip[a - RESAMPLE_MARGIN:a], axis[a - RESAMPLE_MARGIN:a]
         q, run_bridged = inverse_kinematics(machine, np.concatenate([pad_tip, tip[a:b]]),
                                             np.concatenate([pad_axis, axis[a:b]]), singular_cone=singular_cone,
                                             history=before, return_bridged=True)

@@ -82,3 +82,23 @@ def test_misaligned_ticks_reuse_nothing_after_the_change(tmp_path):
         assert np.all(source[after] < 0)
         full = sample(new_plan, machine, RATE, singular_cone=cone)
         np.testing.assert_allclose(traj.joints, full.joints, atol=1e-9)
+
+
+@pytest.mark.parametrize("miss", [0.05, 0.004])
+@pytest.mark.parametrize("changed", [[0], [1, 2]])
+def test_the_emitted_history_is_kept_and_continued(tmp_path, miss, changed):
+    """A window's samples begin with the joints the last window emitted (``history``, the first
+    ticks): a stretch solved again near the start must keep them and continue from them, as a
+    full sampling does (it used to solve them again as if they came after the history, so the
+    measured motion was not the one emitted: a seam's jump went unmeasured)."""
+    machine, cone, old_plan, new_plan = plans(tmp_path, miss, changed, aligned=True)
+    emitted = sample(old_plan, machine, RATE, singular_cone=cone).joints[:4] + 1e-6  # not the plan's own
+    old = sample(old_plan, machine, RATE, singular_cone=cone, history=emitted)
+    full = sample(new_plan, machine, RATE, singular_cone=cone, history=emitted)
+    np.testing.assert_array_equal(full.joints[:4], emitted)
+    result = resample(old_plan, old, new_plan, machine, RATE, cone, 0, emitted)
+    if result is None:
+        return
+    traj, _ = result
+    np.testing.assert_array_equal(traj.joints[:4], emitted)
+    np.testing.assert_allclose(traj.joints, full.joints, atol=1e-8)
