@@ -322,6 +322,28 @@ def test_a_window_whose_seam_the_next_cannot_continue_is_planned_again_longer():
     assert len(result.plan.pulse) == program.move_count
 
 
+def test_seams_beside_the_pole_continue_the_emitted_motion():
+    """tests/data/trunnion-ac-seam-near-pole.nc (a random program the fuzz found), 3-move windows
+    in contour mode: the seams fall where the free axis is bridged. A window re-measuring a
+    stretch at its start solved the emitted ticks again, so it measured a motion that was not the
+    one emitted: the output jumped at a seam (jerk 1,650 times Y's limit). Every sample of the
+    whole output is within the limits and tolerances (brute force, across the seams)."""
+    from conftest import fd_ratios
+    from fircnc.engine import plan_program
+    from fircnc.gcode import parse_program
+
+    machine = load_machine("trunnion-ac")
+    program = parse_program(Path(__file__).parent / "data" / "trunnion-ac-seam-near-pole.nc", machine)
+    options = PlanOptions.for_machine(machine, tolerance_mode="contour", window=3)
+    result = plan_program(program, machine, options)
+    traj = result.trajectory
+    assert result.windows > 2
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
+    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+
+
 def test_exact_stop_scaling_converges_where_a_move_answers_its_slow_downs_weakly():
     """tests/data/mixed-bc-weak-exact-stop.nc (a random program the fuzz found), 10-move windows:
     a move whose exact-stop ratio fell by only 0.05 % for each 0.25 % slow-down crept towards its
