@@ -157,12 +157,15 @@ def _moves_within(program: Program, machine: Machine, options: PlanOptions, froz
 
 @dataclass(frozen=True)
 class _Held:
-    """A planned window's block not yet handed on, the engine's state before it was planned
-    (buffer, fixed prefix, history, first move, committed moves), the moves it planned (``end``,
-    in that buffer) and the moves of that buffer the next one dropped."""
+    """A planned window's block not yet handed on; the engine's state before it was planned
+    (its fixed prefix, history, first move of its buffer and moves committed before it), the
+    moves it planned (``end``, in its buffer) and those of its buffer the next window dropped."""
 
     block: Block
-    before: tuple
+    fixed: FixedPrefix | None
+    history: np.ndarray
+    first_move: int
+    committed_moves: int
     end: int
     dropped: Program
 
@@ -198,7 +201,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
                 buffer = piece if buffer is None else join_programs(buffer, piece)
 
     while True:
-        before = (buffer, fixed, history, first_move, committed_moves)
+        before = (fixed, history, first_move, committed_moves)
         frozen = 0 if fixed is None else len(fixed.pulse)
         far = frozen + max(SEAM_REACH * window, SEAM_REACH_MOVES)
         fill(far + 1 if fixed is not None else max(LOOKAHEAD_WINDOWS * window, far + 1))
@@ -207,7 +210,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         reach = frozen + SEAM_REACH * window
         end = buffer.move_count if exhausted and buffer.move_count <= frozen + window else None
         # the blend may bring the tool axis nearer the singularity than the program by the
-        # tolerance; the free axis is bridged within the cone
+        # tolerance; the free axis may be bridged within bridge_reach(cone)
         tolerance = np.nanmax(np.append(buffer.orientation_tolerance, options.orientation_tolerance))
         seam_margin = bridge_reach(cone) + float(tolerance) + 0.005
         if end is None:
@@ -241,11 +244,11 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
             lasting = min(too_long.moves, end - frozen - 1)
             continue
         except StuckSeam:
-            if held is None or backtracks.get(held.before[4], 0) >= MAX_BACKTRACKS:
+            if held is None or backtracks.get(held.committed_moves, 0) >= MAX_BACKTRACKS:
                 raise
-            backtracks[held.before[4]] = backtracks.get(held.before[4], 0) + 1
+            backtracks[held.committed_moves] = backtracks.get(held.committed_moves, 0) + 1
             buffer = join_programs(held.dropped, buffer)
-            _, fixed, history, first_move, committed_moves = held.before
+            fixed, history, first_move, committed_moves = held.fixed, held.history, held.first_move, held.committed_moves
             beyond, held, lasting = held.end, None, None
             continue
         plan = result.plan
@@ -292,7 +295,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
                             scale=result.feed_scale[keep_from:end], origin=float(plan.start[keep_from]),
                             check_from=next_from, history=history,
                             delays=None if plan.delays is None else plan.delays[keep_from:end])
-        held = _Held(block, before, end, program_slice(buffer, 0, keep_from))
+        held = _Held(block, *before, end, program_slice(buffer, 0, keep_from))
         buffer = program_slice(buffer, keep_from, buffer.move_count)
         first_move += keep_from
 
