@@ -366,13 +366,11 @@ def _bridge_along(values: np.ndarray, a: int, b: int, steps: np.ndarray) -> np.n
 def _hermite5(s: np.ndarray, y0: float, d0: float, c0: float, y1: float, d1: float, c1: float) -> np.ndarray:
     """Quintic Hermite at s in [0, 1]: value, first and second derivative (per unit of s) y0, d0,
     c0 at s = 0 and y1, d1, c1 at s = 1."""
-    h0 = 1 - 10 * s**3 + 15 * s**4 - 6 * s**5
-    h1 = s - 6 * s**3 + 8 * s**4 - 3 * s**5
-    h2 = 0.5 * (s**2 - 3 * s**3 + 3 * s**4 - s**5)
-    h3 = 10 * s**3 - 15 * s**4 + 6 * s**5
-    h4 = -4 * s**3 + 7 * s**4 - 3 * s**5
-    h5 = 0.5 * (s**3 - 2 * s**4 + s**5)
-    return y0 * h0 + d0 * h1 + c0 * h2 + y1 * h3 + d1 * h4 + c1 * h5
+    # the same polynomial by its coefficients in s (Horner): no float powers of the whole array
+    c3 = 10 * (y1 - y0) - 6 * d0 - 4 * d1 - 1.5 * c0 + 0.5 * c1
+    c4 = -15 * (y1 - y0) + 8 * d0 + 7 * d1 + 1.5 * c0 - c1
+    c5 = 6 * (y1 - y0) - 3 * d0 - 3 * d1 - 0.5 * c0 + 0.5 * c1
+    return y0 + s * (d0 + s * (0.5 * c0 + s * (c3 + s * (c4 + s * c5))))
 
 
 def bridge_reach(cone: float) -> float:

@@ -174,3 +174,19 @@ def test_a_pass_beside_the_pole_is_bridged_along_the_path_within_the_cone(miss):
     else:
         assert np.abs(np.diff(q[:, c])).max() <= np.abs(np.diff(exact[:, c])).max() + 1e-12
     assert np.abs(np.diff(q[:, [a, c]], axis=0)).max() < 0.01  # no jump between samples
+
+
+def test_quintic_hermite_meets_its_end_conditions():
+    """_hermite5 (the bridges' quintic): value, first and second derivative at both ends are
+    the ones asked for (derivatives by central differences of the polynomial)."""
+    from fircnc.kinematics import _hermite5
+
+    rng = np.random.default_rng(5)
+    h = 1e-4
+    for _ in range(5):
+        y0, d0, c0, y1, d1, c1 = rng.normal(size=6) * [3, 1, 1, 3, 1, 1]
+        f = lambda s: _hermite5(np.atleast_1d(s), y0, d0, c0, y1, d1, c1)[0]  # noqa: E731
+        for s, y, d, c in ((0.0, y0, d0, c0), (1.0, y1, d1, c1)):
+            assert abs(f(s) - y) < 1e-12
+            assert abs((f(s + h) - f(s - h)) / (2 * h) - d) < 1e-6
+            assert abs((f(s + h) - 2 * f(s) + f(s - h)) / h**2 - c) < 1e-4
