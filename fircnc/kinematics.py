@@ -418,7 +418,9 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
     so each run of tool axes within ``BRIDGE_REACH[0]`` cones is first bridged whole by a quintic
     along the tool axis's path (:func:`_bridge_along`), kept where the tool axis error it leaves
     is at most the cone at every sample; else its runs within the next reach are tried, down to
-    the cone itself. Such a run may also end on the other solution (``other_branch``, (N, n)
+    the cone itself; a bridge whose free axis has a larger third difference over the run than
+    the motion it replaces is not kept either (a run with a stop beside the pole on head-bc). Such
+    a run may also end on the other solution (``other_branch``, (N, n)
     joints, the rotary ones set), continued from there on, where that turns the free axis less:
     a pass beside the pole nearer than the cone then keeps the free axis nearly still, the other
     tilting through zero. A turn at rest on the pole (the tool axis still within the cone for
@@ -491,6 +493,15 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
                 travel = float(np.abs(np.diff(np.concatenate([source[a - 1:a, free_col], bridged, after[:1]]))).sum())
                 if error.max() <= cone or (a == held > 0 and level == 0):
                     tried.append((travel, switch, bridged, other, turns))
+            if tried and not a == held > 0:  # kept only where it is smoother than the motion it replaces
+                lo, hi = a - 3, min(b + 3, n)
+                best = min(tried, key=lambda t: t[0])
+                trial = source[lo:hi, free_col].copy()
+                trial[3:3 + b - a] = best[2]
+                if best[1]:
+                    trial[3 + b - a:] = alternative[b:hi, free_col] + TWO_PI * best[4][rot.index(free_col)]
+                if np.abs(np.diff(trial, 3)).max() > np.abs(np.diff(source[lo:hi, free_col], 3)).max():
+                    tried = []
             slowest = a + int(np.argmin(steps[a:b]))
             if steps[slowest] < STOP_SHARE * steps[a:b].max() and distance[slowest] < np.sin(STOP_NEAR * cone) \
                     and (not tried or min(t[0] for t in tried) > STOP_TURN):
