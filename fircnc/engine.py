@@ -26,7 +26,7 @@ import numpy as np
 
 from fircnc.fir import FirChain
 from fircnc.gcode import Program, join_programs, program_slice
-from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
+from fircnc.kinematics import BRIDGE_STENCIL, UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.planner import (FixedPrefix, PlanOptions, StuckSeam, WindowPlan, WindowTooLong, plan_window,
                              programmed_pulses, waypoints_pq)
@@ -37,7 +37,7 @@ LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary tur
 SEAM_REACH = 4  # a window may grow to this many times its size to put its seam clear of a singularity
 SEAM_REACH_MOVES = 200  # a small one further, to this many moves, where a clear seam lies there
 MAX_BACKTRACKS = 4  # a window planned again after stuck seams at most this often, each time a window longer
-HISTORY_TICKS = 4  # joints carried into the next window: the jerk's finite difference (3), a bridge along the path (4)
+HISTORY_TICKS = max(3, BRIDGE_STENCIL)  # joints carried on: the jerk's finite difference, a path bridge's stencil
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ _SINGULAR = 1e-9
 BRIDGE_RAMP = 100  # samples over which a free axis at the start or end of a run ramps
 BRIDGE_TURN = np.pi / 4  # rad a fast free axis at an edge of a long bridged run travels on while it comes to rest
 BRIDGE_REACH = (3.0, 2.0, 1.5)  # distances from a singularity (in cones) within which a wider bridge is tried
+BRIDGE_STENCIL = 4  # samples beside a bridge along the path from which its edge derivatives come
 BRIDGE_REST = 10  # samples of a tool axis at rest within the cone that make a turn at rest
 STOP_SHARE = 0.01  # a run whose tool axis moves this much slower somewhere than its fastest stops there
 STOP_TURN = np.radians(10.0)  # a run with a stop is bridged along the path only if its free axis turns less
@@ -279,8 +280,7 @@ def _bridge(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
     longer run (a slower feed)."""
     out = values.copy()
     n = len(values)
-    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    for start, stop in zip(np.where(edges == 1)[0], np.where(edges == -1)[0]):
+    for start, stop in true_runs(mask):
         left, right = start - 1, stop
         if left < 0 and right >= n:
             continue
@@ -330,15 +330,16 @@ def _bridge_along(values: np.ndarray, a: int, b: int, steps: np.ndarray) -> np.n
     """The (b - a) samples that replace [a, b) of ``values``: the quintic in the path parameter
     (the tool axis's path, ``steps`` (N) rad from each sample's predecessor) that continues
     value, first and second derivative with respect to it on both sides; None where the run has
-    fewer than four samples on a side. A quintic along the path, not in time, keeps the bridge's
+    fewer than :data:`BRIDGE_STENCIL` (4) samples on a side. A quintic along the path, not in time, keeps the bridge's
     shape on the tool path when the feed changes, so the joint's speed follows the feed (the
     feed scaling's premise). Only the four samples on each side are read, and the path is summed
     from there: a stretch solved again on its own gives the same joints."""
     left, right = a - 1, b
-    if left < 3 or right + 3 >= len(values):
+    w = BRIDGE_STENCIL - 1  # samples beyond an edge in its polynomial
+    if left < w or right + w >= len(values):
         return None
-    along = np.concatenate([[0.0], np.cumsum(steps[left - 2:right + 4])])  # from sample left - 3
-    start, span = along[3], along[right - left + 3] - along[3]
+    along = np.concatenate([[0.0], np.cumsum(steps[left - w + 1:right + w + 1])])  # from sample left - w
+    start, span = along[w], along[right - left + w] - along[w]
     if span <= 0:
         return None
 
@@ -347,7 +348,7 @@ def _bridge_along(values: np.ndarray, a: int, b: int, steps: np.ndarray) -> np.n
         beyond it (``away`` = -1 or +1): exact to O(h^3) and O(h^2), so the joins add no jerk
         spike at speed; zero where the path stands still there."""
         idx = edge + away * np.arange(4)
-        x = along[idx - (left - 3)] - along[edge - (left - 3)]
+        x = along[idx - (left - w)] - along[edge - (left - w)]
         if np.min(np.abs(np.diff(x))) < 1e-12:
             return 0.0, 0.0
         y = values[idx]  # Newton's divided differences of the cubic, its derivatives at x[0] = 0
@@ -359,7 +360,7 @@ def _bridge_along(values: np.ndarray, a: int, b: int, steps: np.ndarray) -> np.n
 
     v0, a0 = slopes(left, -1)
     v1, a1 = slopes(right, 1)
-    u = (along[4:b - left + 3] - start) / span
+    u = (along[w + 1:b - left + w] - start) / span
     return _hermite5(u, values[left], v0 * span, a0 * span**2, values[right], v1 * span, a1 * span**2)
 
 
@@ -432,6 +433,7 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
     distance from its pole varies with the tool axis.
     """
     f = _rotary_factor(machine)
+    S = BRIDGE_STENCIL
     out = q.copy()
     source = q.copy()  # the solution followed (the other one after a run that switched)
     alternative = None if other_branch is None else other_branch.copy()
@@ -479,28 +481,27 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
             if level == len(levels) or rests[a:b].any():
                 in_time(a, b)
                 return
-            ends = [(False, source[b:b + 4, free_col], 0.0)]
-            if alternative is not None and b < n:
-                turns = np.round((source[a - 1, rot] - alternative[b, rot]) / TWO_PI)
-                ends.append((True, alternative[b:b + 4, free_col] + TWO_PI * turns[rot.index(free_col)], turns))
+            ends = []
+            if S <= a and b + S <= n:  # the stencil fits: this solution, and the other one from b on
+                ends.append((False, source[b:b + S, free_col], 0.0))
+                if alternative is not None:
+                    turns = np.round((source[a - 1, rot] - alternative[b, rot]) / TWO_PI)
+                    ends.append((True, alternative[b:b + S, free_col] + TWO_PI * turns[rot.index(free_col)], turns))
             tried = []
-            for switch, after, turns in ends if 4 <= a and b + 4 <= n else []:
-                stencil = np.concatenate([source[a - 4:a, free_col], np.zeros(b - a), after])
-                bridged = _bridge_along(stencil, 4, 4 + b - a, steps[a - 4:b + 4])
+            for switch, after, turns in ends:
+                # the free axis over [a - S, b + S): the samples before, the bridge, those after
+                stencil = np.concatenate([source[a - S:a, free_col], np.zeros(b - a), after])
+                bridged = _bridge_along(stencil, S, S + b - a, steps[a - S:b + S])
                 if bridged is None:
                     continue
+                stencil[S:S + b - a] = bridged
                 other, error = _solve_other(machine, bridged, out[a:b, other_col], target[a:b], first)
-                travel = float(np.abs(np.diff(np.concatenate([source[a - 1:a, free_col], bridged, after[:1]]))).sum())
+                travel = float(np.abs(np.diff(stencil[S - 1:S + b - a + 1])).sum())
                 if error.max() <= cone or (a == held > 0 and level == 0):
-                    tried.append((travel, switch, bridged, other, turns))
+                    tried.append((travel, switch, bridged, other, turns, stencil))
             if tried and not a == held > 0:  # kept only where it is smoother than the motion it replaces
-                lo, hi = a - 3, min(b + 3, n)
-                best = min(tried, key=lambda t: t[0])
-                trial = source[lo:hi, free_col].copy()
-                trial[3:3 + b - a] = best[2]
-                if best[1]:
-                    trial[3 + b - a:] = alternative[b:hi, free_col] + TWO_PI * best[4][rot.index(free_col)]
-                if np.abs(np.diff(trial, 3)).max() > np.abs(np.diff(source[lo:hi, free_col], 3)).max():
+                smoothest = np.abs(np.diff(source[a - 3:b + 3, free_col], 3)).max()
+                if np.abs(np.diff(min(tried, key=lambda t: t[0])[5][S - 3:S + b - a + 3], 3)).max() > smoothest:
                     tried = []
             slowest = a + int(np.argmin(steps[a:b]))
             if steps[slowest] < STOP_SHARE * steps[a:b].max() and distance[slowest] < np.sin(STOP_NEAR * cone) \
@@ -514,7 +515,7 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
                 for c, d in true_runs(within[a:b]):
                     along_path(a + c, a + d, level + 1)
                 return
-            _, switch, bridged, other, turns = min(tried, key=lambda t: t[0])
+            _, switch, bridged, other, turns, _ = min(tried, key=lambda t: t[0])
             out[a:b, free_col], out[a:b, other_col] = bridged, other
             if switch:  # from here on the other solution is followed, and this one is the alternative
                 shifted = alternative[b:, rot] + TWO_PI * turns
@@ -563,16 +564,14 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
     ref = None if start is None else np.asarray(start)[rot]
     bridged = np.zeros(len(tip), dtype=bool)
     candidates = []
-    labelled = []
-    for b in range(2):
-        q = np.zeros((len(tip), len(machine.joints)))
+    labelled = [np.zeros((len(tip), len(machine.joints))) for _ in range(2)]  # each solution, in range
+    for b, q in enumerate(labelled):
         q[:, rot] = _shift_into_range(branches[:, b], low[rot], high[rot], ref)
-        labelled.append(q)
+    free_order = _free_in_factor_order(machine, free[:, 0])
     for b in range(2):
         q = labelled[b]
         if singular_cone > 0:
-            q, bridged = _bridge_singular_runs(machine, q, axis, _free_in_factor_order(machine, free[:, 0]),
-                                               singular_cone, h, labelled[1 - b])
+            q, bridged = _bridge_singular_runs(machine, q, axis, free_order, singular_cone, h, labelled[1 - b])
         if h:
             q[:h, rot] = history[:, rot]
         rot_excess = (np.maximum(low[rot] - q[:, rot], 0) + np.maximum(q[:, rot] - high[rot], 0)).max()

@@ -19,7 +19,7 @@ from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.pole_turns import pole_turn_dwells
-from fircnc.rows import max_last, row_norm, unit_rows
+from fircnc.rows import max_last, row_norm, true_runs, unit_rows
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
 from fircnc.trajectory import (Plan, Trajectory, active_range, dilate, evaluate, first_tick_at, layout, poses,
@@ -419,9 +419,8 @@ def near_groups(near: np.ndarray, plan: Plan, rate: float) -> tuple[list[tuple[i
     there), for runs of at most :data:`GROUP_SAMPLES` ticks at ``rate`` Hz; and the mask of the
     near moves in longer runs, which are measured one by one and then in the whole plan (a long
     run re-sampled at every step of the feed scaling would cost more than that)."""
-    edges = np.diff(np.concatenate([[0], dilate(near, 1).astype(np.int8), [0]]))
     groups, long = [], np.zeros(len(near), dtype=bool)
-    for a, b in zip(np.where(edges == 1)[0].tolist(), np.where(edges == -1)[0].tolist()):
+    for a, b in true_runs(dilate(near, 1)):
         if (plan.end[b - 1] - plan.start[a]) * rate <= GROUP_SAMPLES:
             groups.append((a, b))
         else:

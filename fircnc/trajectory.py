@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fircnc.fir import FirChain, chain_pulse_fraction
-from fircnc.kinematics import forward_kinematics, inverse_kinematics
+from fircnc.kinematics import BRIDGE_STENCIL, forward_kinematics, inverse_kinematics
 from fircnc.machine import Machine
 from fircnc.rows import true_runs, unit_rows
 
@@ -190,8 +190,8 @@ def sample(plan: Plan, machine: Machine, rate: float, singular_cone: float = 0.0
     return Trajectory(t, tip, axis, joints, machine.joint_names, rate, bridged)
 
 
-RESAMPLE_MARGIN = 4  # samples recomputed on each side of a changed stretch: a jerk difference's reach (3),
-# and a bridge along the tool path's, whose edge derivatives come from the 4 samples beside it
+RESAMPLE_MARGIN = max(3, BRIDGE_STENCIL)  # samples recomputed on each side of a changed stretch: a jerk
+# difference's reach, and a bridge along the tool path's, whose edge derivatives come from the samples beside it
 RESAMPLE_JOIN = 256  # fresh stretches closer than this are solved as one (fewer, larger solves)
 
 

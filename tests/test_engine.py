@@ -273,6 +273,25 @@ def test_the_exact_stop_on_own_filters_is_kept_where_it_beats_the_blend():
     assert blended.plan.duration <= 1.01 * stopped.plan.duration
 
 
+def _plan_data(machine_name: str, data_file: str, **options):
+    """A program of tests/data planned whole on a bundled machine: (result, program, machine, options)."""
+    from fircnc.engine import plan_program
+    from fircnc.gcode import parse_program
+
+    machine = load_machine(machine_name)
+    program = parse_program(Path(__file__).parent / "data" / data_file, machine)
+    opts = PlanOptions.for_machine(machine, **options)
+    return plan_program(program, machine, opts), program, machine, opts
+
+
+def _assert_traj_within_bounds(traj, program, machine, options):
+    """Every sample of ``traj`` within the joint limits and tolerances, by brute force."""
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
+    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+
+
 @pytest.mark.parametrize("pole_turns", [False, True])
 def test_a_seam_where_c_had_to_change_solution_plans_with_small_windows(pole_turns):
     """tests/data/head-bc-branch-seam.nc with 3-move windows: the committed motion of a window
@@ -283,18 +302,9 @@ def test_a_seam_where_c_had_to_change_solution_plans_with_small_windows(pole_tur
     deg it plans, every sample within the joint limits and tolerances (brute force)."""
     from pathlib import Path
 
-    from conftest import fd_ratios
-    from fircnc.engine import plan_program
-    from fircnc.gcode import parse_program
-
-    machine = load_machine("head-bc")
-    program = parse_program(Path(__file__).parent / "data" / "head-bc-branch-seam.nc", machine)
-    options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=3, pole_turns=pole_turns)
-    traj = plan_program(program, machine, options).trajectory
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
-    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+    result, program, machine, options = _plan_data("head-bc", "head-bc-branch-seam.nc", tolerance_mode="corner",
+                                                   window=3, pole_turns=pole_turns)
+    _assert_traj_within_bounds(result.trajectory, program, machine, options)
 
 
 def test_a_window_whose_seam_the_next_cannot_continue_is_planned_again_longer():
@@ -304,19 +314,10 @@ def test_a_window_whose_seam_the_next_cannot_continue_is_planned_again_longer():
     continue the last planning window's motion" before). The engine holds each window's block
     until the next one plans, so it plans that window again, ending a window further on: every
     sample within the limits and tolerances (brute force), in fewer windows than the moves allow."""
-    from conftest import fd_ratios
-    from fircnc.engine import plan_program
-    from fircnc.gcode import parse_program
-
-    machine = load_machine("mixed-bc")
-    program = parse_program(Path(__file__).parent / "data" / "mixed-bc-seam-continue.nc", machine)
-    options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=3)
-    result = plan_program(program, machine, options)
+    result, program, machine, options = _plan_data("mixed-bc", "mixed-bc-seam-continue.nc", tolerance_mode="corner",
+                                                   window=3)
     traj = result.trajectory
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
-    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+    _assert_traj_within_bounds(traj, program, machine, options)
     assert np.all(np.diff(traj.t) > 0) and np.allclose(np.diff(traj.t), 1.0 / options.servo_rate)
     np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-9)
     assert len(result.plan.pulse) == program.move_count
@@ -328,20 +329,10 @@ def test_seams_beside_the_pole_continue_the_emitted_motion():
     stretch at its start solved the emitted ticks again, so it measured a motion that was not the
     one emitted: the output jumped at a seam (jerk 1,650 times Y's limit). Every sample of the
     whole output is within the limits and tolerances (brute force, across the seams)."""
-    from conftest import fd_ratios
-    from fircnc.engine import plan_program
-    from fircnc.gcode import parse_program
-
-    machine = load_machine("trunnion-ac")
-    program = parse_program(Path(__file__).parent / "data" / "trunnion-ac-seam-near-pole.nc", machine)
-    options = PlanOptions.for_machine(machine, tolerance_mode="contour", window=3)
-    result = plan_program(program, machine, options)
-    traj = result.trajectory
+    result, program, machine, options = _plan_data("trunnion-ac", "trunnion-ac-seam-near-pole.nc",
+                                                   tolerance_mode="contour", window=3)
     assert result.windows > 2
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
-    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+    _assert_traj_within_bounds(result.trajectory, program, machine, options)
 
 
 def test_exact_stop_scaling_converges_where_a_move_answers_its_slow_downs_weakly():
@@ -350,18 +341,9 @@ def test_exact_stop_scaling_converges_where_a_move_answers_its_slow_downs_weakly
     limit and the feed scaling gave up after 80 steps ("did not converge"). After 10 steps such a
     move takes the step its measured exponent asks for: the program plans, every sample within
     the limits and tolerances (brute force)."""
-    from conftest import fd_ratios
-    from fircnc.engine import plan_program
-    from fircnc.gcode import parse_program
-
-    machine = load_machine("mixed-bc")
-    program = parse_program(Path(__file__).parent / "data" / "mixed-bc-weak-exact-stop.nc", machine)
-    options = PlanOptions.for_machine(machine, tolerance_mode="contour", window=10)
-    traj = plan_program(program, machine, options).trajectory
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
-    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+    result, program, machine, options = _plan_data("mixed-bc", "mixed-bc-weak-exact-stop.nc",
+                                                   tolerance_mode="contour", window=10)
+    _assert_traj_within_bounds(result.trajectory, program, machine, options)
 
 
 def test_a_seam_sample_over_a_limit_under_committed_moves_only_is_a_clear_error():
