@@ -27,7 +27,7 @@ class StreamSummary:
 
     def __init__(self, machine: Machine, options: PlanOptions, source: str) -> None:
         self.machine, self.options, self.source = machine, options, source
-        self.moves = self.blended = self.corners = self.scaled = self.pole_turns = 0
+        self.moves = self.blended = self.corners = self.scaled = self.fed = self.pole_turns = 0
         self.exact_stop_duration = self.duration = 0.0
         self.max_scale = 1.0
         self.passes = self.windows = 0
@@ -41,9 +41,12 @@ class StreamSummary:
         self.blended += int((block.overlap > 0).sum())
         self.corners += len(block.overlap)
         self.pole_turns += block.pole_turns
-        self.scaled += int((block.feed_scale > 1.0 + 1e-9).sum())
+        # rapids (G0) and inverse-time moves (G93) have no programmed feed to fall short of
+        fed = ~np.isnan(block.programmed_feed)
+        self.fed += int(fed.sum())
+        self.scaled += int((block.feed_scale[fed] > 1.0 + 1e-9).sum())
+        self.max_scale = max(self.max_scale, float(np.max(block.feed_scale[fed], initial=1.0)))
         if len(block.feed_scale):
-            self.max_scale = max(self.max_scale, float(block.feed_scale.max()))
             self.duration = max(self.duration, float(block.end.max()))
         self.exact_stop_duration += block.exact_stop_time
         self.passes = max(self.passes, block.passes)
@@ -102,8 +105,8 @@ class StreamSummary:
             f"{o.position_tolerance:g} mm / {o.orientation_tolerance:g} rad",
             f"cycle     {self.duration:.4f} s (exact stop {self.exact_stop_duration:.4f} s), "
             f"{self.samples} samples at {o.servo_rate:g} Hz",
-            f"feed      {self.scaled} of {self.moves} moves slowed to the joint limits "
-            f"(lowest {100.0 / self.max_scale:.1f} % of programmed)",
+            f"feed      {self.scaled} of {self.fed} moves at a programmed feed (G94 F) slowed to the joint "
+            f"limits (lowest {100.0 / self.max_scale:.1f} % of programmed)",
             f"errors    tool tip {self.tip_error:.4f} mm, tool axis {self.axis_error:.5f} rad (measured)",
             f"limits    worst {joint.name} {quantity} {value * joint.user_scale:.6g} {joint.unit}{unit} "
             f"= {100 * ratio:.2f} % of limit",

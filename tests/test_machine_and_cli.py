@@ -127,3 +127,22 @@ def test_interrupted_write_leaves_nothing(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         csv_writer.write_csv(interp.trajectory, interp.machine, out)
     assert out.read_text() == "old" and sorted(p.name for p in tmp_path.iterdir()) == ["o.csv"]
+
+
+def test_summary_feed_line_counts_only_moves_with_a_programmed_feed(tmp_path):
+    # a rapid (its "feed" is 10x the fastest joint, always cut) must not count as a slowed move
+    # nor set the lowest share of programmed feed; that is the slowest G1 move's
+    import re
+
+    from fircnc.pipeline import interpolate
+
+    program = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 F600\nG0 X40\nG1 X40 Y2 F600\nX60 Y2 F3000\n", "r.nc")
+    result = CliRunner().invoke(main, ["interpolate", str(program), "-o", str(tmp_path / "r.csv")])
+    assert result.exit_code == 0, result.output
+    line = next(l for l in result.output.splitlines() if l.startswith("feed"))
+    counted, of, lowest = re.search(r"(\d+) of (\d+) moves at a programmed feed .*lowest ([\d.]+) %", line).groups()
+    scale = interpolate(program).result.feed_scale
+    assert len(scale) == 3 and int(of) == 2
+    fed_scale = scale[1:]  # the rapid is move 0 (the G1 to the start point does not move)
+    assert scale[0] > fed_scale.max() and int(counted) == int((fed_scale > 1 + 1e-9).sum())
+    assert float(lowest) == pytest.approx(100.0 / fed_scale.max(), abs=0.06)
