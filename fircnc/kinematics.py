@@ -307,14 +307,17 @@ def _bridge(values: np.ndarray, mask: np.ndarray) -> np.ndarray:
             y0, y1 = values[left], values[right]
         start, stop = max(start, left + 1), min(stop, right)
         steps = np.arange(start, stop) - left  # samples after the one before the run
-        if max(abs(v0), abs(v1)) * h <= 2.0 * BRIDGE_TURN:
+        turn = 2.0 * BRIDGE_TURN
+        if max(abs(v0), abs(v1)) * h <= turn and max(abs(a0), abs(a1)) * h * h <= turn:
             out[start:stop] = _hermite5(steps / h, y0, v0 * h, a0 * h * h, y1, v1 * h, a1 * h * h)
             continue
-        # a fast free axis at an edge of a long run: one quintic continuing its speed across the
-        # whole run would wind it round many turns. Each edge's motion comes to rest within
-        # BRIDGE_TURN instead (over at most a third of the run), and a rest-to-rest quintic joins them
-        ramp0 = min(h / 3.0, 2.0 * BRIDGE_TURN / max(abs(v0), 1e-300))
-        ramp1 = min(h / 3.0, 2.0 * BRIDGE_TURN / max(abs(v1), 1e-300))
+        # a fast or accelerating free axis at an edge of a long run: one quintic continuing its
+        # speed and acceleration across the whole run would wind it round many turns (the
+        # acceleration's share grows with the run's length squared: a run of 83,000 samples on
+        # the pole swung C by 380 deg). Each edge's motion comes to rest within BRIDGE_TURN
+        # instead (over at most a third of the run), and a rest-to-rest quintic joins them
+        ramp0 = min(h / 3.0, turn / max(abs(v0), 1e-300), np.sqrt(turn / max(abs(a0), 1e-300)))
+        ramp1 = min(h / 3.0, turn / max(abs(v1), 1e-300), np.sqrt(turn / max(abs(a1), 1e-300)))
         rest0, rest1 = y0 + 0.5 * v0 * ramp0, y1 - 0.5 * v1 * ramp1
         first, middle = steps <= ramp0, (steps > ramp0) & (steps < h - ramp1)
         last = steps >= h - ramp1

@@ -18,7 +18,7 @@ from fircnc.fir import FirChain, rest_to_rest_widths
 from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
-from fircnc.pole_turns import pole_turn_dwells
+from fircnc.pole_turns import TURN_GAIN, pole_turn_dwells
 from fircnc.rows import max_last, row_norm, true_runs, unit_rows
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
@@ -36,6 +36,8 @@ EXACT_STOP_AIM = 0.999  # a rest-to-rest move over a limit is slowed to this rat
 # at the servo rate depend on where the ticks fall on the pulses, which shifts with earlier moves' feeds
 SEQUENCE_AIM = 0.995  # the aim of a move once measured over in sequence though within on its own
 STALL_STEP = 1.05  # the largest step of a move whose ratios do not answer its slow-downs
+STALLS_ALONE = 2  # exact-stop steps a move near a singularity, measured alone, may not answer before it is measured in sequence
+STALLS_OVER = 2.0  # (those steps count where its worst ratio is over this)
 WEAK_FROM = 10  # exact-stop steps after which a move whose ratios answer weakly takes the step they ask for
 LARGEST_STEP = 8.0  # the largest slow-down of one exact-stop step: a few steps reach any feed
 SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters are chosen again
@@ -740,7 +742,7 @@ class _Window:
         if ticks > HARD_SAMPLE_LIMIT * budget:
             slow = int(np.argmax(scale))
             if scale[slow] > 10.0:  # after a seam the last window, planned again longer, may help
-                raise (StuckSeam if frozen else FircncError)(
+                raise (StuckSeam if frozen else FeedCollapse)(
                     f"the joint limits would need the feed cut to {100 / scale[slow]:.2g} % of programmed "
                     f"(a singularity or a move the machine cannot follow)", program.source, int(plan.lines[slow]))
             raise FircncError(f"a move lasting {plan.duration - plan.start[0]:.0f} s is too long to sample in one "
@@ -751,6 +753,10 @@ class _Window:
 class StuckSeam(FircncError):
     """The window's motion cannot meet the tolerances and limits where it continues the last
     window's committed motion (its seam): a larger last window might have ended elsewhere."""
+
+
+class FeedCollapse(FircncError):
+    """The feed scaling slowed a move so far that the window's plan is too long to sample."""
 
 
 class WindowTooLong(Exception):
@@ -870,6 +876,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
     feasible_at, over_at = np.full(moves, np.inf), np.zeros(moves)
     in_sequence = np.zeros(moves, dtype=bool)
     last_step, last_worst = np.ones(moves), np.zeros(moves)
+    stalls = np.zeros(moves, dtype=int)
     singular_since = False  # a stretch measured since the last whole-plan run came near a singularity
     own = np.zeros(moves, dtype=bool) if rest_moves is None else rest_moves & free_move
     if own.any() and resume is None:
@@ -937,6 +944,13 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
             weak = answered & ~stalled & (exponent < 0.5) & (step >= WEAK_FROM)
             step_asked = np.exp(np.log(worst / aim) / np.maximum(exponent, 1e-3))
         alpha = np.where(weak & free_move, np.maximum(alpha, np.minimum(step_asked, STALL_STEP)), alpha)
+        # one near a singularity measured alone, over twice its limit, whose ratio twice answered its
+        # slow-down weakly or not at all is measured in sequence from here on: alone, its stretch's
+        # ends bridge the free axis as the plan does not (a random trunnion-ac program's move was
+        # slowed 10^6 x for a jerk of its neighbour's bridge); one just over creeps to its limit
+        if not full:
+            stalls += answered & (stalled | (exponent < 0.5)) & (worst > STALLS_OVER)
+            in_sequence |= (stalls >= STALLS_ALONE) & steady.near
         alpha = np.minimum(alpha, LARGEST_STEP)  # a model far off (a free axis bridged) never asks for hours
         last_worst = np.where(measured | full, worst, last_worst)
         # each move's scale is bracketed between the fastest known over its limits and the slowest
@@ -1025,6 +1039,11 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     nearest ``start_joints`` (mm, rad). Raises FircncError for bad input; with ``shrinkable``,
     :class:`WindowTooLong` where its plan would last over ``options.window_samples`` ticks.
     ``progress(stage, step, of)`` is called once per pass when given.
+
+    The free rotary axis turns at rest on a pole waypoint where its estimate says that beats
+    slowing the moves (:func:`~fircnc.pole_turns.pole_turn_dwells`); where the feed scaling
+    then collapses (a :class:`FeedCollapse`, or a :class:`StuckSeam`), the window is planned
+    again with a turn at rest wherever the turn does not fit the path inside the cone.
     """
     if options.tolerance_mode not in ("corner", "contour"):
         raise ValueError(f"unknown tolerance mode {options.tolerance_mode!r}")
@@ -1032,19 +1051,46 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     if bad is not None:
         raise FircncError(f"tool axis {np.round(program.axis[bad], 4).tolist()} is outside the reach "
                           f"of the rotary axes within their ranges", program.source, int(program.lines[bad]))
+    args = (machine, options, fixed, progress, start_joints, ends_program, shrinkable)
+    if not options.pole_turns:
+        return _plan_window(program, *args)
+    estimated = _with_pole_turns(program, machine, options, fixed, TURN_GAIN)
+    try:
+        return _plan_window(estimated, *args)
+    except (FeedCollapse, StuckSeam):
+        every = _with_pole_turns(program, machine, options, fixed, 0.0)
+        if np.array_equal(every.dwell, estimated.dwell):
+            raise
+        return _plan_window(every, *args)
+
+
+def _window_cone(program: Program, options: PlanOptions) -> np.ndarray:
+    """(W) rad: the singular cone at each waypoint, from its orientation tolerance."""
+    return options.cone(np.append(np.where(np.isnan(program.orientation_tolerance), options.orientation_tolerance,
+                                           program.orientation_tolerance), options.orientation_tolerance))
+
+
+def _with_pole_turns(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None,
+                     gain: float) -> Program:
+    """The program with an exact stop and a dwell where the free axis turns at rest on a pole
+    (:func:`~fircnc.pole_turns.pole_turn_dwells` with ``gain``) after the committed moves."""
+    frozen = 0 if fixed is None else len(fixed.pulse)
+    dwell = pole_turn_dwells(program, machine, _window_cone(program, options), options.tool_offset,
+                             float(np.sum(options.fir_delays)), free_from=max(frozen - 1, 0), gain=gain)
+    if not dwell.any():
+        return program
+    return replace(program, exact_stop=program.exact_stop | (dwell > 0), dwell=program.dwell + dwell)
+
+
+def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None,
+                 progress: Callable[[str, int, int], None] | None, start_joints: np.ndarray | None,
+                 ends_program: bool, shrinkable: bool) -> WindowPlan:
+    """:func:`plan_window` on a program whose pole turns are set."""
     fir = FirChain(options.fir_delays)
     rate = options.servo_rate
     moves = program.move_count
     frozen = 0 if fixed is None else len(fixed.pulse)
-    cone = options.cone(np.append(np.where(np.isnan(program.orientation_tolerance), options.orientation_tolerance,
-                                           program.orientation_tolerance), options.orientation_tolerance))
-    if options.pole_turns:
-        # the free axis turns at rest on a pole waypoint where that beats slowing both moves
-        pole_dwell = pole_turn_dwells(program, machine, cone, options.tool_offset, fir.total_delay,
-                                      free_from=max(frozen - 1, 0))
-        if pole_dwell.any():
-            program = replace(program, exact_stop=program.exact_stop | (pole_dwell > 0),
-                              dwell=program.dwell + pole_dwell)
+    cone = _window_cone(program, options)
     way = waypoints_pq(program, options.tool_offset)
     free_move = np.arange(moves) >= frozen
     free_corner = np.arange(moves - 1) >= frozen - 1

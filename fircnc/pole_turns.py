@@ -18,6 +18,7 @@ import numpy as np
 from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, linear_solve, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
+from fircnc.rows import true_runs
 
 TURN_POINTS = 65  # points of the free axis's turn on which the following joints' derivatives are taken
 ALONG_POINTS = 64  # points per move on which the share of the move inside the cone is found
@@ -56,20 +57,22 @@ def _inside_share(program: Program, move: int, cone: float, machine: Machine, to
     return float((outside[0] if len(outside) else ALONG_POINTS) / ALONG_POINTS)
 
 
-def pole_turn_dwells(program: Program, machine: Machine, cone: float, tool_offset: float, total_delay: float,
-                     free_from: int = 0) -> np.ndarray:
-    """Dwell (s, per move: at its end, after an exact stop there) for each waypoint where the
-    tool axis stops on a singularity and the free axis turns at rest faster than inside the
-    cone at the programmed feeds; 0 elsewhere.
+def pole_turn_dwells(program: Program, machine: Machine, cone: float | np.ndarray, tool_offset: float,
+                     total_delay: float, free_from: int = 0, gain: float = TURN_GAIN) -> np.ndarray:
+    """Dwell (s, per move: at its end, after an exact stop there) where the tool axis stops on a
+    singularity and the free axis turns at rest faster than inside the cone at the programmed
+    feeds; 0 elsewhere.
 
-    A waypoint qualifies where its tool axis is within ``cone`` rad of a singularity and both
-    neighbours are outside it, the moves on both sides are feed moves (G94) and the corner is
-    free (its move index at least ``free_from``, i.e. not committed). The turn is the free
-    axis's change between the neighbours' solutions with the tool tip held on the waypoint
-    (the linear joints following, :func:`quintic_turn_time`): from its value on the waypoint
-    before to its value on the one after, which the bridge spans. It is taken at rest where that
-    costs less than slowing both moves so that their path inside the cone lasts as long
-    (estimated: the dwell plus ``total_delay`` s of stopping, against the moves' extra time).
+    Each run of consecutive waypoints within ``cone`` rad (per waypoint) of a singularity, with a
+    waypoint outside it on both sides, qualifies where the moves from the one before to the one
+    after are feed moves (G94) and its first corner is free (its move index at least
+    ``free_from``, i.e. not committed). The turn is the free axis's change from its value on the
+    waypoint before the run to its value on the one after (which the bridge spans), with the
+    tool tip held on the run's first waypoint, where it is taken (the linear joints following,
+    :func:`quintic_turn_time`). It is taken at rest where that costs less than slowing the moves
+    so that their path inside the cone lasts as long: estimated, the dwell plus ``total_delay``
+    s of stopping, times ``gain``, against the moves' extra time (``gain`` 0: wherever the turn
+    does not fit the path inside the cone at the programmed feeds).
     """
     moves = program.move_count
     dwell = np.zeros(moves)
@@ -77,41 +80,41 @@ def pole_turn_dwells(program: Program, machine: Machine, cone: float, tool_offse
         return dwell
     _, free, unreachable = rotary_solutions(machine, program.axis, cone)
     singular = free[:, 0].any(axis=1) & ~unreachable
-    corner = np.arange(1, moves)  # waypoint k ends move k - 1
-    candidates = corner[singular[corner] & ~singular[corner - 1] & ~singular[corner + 1]
-                        & (corner - 1 >= free_from)]
     feed = np.where(program.rapid | ~np.isfinite(program.feed), np.nan, program.feed)
-    candidates = candidates[np.isfinite(feed[candidates - 1]) & np.isfinite(feed[candidates])]
-    if not len(candidates):
-        return dwell
     limits = machine.limit_table()
     rot = np.where(machine.rotary_mask)[0]
     length = np.linalg.norm(np.diff(program.tip, axis=0), axis=1)
-    for k in candidates:
+    # each run [a, b) of waypoints inside the cone with a waypoint outside on both sides: the
+    # turn at rest on its first (the end of move a - 1), from the free axis's value on waypoint
+    # a - 1 to its value on waypoint b; the moves between stay inside the cone (a spherical cap
+    # is convex), bridged from the turned value on
+    for a, b in true_runs(singular):
+        if a < 1 or b > moves or a - 1 < free_from or not np.isfinite(feed[a - 1:b]).all():
+            continue
         try:
-            q = inverse_kinematics(machine, program.tip[k - 1:k + 2], program.axis[k - 1:k + 2])
+            q = inverse_kinematics(machine, program.tip[a - 1:b + 1], program.axis[a - 1:b + 1])
         except UnreachableError:
             continue
-        free_col = rot[int(np.argmax(free[k, 0]))]
-        # the bridge carries the free axis from its value before the cone to its value after
-        turn = q[2, free_col] - q[0, free_col]
+        free_col = rot[int(np.argmax(free[a, 0]))]
+        turn = q[-1, free_col] - q[0, free_col]
         if abs(turn) < 1e-9:
             continue
         path = np.repeat(q[1:2], TURN_POINTS, axis=0)
         path[:, free_col] = q[0, free_col] + np.linspace(0.0, turn, TURN_POINTS)
-        path = linear_solve(machine, path, np.repeat(program.tip[k:k + 1], TURN_POINTS, axis=0))
+        path = linear_solve(machine, path, np.repeat(program.tip[a:a + 1], TURN_POINTS, axis=0))
         step = 1.0 / (TURN_POINTS - 1)
         d1 = np.gradient(path, step, axis=0)
         d2 = np.gradient(d1, step, axis=0)
         d3 = np.gradient(d2, step, axis=0)
         need = TURN_MARGIN * quintic_turn_time(np.abs(d1).max(axis=0), np.abs(d2).max(axis=0),
                                                np.abs(d3).max(axis=0), limits)
-        inside = (_inside_share(program, k - 1, cone, machine, tool_offset, from_end=True) * length[k - 1] / feed[k - 1]
-                  + _inside_share(program, k, cone, machine, tool_offset, from_end=False) * length[k] / feed[k])
+        times = length[a - 1:b] / feed[a - 1:b]  # moves a - 1 .. b - 1 at their programmed feeds
+        inside = (_inside_share(program, a - 1, cone, machine, tool_offset, from_end=True) * times[0]
+                  + float(times[1:-1].sum())
+                  + _inside_share(program, b - 1, cone, machine, tool_offset, from_end=False) * times[-1])
         if need <= inside:
             continue  # the turn fits the path inside the cone at the programmed feeds
-        both = length[k - 1] / feed[k - 1] + length[k] / feed[k]
-        slow_down = (need / max(inside, 1e-9) - 1.0) * both
-        if TURN_GAIN * (need + total_delay) < slow_down:
-            dwell[k - 1] = need
+        slow_down = (need / max(inside, 1e-9) - 1.0) * float(times.sum())
+        if gain * (need + total_delay) < slow_down:
+            dwell[a - 1] = need
     return dwell

@@ -47,25 +47,56 @@ def brute_force_tip_deviation(tip: np.ndarray, way_tip: np.ndarray) -> np.ndarra
     return best
 
 
-def brute_force_axis_deviation(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis: np.ndarray) -> np.ndarray:
-    """Angle (rad) of every sample's tool axis to the programmed axis at the nearest point of the
-    whole programmed polyline: along a move the programmed axis is (1 - s) O_k + s O_k+1 at the
-    tip's fraction s (P and Q move in step). Ties for the nearest point take the better angle."""
+def brute_force_axis_deviation(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis: np.ndarray,
+                               band: float) -> np.ndarray:
+    """Angle (rad) of each sample's tool axis to the programmed one, along the best monotone
+    matching of the samples to the moves: sample i is matched to a move k_i whose segment lies
+    within ``band`` mm (the position tolerance) of its tool tip, k_i never decreasing (the tool
+    does not go back along the program), and the programmed axis is (1 - s) O_k + s O_k+1 at the
+    tip's fraction s of that move (P and Q move in step; an orientation-only move takes s from
+    its Q path). Of all such matchings the one with the smallest worst angle is taken (dynamic
+    programming over samples x moves), so a path that comes back near itself with another tool
+    axis is judged against the part being cut, not the nearest point of the whole polyline. A
+    sample no move is within ``band`` of gets inf."""
     unit = axis / np.linalg.norm(axis, axis=1, keepdims=True)
-    best_d = np.full(len(tip), np.inf)
-    best_a = np.full(len(tip), np.inf)
-    for a, b, oa, ob in zip(way_tip[:-1], way_tip[1:], way_axis[:-1], way_axis[1:]):
+    cost = np.empty((len(tip), len(way_tip) - 1))
+    for k in range(len(way_tip) - 1):
+        a, b = way_tip[k], way_tip[k + 1]
         d = b - a
         l2 = d @ d
-        s = np.clip(((tip - a) @ d) / l2, 0, 1) if l2 > 0 else np.zeros(len(tip))
+        if l2 > 0:
+            s = np.clip(((tip - a) @ d) / l2, 0, 1)
+        else:
+            qa, qb = a + way_axis[k], b + way_axis[k + 1]
+            s = np.clip(((tip + unit - qa) @ (qb - qa)) / max((qb - qa) @ (qb - qa), 1e-300), 0, 1)
         dist = np.linalg.norm(tip - (a + s[:, None] * d), axis=1)
-        want = (1 - s)[:, None] * oa + s[:, None] * ob
+        want = (1 - s)[:, None] * way_axis[k] + s[:, None] * way_axis[k + 1]
         want /= np.linalg.norm(want, axis=1, keepdims=True)
         angle = np.arccos(np.clip(np.einsum("ni,ni->n", unit, want), -1.0, 1.0))
-        tie = np.abs(dist - best_d) <= 1e-9
-        best_a = np.where(dist < best_d - 1e-9, angle, np.where(tie, np.minimum(best_a, angle), best_a))
-        best_d = np.minimum(best_d, dist)
-    return best_a
+        cost[:, k] = np.where(dist <= band + 1e-9, angle, np.inf)
+    # worst[i, k]: the smallest worst angle of samples 0..i over matchings ending at move k
+    worst = np.empty_like(cost)
+    worst[0] = cost[0]
+    for i in range(1, len(tip)):
+        worst[i] = np.maximum(cost[i], np.minimum.accumulate(worst[i - 1]))
+    out = np.empty(len(tip))
+    k = int(np.argmin(worst[-1]))
+    for i in range(len(tip) - 1, -1, -1):
+        out[i] = cost[i, k]
+        if i:
+            k = int(np.argmin(worst[i - 1, :k + 1]))
+    return out
+
+
+def assert_within_bounds(traj, program, machine, options) -> None:
+    """Every sample of ``traj`` within the joint limits (finite differences) and the tolerances
+    (brute force against the programmed polyline); the tolerances are the loosest in effect."""
+    tol_p = np.nanmax(np.append(program.position_tolerance, options.position_tolerance))
+    tol_o = np.nanmax(np.append(program.orientation_tolerance, options.orientation_tolerance))
+    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= tol_p + 1e-9
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis, tol_p)
+    assert axis_error.max() <= tol_o + 1e-6, axis_error.max()
 
 
 def fd_ratios(joints_user: np.ndarray, rate: float, machine) -> np.ndarray:

@@ -5,7 +5,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from conftest import brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios, write_program
+from conftest import assert_within_bounds, fd_ratios, write_program
 from fircnc.engine import LOOKAHEAD_WINDOWS, SEAM_REACH, stream_plan
 from fircnc.gcode import iter_program
 from fircnc.machine import load_machine
@@ -170,7 +170,6 @@ def test_rest_to_rest_moves_take_their_own_filters(tmp_path, window):
     own shortest filters: faster than on the machine's fixed ones, every joint within its limits
     (brute-force differences), and a long straight rapid reaches its joint's velocity,
     acceleration and jerk limits together (the double-S profile, as time-optimal as one axis can be)."""
-    from conftest import fd_ratios
     from fircnc.pipeline import interpolate
 
     machine = load_machine("trunnion-ac")
@@ -215,7 +214,6 @@ def test_small_windows_put_their_seams_clear_of_a_bridged_free_axis():
     tolerances and limits"); windows now reach up to 200 moves for a clear seam."""
     from pathlib import Path
 
-    from conftest import brute_force_tip_deviation, fd_ratios
     from fircnc.engine import plan_program
     from fircnc.gcode import parse_program
 
@@ -224,8 +222,7 @@ def test_small_windows_put_their_seams_clear_of_a_bridged_free_axis():
     options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=10)
     result = plan_program(program, machine, options)
     traj = result.trajectory
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    assert_within_bounds(traj, program, machine, options)
     np.testing.assert_array_equal(np.rint(traj.t * options.servo_rate), np.arange(len(traj.t)))
 
 
@@ -237,7 +234,6 @@ def test_a_nearly_stopped_seam_corner_stops_fully(window):
     nearly stopped corners now stop fully."""
     from pathlib import Path
 
-    from conftest import brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios
     from fircnc.engine import plan_program
     from fircnc.gcode import parse_program
 
@@ -245,10 +241,7 @@ def test_a_nearly_stopped_seam_corner_stops_fully(window):
     program = parse_program(Path(__file__).parent / "data" / "head-bc-seam-corner.nc", machine)
     options = PlanOptions.for_machine(machine, tolerance_mode="contour", window=window)
     traj = plan_program(program, machine, options).trajectory
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    assert brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis).max() \
-        <= options.orientation_tolerance + 1e-6
+    assert_within_bounds(traj, program, machine, options)
 
 
 def test_the_exact_stop_on_own_filters_is_kept_where_it_beats_the_blend():
@@ -284,14 +277,6 @@ def _plan_data(machine_name: str, data_file: str, **options):
     return plan_program(program, machine, opts), program, machine, opts
 
 
-def _assert_traj_within_bounds(traj, program, machine, options):
-    """Every sample of ``traj`` within the joint limits and tolerances, by brute force."""
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
-    assert axis_error.max() <= options.orientation_tolerance + 1e-6
-
-
 @pytest.mark.parametrize("pole_turns", [False, True])
 def test_a_seam_where_c_had_to_change_solution_plans_with_small_windows(pole_turns):
     """tests/data/head-bc-branch-seam.nc with 3-move windows: the committed motion of a window
@@ -300,11 +285,9 @@ def test_a_seam_where_c_had_to_change_solution_plans_with_small_windows(pole_tur
     at rest on pole waypoints. The bridge across the pole had wound C towards its limit (one
     quintic continuing a fast exit across a long run); with the edges brought to rest within 45
     deg it plans, every sample within the joint limits and tolerances (brute force)."""
-    from pathlib import Path
-
     result, program, machine, options = _plan_data("head-bc", "head-bc-branch-seam.nc", tolerance_mode="corner",
                                                    window=3, pole_turns=pole_turns)
-    _assert_traj_within_bounds(result.trajectory, program, machine, options)
+    assert_within_bounds(result.trajectory, program, machine, options)
 
 
 def test_a_window_whose_seam_the_next_cannot_continue_is_planned_again_longer():
@@ -317,7 +300,7 @@ def test_a_window_whose_seam_the_next_cannot_continue_is_planned_again_longer():
     result, program, machine, options = _plan_data("mixed-bc", "mixed-bc-seam-continue.nc", tolerance_mode="corner",
                                                    window=3)
     traj = result.trajectory
-    _assert_traj_within_bounds(traj, program, machine, options)
+    assert_within_bounds(traj, program, machine, options)
     assert np.all(np.diff(traj.t) > 0) and np.allclose(np.diff(traj.t), 1.0 / options.servo_rate)
     np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-9)
     assert len(result.plan.pulse) == program.move_count
@@ -332,7 +315,7 @@ def test_seams_beside_the_pole_continue_the_emitted_motion():
     result, program, machine, options = _plan_data("trunnion-ac", "trunnion-ac-seam-near-pole.nc",
                                                    tolerance_mode="contour", window=3)
     assert result.windows > 2
-    _assert_traj_within_bounds(result.trajectory, program, machine, options)
+    assert_within_bounds(result.trajectory, program, machine, options)
 
 
 def test_exact_stop_scaling_converges_where_a_move_answers_its_slow_downs_weakly():
@@ -343,7 +326,7 @@ def test_exact_stop_scaling_converges_where_a_move_answers_its_slow_downs_weakly
     the limits and tolerances (brute force)."""
     result, program, machine, options = _plan_data("mixed-bc", "mixed-bc-weak-exact-stop.nc",
                                                    tolerance_mode="contour", window=10)
-    _assert_traj_within_bounds(result.trajectory, program, machine, options)
+    assert_within_bounds(result.trajectory, program, machine, options)
 
 
 def test_a_seam_sample_over_a_limit_under_committed_moves_only_is_a_clear_error():
@@ -412,15 +395,12 @@ def _planned_blocks(path, machine, **options):
 
 def _assert_within_bounds(blocks, path, machine, opts):
     """Every sample of ``blocks`` within the tolerances and joint limits, by brute force."""
+    from types import SimpleNamespace
+
     from fircnc.gcode import parse_program
 
-    program = parse_program(path, machine)
-    tip, axis = np.concatenate([b.tip for b in blocks]), np.concatenate([b.axis for b in blocks])
-    assert brute_force_tip_deviation(tip, program.tip).max() <= opts.position_tolerance * (1 + 1e-9)
-    assert brute_force_axis_deviation(tip, axis, program.tip, program.axis).max() <= \
-        opts.orientation_tolerance * (1 + 1e-6)
-    joints = np.concatenate([b.joints for b in blocks]) * machine.user_scale
-    assert fd_ratios(joints, opts.servo_rate, machine).max() <= 1.0 + 1e-9
+    traj = SimpleNamespace(**{key: np.concatenate([getattr(b, key) for b in blocks]) for key in ("tip", "axis", "joints")})
+    assert_within_bounds(traj, parse_program(path, machine), machine, opts)
 
 
 def test_windows_of_long_slow_moves_hold_a_bounded_number_of_samples(tmp_path, ac_machine, monkeypatch):

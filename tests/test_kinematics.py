@@ -122,6 +122,20 @@ def test_cross_rows_is_the_cross_product():
     np.testing.assert_allclose(cross_rows(a[0], b), np.cross(a[0], b), atol=1e-15)
 
 
+def _bridged_within_its_ends(values: np.ndarray, a: int, b: int) -> np.ndarray:
+    """``values`` with the run [a, b) bridged; asserts the samples outside it kept and the
+    bridge within BRIDGE_TURN of its two ends."""
+    from fircnc.kinematics import BRIDGE_TURN, _bridge
+
+    mask = np.zeros(len(values), dtype=bool)
+    mask[a:b] = True
+    out = _bridge(values, mask)
+    np.testing.assert_array_equal(out[~mask], values[~mask])
+    low, high = min(out[a - 1], out[b]), max(out[a - 1], out[b])
+    assert out[a:b].min() >= low - BRIDGE_TURN - 1e-9 and out[a:b].max() <= high + BRIDGE_TURN + 1e-9
+    return out
+
+
 @pytest.mark.parametrize("speed", [0.001, 0.02])
 def test_a_bridge_continues_the_motion_without_winding_the_free_axis(speed):
     """A free axis bridged across a run of 7,000 samples, leaving it at ``speed`` rad per sample
@@ -130,23 +144,33 @@ def test_a_bridge_continues_the_motion_without_winding_the_free_axis(speed):
     turns (found by the property test); the bridge stays within BRIDGE_TURN of its two ends,
     has no jump of speed at its edges, and its acceleration is that of coming to rest within
     BRIDGE_TURN (at most 2 speed^2 / BRIDGE_TURN per sample^2, the quintic's peak included)."""
-    from fircnc.kinematics import BRIDGE_TURN, _bridge
+    from fircnc.kinematics import BRIDGE_TURN
 
     n, a, b = 9000, 1000, 8000
     values = np.zeros(n)
     values[:a] = 0.2 + 1e-4 * np.arange(a) - 1e-7 * np.arange(a) ** 2  # slowing into the run
     values[b:] = 2.0 + speed * np.arange(n - b)  # fast out of it
-    mask = np.zeros(n, dtype=bool)
-    mask[a:b] = True
-    out = _bridge(values, mask)
-    np.testing.assert_array_equal(out[~mask], values[~mask])
-    low, high = min(out[a - 1], out[b]), max(out[a - 1], out[b])
-    assert out[a:b].min() >= low - BRIDGE_TURN - 1e-9 and out[a:b].max() <= high + BRIDGE_TURN + 1e-9
+    out = _bridged_within_its_ends(values, a, b)
     v, acc = np.diff(out), np.diff(out, 2)
     peak = max(2.0 * speed ** 2 / BRIDGE_TURN, 2e-7)
     assert np.abs(acc).max() <= peak
     for edge in (a - 1, b - 1):  # the first differences on both sides of each edge
         assert abs(v[edge] - v[edge - 1]) <= peak
+
+
+def test_a_long_bridge_does_not_carry_an_edge_acceleration_across_the_run():
+    """A free axis entering a run of 98,000 samples (a tool axis at rest on the pole for 98 s
+    between slow exact stops) just after starting from rest, accelerating at 1e-7 rad per
+    sample^2. The quintic that continues value, speed and acceleration over the whole run
+    carries a0 h^2 = 960 rad into it (16 rad at its peak): on a random trunnion-ac program C
+    swung 380 deg while the tool stood on the pole and the feed scaling slowed the move 10^6 x without effect. The bridge stays within
+    BRIDGE_TURN of its two ends and continues the motion at its edges."""
+    n, a, b = 100_000, 1000, 99_000
+    values = np.full(n, 0.5)
+    values[:a] = 0.2 + 0.5e-7 * np.maximum(np.arange(a) - (a - 30), 0.0) ** 2
+    v = np.diff(_bridged_within_its_ends(values, a, b))
+    for edge in (a - 1, b - 1):  # no jump of speed: the change of the first difference is the acceleration's
+        assert abs(v[edge] - v[edge - 1]) <= 2e-7
 
 
 @pytest.mark.parametrize("miss", [0.008, 0.012, 0.02, 0.03])

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import SAMPLES, brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios, write_program
+from conftest import SAMPLES, assert_within_bounds, write_program
 from fircnc.engine import plan_program
 from fircnc.gcode import parse_program
 from fircnc.machine import load_machine
 from fircnc.planner import PlanOptions
-from fircnc.pole_turns import QUINTIC_ACCELERATION, QUINTIC_JERK, QUINTIC_VELOCITY, quintic_turn_time
+from fircnc.pole_turns import QUINTIC_ACCELERATION, QUINTIC_JERK, QUINTIC_VELOCITY, pole_turn_dwells, quintic_turn_time
 
 # into the vertical of the A/C table 100 mm from the C axis, out of it a quarter turn of C later
 INTO_THE_POLE = """G21 G90 G94
@@ -81,10 +81,7 @@ def test_a_turn_at_rest_on_the_pole_is_faster_and_within_bounds(tmp_path):
     assert turned.plan.duration < 0.5 * slowed.plan.duration
     assert turned.plan.overlap[0] <= 0.0  # an exact stop on the pole waypoint
     traj = turned.trajectory
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    assert brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis).max() \
-        <= options.orientation_tolerance + 1e-6
+    assert_within_bounds(traj, program, machine, options)
 
 
 def test_g61_near_the_pole_keeps_the_path_tolerance(tmp_path):
@@ -98,9 +95,7 @@ def test_g61_near_the_pole_keeps_the_path_tolerance(tmp_path):
     result = plan_program(program, machine, options)
     assert (result.plan.overlap <= 0.0).all()
     traj = result.trajectory
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis).max() \
-        <= options.orientation_tolerance + 1e-6
+    assert_within_bounds(traj, program, machine, options)
 
 
 def test_the_command_line_counts_the_turns_and_can_switch_them_off(tmp_path):
@@ -136,7 +131,33 @@ def test_a_stop_inside_the_cone_between_two_near_passes_of_the_pole_plans():
     result = plan_program(program, machine, options)
     traj = result.trajectory
     assert result.plan.duration < 1000.0  # 202 s, against about 48,000 s before
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
-    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+    assert_within_bounds(traj, program, machine, options)
+
+
+def test_a_turn_at_rest_on_a_run_of_waypoints_inside_the_cone_rescues_a_collapsed_feed():
+    """tests/data/trunnion-ac-pole-run-turn.nc (a random program, shrunk): the tool axis stops on
+    the pole (waypoint 4), then 0.85 deg beside it, still inside the cone (waypoint 5), then
+    leaves; C must turn about 40 deg with X and Y following it 220 mm from the table axes. Only
+    single pole waypoints were turned at rest, and the estimate (slowing the moves, 28 s, against
+    a 15 s turn) says not to; the feed scaling then slowed the last move 10^6 x ("the joint
+    limits would need the feed cut to 5.6e-05 % of programmed"). The run of both waypoints now
+    qualifies (turned at rest on its first), and where the feed collapses the window is planned
+    again with every turn that does not fit the cone's path taken at rest: it plans, every sample
+    within the limits and tolerances (brute force). Needs both that and the exact-stop scaling's
+    measurement in sequence of a near-pole move that does not answer alone (checked)."""
+    from pathlib import Path
+
+    from fircnc.planner import TURN_GAIN, FirChain
+
+    machine = load_machine("trunnion-ac")
+    program = parse_program(Path(__file__).parent / "data" / "trunnion-ac-pole-run-turn.nc", machine)
+    options = PlanOptions.for_machine(machine, tolerance_mode="corner")
+    cone = options.cone(np.full(program.move_count + 1, options.orientation_tolerance))
+    delay = FirChain(options.fir_delays).total_delay
+    assert not pole_turn_dwells(program, machine, cone, options.tool_offset, delay, gain=TURN_GAIN).any()
+    every = pole_turn_dwells(program, machine, cone, options.tool_offset, delay, gain=0.0)
+    assert np.flatnonzero(every).tolist() == [3]  # at the end of move 3: the pole waypoint 4
+    result = plan_program(program, machine, options)
+    assert result.plan.overlap[3] <= 0.0  # an exact stop there, and the turn at rest after it
+    assert result.plan.start[4] - result.plan.end[3] >= every[3] - 1e-9
+    assert_within_bounds(result.trajectory, program, machine, options)

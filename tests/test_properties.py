@@ -7,7 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from conftest import MACHINE_FILES, brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios
+from conftest import MACHINE_FILES, assert_within_bounds
 from fircnc.gcode import parse_program
 from fircnc.machine import load_machine
 from fircnc.engine import plan_program
@@ -49,11 +49,7 @@ def test_random_programs_within_bounds(tmp_path, name, text, mode, window):
     options = PlanOptions.for_machine(machine, tolerance_mode=mode, window=window)
     result = plan_program(program, machine, options)
     traj = result.trajectory
-    user = traj.joints * machine.user_scale
-    assert fd_ratios(user, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
-    assert axis_error.max() <= options.orientation_tolerance + 1e-6, axis_error.max()
+    assert_within_bounds(traj, program, machine, options)
     np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-9)
     # the windows' samples join into one servo-rate sequence: every tick once, none missing
     np.testing.assert_array_equal(np.rint(traj.t * options.servo_rate), np.arange(len(traj.t)))

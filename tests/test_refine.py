@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from conftest import brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios, write_program
+from conftest import assert_within_bounds, write_program
 from fircnc.gcode import parse_program
 from fircnc.machine import load_machine
 from fircnc.planner import PlanOptions, plan_window
@@ -31,10 +31,7 @@ def test_refinement_is_faster_and_within_bounds(tmp_path, miss):
     # no move slower than the repair left it, except by the small cuts a trial gives neighbours
     assert np.all(refined.feed_scale <= plain.feed_scale * 1.05)
     traj = refined.trajectory
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
-    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+    assert_within_bounds(traj, program, machine, options)
 
 
 @pytest.mark.parametrize("miss", [0.006, 0.012])
@@ -51,7 +48,4 @@ def test_a_pass_beside_the_pole_within_the_cone_costs_little(tmp_path, miss):
     beside = plan_window(program, machine, options)
     assert beside.plan.duration <= 1.07 * through.plan.duration
     traj = beside.trajectory
-    assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
-    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
-    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis)
-    assert axis_error.max() <= options.orientation_tolerance + 1e-6
+    assert_within_bounds(traj, program, machine, options)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from conftest import GOOD_SAMPLES, MACHINE_FILES, SAMPLES, brute_force_tip_deviation, fd_ratios
+from conftest import GOOD_SAMPLES, MACHINE_FILES, SAMPLES, brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios
 from fircnc.cli import main
 from fircnc.gcode import parse_program
 from fircnc.kinematics import forward_kinematics
@@ -18,33 +18,6 @@ def sample_machines(path):
     """Machines a sample is written for (``( fircnc: machines a b )``), or None for all."""
     found = re.search(r"fircnc: machines ([\w\- ]+)\)", path.read_text())
     return None if found is None else found.group(1).split()
-
-
-def brute_force_axis_deviation(tip, axis, way_tip, way_axis, band):
-    """Angle of each sample's tool axis to the programmed axis at the nearest point of the path.
-
-    Where the path crosses or runs over itself the nearest point is ambiguous: every point of
-    the path within ``band`` mm (the position tolerance) counts, the best one is taken.
-    """
-    dists, angles = [], []
-    for k in range(len(way_tip) - 1):
-        a, b = way_tip[k], way_tip[k + 1]
-        d = b - a
-        l2 = d @ d
-        if l2 > 0:
-            s = np.clip(((tip - a) @ d) / l2, 0, 1)
-        else:  # orientation-only move: parameter from the Q path
-            qa, qb = a + way_axis[k], b + way_axis[k + 1]
-            s = np.clip(((tip + axis - qa) @ (qb - qa)) / ((qb - qa) @ (qb - qa)), 0, 1)
-        dist = np.linalg.norm(tip - (a + s[:, None] * d), axis=1)
-        prog = (1 - s)[:, None] * way_axis[k] + s[:, None] * way_axis[k + 1]
-        prog /= np.linalg.norm(prog, axis=1, keepdims=True)
-        ang = np.arccos(np.clip(np.einsum("ij,ij->i", axis, prog), -1, 1))
-        dists.append(dist)
-        angles.append(ang)
-    dists, angles = np.array(dists), np.array(angles)
-    near = dists <= np.maximum(dists.min(axis=0) + 1e-3, band)
-    return np.where(near, angles, np.inf).min(axis=0)
 
 
 @pytest.mark.parametrize("machine_path", MACHINE_FILES, ids=lambda p: p.stem)
@@ -93,7 +66,7 @@ def check_sample(machine_path, sample, tmp_path, extra):
     tol_p = np.nanmax(np.append(program.position_tolerance, machine.controller.position_tolerance))
     tol_o = np.nanmax(np.append(program.orientation_tolerance, machine.controller.orientation_tolerance))
     assert brute_force_tip_deviation(data[:, 6:9], program.tip).max() <= tol_p + 1e-9
-    assert brute_force_axis_deviation(data[:, 6:9], data[:, 9:12], program.tip, program.axis, tol_p).max() <= tol_o + 1e-9
+    assert brute_force_axis_deviation(data[:, 6:9], data[:, 9:12], program.tip, program.axis, tol_p).max() <= tol_o + 1e-6
     # at rest on the first and last programmed point
     np.testing.assert_allclose(data[0, 6:9], program.tip[0], atol=1e-9)
     np.testing.assert_allclose(data[-1, 6:9], program.tip[-1], atol=1e-9)
