@@ -130,7 +130,7 @@ def test_a_stop_inside_the_cone_between_two_near_passes_of_the_pole_plans():
     options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=2)
     result = plan_program(program, machine, options)
     traj = result.trajectory
-    assert result.plan.duration < 1000.0  # 202 s, against about 48,000 s before
+    assert result.plan.duration < 150.0  # 121.7 s (202 s before the long bridge's edge acceleration was bounded; 48,000 s at first)
     assert_within_bounds(traj, program, machine, options)
 
 
