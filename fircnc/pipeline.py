@@ -34,6 +34,7 @@ class StreamSummary:
         self.counts: dict[str, int] = {}
         self.measured = ReportBuilder(machine, source, options.servo_rate)
         self._tolerance = np.zeros(2)  # the loosest position (mm) and orientation (rad) tolerance
+        self._tightest = np.full(2, np.inf)  # and the tightest
         self._feed = -np.inf  # the highest programmed feed, mm/s
 
     def add(self, block: Block) -> None:
@@ -55,6 +56,8 @@ class StreamSummary:
         self.measured.add_corners(block.corner_distance, block.corner_angle)
         self._tolerance = np.maximum(self._tolerance, [np.max(block.position_tolerance, initial=0.0),
                                                        np.max(block.orientation_tolerance, initial=0.0)])
+        self._tightest = np.minimum(self._tightest, [np.min(block.position_tolerance, initial=np.inf),
+                                                     np.min(block.orientation_tolerance, initial=np.inf)])
         self._feed = float(np.fmax.reduce(block.programmed_feed, initial=self._feed))
 
     @property
@@ -89,6 +92,15 @@ class StreamSummary:
         for key, value in counts.items():
             self.counts[key] = self.counts.get(key, 0) + value
 
+    def _program_tolerances(self) -> str:
+        """Where the program set its own tolerances (G64 P Q, Siemens CTOL/OTOL): the range in effect."""
+        o = self.options
+        if not np.isfinite(self._tightest).all() or (np.allclose(self._tightest, [o.position_tolerance, o.orientation_tolerance])
+                                                     and np.allclose(self._tolerance, self._tightest)):
+            return ""
+        (p0, a0), (p1, a1) = self._tightest, self._tolerance
+        return f" (in the program's blocks: {_span(p0, p1)} mm / {_span(a0, a1)} rad)"
+
     def lines(self) -> list[str]:
         """A short human summary: moves, cycle time, feeds scaled, worst errors and ratios."""
         o = self.options
@@ -102,7 +114,7 @@ class StreamSummary:
             f"{self.corners - self.blended} exact stops"
             + (f" ({self.pole_turns} to turn the free rotary axis at rest on a pole)" if self.pole_turns else ""),
             f"machine   {self.machine.name}, FIR {delays} ms, {o.tolerance_mode} tolerance "
-            f"{o.position_tolerance:g} mm / {o.orientation_tolerance:g} rad",
+            f"{o.position_tolerance:g} mm / {o.orientation_tolerance:g} rad" + self._program_tolerances(),
             f"cycle     {self.duration:.4f} s (exact stop {self.exact_stop_duration:.4f} s), "
             f"{self.samples} samples at {o.servo_rate:g} Hz",
             f"feed      {self.scaled} of {self.fed} moves at a programmed feed (G94 F) slowed to the joint "

@@ -146,3 +146,16 @@ def test_summary_feed_line_counts_only_moves_with_a_programmed_feed(tmp_path):
     fed_scale = scale[1:]  # the rapid is move 0 (the G1 to the start point does not move)
     assert scale[0] > fed_scale.max() and int(counted) == int((fed_scale > 1 + 1e-9).sum())
     assert float(lowest) == pytest.approx(100.0 / fed_scale.max(), abs=0.06)
+
+
+def test_summary_states_the_tolerances_the_program_sets(tmp_path):
+    # G64 P0.002 in inches is 0.0508 mm; the bare G64 later goes back to the command line's
+    program = write_program(tmp_path, "G20 G90 G94\nG64 P0.002\nG1 X0 Y0 Z0 F60\nX1 Y0.5\nX1.5 Y1\nX2 Y0\nG64\n"
+                                      "X2.5 Y0.2\nX3 Y1\n", "t.nc")
+    result = CliRunner().invoke(main, ["interpolate", str(program), "--tolerance", "0.2", "-o", str(tmp_path / "t.csv")])
+    assert result.exit_code == 0, result.output
+    line = next(l for l in result.output.splitlines() if l.startswith("machine"))
+    assert "tolerance 0.2 mm / 0.03 rad (in the program's blocks: 0.0508-0.2 mm / 0.03 rad)" in line, line
+    plain = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 F600\nX10\nY10\n", "p.nc")
+    result = CliRunner().invoke(main, ["interpolate", str(plain), "-o", str(tmp_path / "p.csv")])
+    assert result.exit_code == 0 and "in the program" not in result.output
