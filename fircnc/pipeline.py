@@ -19,6 +19,10 @@ from fircnc.errors import FircncError
 from fircnc.planner import PlanOptions, matched_fir_delays, plan_window
 
 
+def _span(low: float, high: float) -> str:
+    return f"{low:g}" if low == high else f"{low:g}-{high:g}"
+
+
 class StreamSummary:
     """Running totals of a planned program, fed one :class:`~fircnc.engine.Block` at a time:
     what ``fircnc interpolate`` prints, and the measured :class:`~fircnc.report.ProgramReport`
