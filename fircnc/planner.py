@@ -1064,8 +1064,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
         return _plan_window(every, *args)
 
 
-def _window_cone(program: Program, options: PlanOptions) -> np.ndarray:
-    """(W) rad: the singular cone at each waypoint, from its orientation tolerance."""
+def _window_cone(program: Program, options: PlanOptions) -> float:
+    """The singular cone (rad) of the window, from the orientation tolerances in force."""
     return options.cone(np.append(np.where(np.isnan(program.orientation_tolerance), options.orientation_tolerance,
                                            program.orientation_tolerance), options.orientation_tolerance))
 
@@ -1076,7 +1076,7 @@ def _with_pole_turns(program: Program, machine: Machine, options: PlanOptions, f
     (:func:`~fircnc.pole_turns.pole_turn_dwells` with ``gain``) after the committed moves."""
     frozen = 0 if fixed is None else len(fixed.pulse)
     dwell = pole_turn_dwells(program, machine, _window_cone(program, options), options.tool_offset,
-                             float(np.sum(options.fir_delays)), free_from=max(frozen - 1, 0), gain=gain)
+                             FirChain(options.fir_delays).total_delay, free_from=max(frozen - 1, 0), gain=gain)
     if not dwell.any():
         return program
     return replace(program, exact_stop=program.exact_stop | (dwell > 0), dwell=program.dwell + dwell)

@@ -57,13 +57,13 @@ def _inside_share(program: Program, move: int, cone: float, machine: Machine, to
     return float((outside[0] if len(outside) else ALONG_POINTS) / ALONG_POINTS)
 
 
-def pole_turn_dwells(program: Program, machine: Machine, cone: float | np.ndarray, tool_offset: float,
+def pole_turn_dwells(program: Program, machine: Machine, cone: float, tool_offset: float,
                      total_delay: float, free_from: int = 0, gain: float = TURN_GAIN) -> np.ndarray:
     """Dwell (s, per move: at its end, after an exact stop there) where the tool axis stops on a
     singularity and the free axis turns at rest faster than inside the cone at the programmed
     feeds; 0 elsewhere.
 
-    Each run of consecutive waypoints within ``cone`` rad (per waypoint) of a singularity, with a
+    Each run of consecutive waypoints within ``cone`` rad of a singularity, with a
     waypoint outside it on both sides, qualifies where the moves from the one before to the one
     after are feed moves (G94) and its first corner is free (its move index at least
     ``free_from``, i.e. not committed). The turn is the free axis's change from its value on the
