@@ -16,6 +16,16 @@ def _fail(exc: FircncError) -> None:
     sys.exit(2)
 
 
+def _check_is_program(path: Path) -> None:
+    """A trajectory given where a G-code program belongs is named as one (its CSV would fail as
+    G-code on its header, and interpolate's default output is the program's name as .csv)."""
+    from fircnc.writers import SUFFIXES
+
+    if Path(path).suffix.lower() in SUFFIXES:
+        raise FircncError(f"a trajectory ({Path(path).suffix}), not a G-code program: to check one against its "
+                          f"program, fircnc report PROGRAM --log {Path(path).name}", str(path))
+
+
 def _terminal_progress():
     """A one-line progress display on stderr, only when stderr is a terminal."""
     if not sys.stderr.isatty():
@@ -100,6 +110,7 @@ def interpolate(program: Path, machine: str, output: str | None, tolerance: floa
     show, clear = _terminal_progress()
     try:
         try:
+            _check_is_program(program)
             output_suffix(out)
             planned = stream(program, machine, progress=show, position_tolerance=tolerance,
                              orientation_tolerance=angle_tolerance, tolerance_mode=tolerance_mode, servo_rate=rate,
@@ -178,6 +189,7 @@ def _report_one(args: tuple) -> tuple[str, object, str | None]:
 
     path, machine, log, tolerance, angle_tolerance, mode, figure = args
     try:
+        _check_is_program(path)
         if log is not None:
             return str(path), report_log(path, log, machine, tolerance, angle_tolerance), None
         options = dict(position_tolerance=tolerance, orientation_tolerance=angle_tolerance, tolerance_mode=mode)

@@ -159,3 +159,17 @@ def test_summary_states_the_tolerances_the_program_sets(tmp_path):
     plain = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 F600\nX10\nY10\n", "p.nc")
     result = CliRunner().invoke(main, ["interpolate", str(plain), "-o", str(tmp_path / "p.csv")])
     assert result.exit_code == 0 and "in the program" not in result.output
+
+
+@pytest.mark.parametrize("command", ["interpolate", "report"])
+def test_a_trajectory_given_as_the_program_is_named_as_one(tmp_path, command):
+    # its CSV header failed as G-code ("'t,': T needs a number"), and interpolate's default
+    # output (the program's name as .csv) is the file itself: it must be left as it was
+    trajectory = tmp_path / "part.csv"
+    trajectory.write_text("t,X,Y,Z,A,C,tcp_x,tcp_y,tcp_z,tool_i,tool_j,tool_k\n0,0,0,0,0,0,0,0,0,0,0,1\n")
+    before = trajectory.read_bytes()
+    result = CliRunner().invoke(main, [command, str(trajectory)])
+    assert result.exit_code == 2
+    assert f"{trajectory}: a trajectory (.csv), not a G-code program" in result.output
+    assert "fircnc report PROGRAM --log part.csv" in result.output
+    assert trajectory.read_bytes() == before
