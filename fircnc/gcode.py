@@ -324,8 +324,8 @@ def iter_program(path: str | Path, machine: Machine, lines: Iterable[tuple[int, 
             counts = Counter()
             yielded = True
     if not yielded and len(out.tip) < 2:
-        raise FircncError("no motion: the program needs at least two distinct positions", where,
-                          out.lines[0] if out.lines else None)
+        raise FircncError("no motion: the program needs at least two distinct positions (its first programmed "
+                          "point is where the motion starts)", where, out.lines[0] if out.lines else None)
     if len(out.tip) >= 2:
         yield out.take(len(out.move["feed"]), where, counts)
 

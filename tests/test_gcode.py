@@ -24,6 +24,7 @@ BAD_PROGRAMS = [
     ("rotary angle out of range", GOOD_START + "X10 A-45\n", 3, "A-45: A is outside its range -30..120 deg"),
     ("rotary axis the machine lacks", GOOD_START + "X10 B10\n", 3, "the machine has no rotary axis B"),
     ("no motion", "G21 G90\nG1 X0 Y0 Z0 F100\n", 2, "no motion"),
+    ("one point", "G21 G90\nG0 X10\n", 2, "its first programmed point is where the motion starts"),
     ("arc end off the arc", GOOD_START + "G3 X10 Y10 I5 J6\n", 3, "G3: the end point is not on the arc"),
     ("arc radius too small", GOOD_START + "G2 X10 Y10 R5\n", 3, "R5: radius 5 mm is too small"),
     ("R full circle", GOOD_START + "G2 X0 Y0 R5\n", 3, "an R arc cannot be a full circle"),
