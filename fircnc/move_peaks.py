@@ -67,7 +67,8 @@ class JointPolynomials:
     """q(s) of M moves: power-series coefficients ``coef`` (M, n_joints, NODES) in the fraction s
     of the move (mm, rad); ``holds`` (M) where the polynomial fits the inverse kinematics to
     :data:`FIT_TOLERANCE` and no tool axis comes within the cone of a singularity, ``near`` (M)
-    where one does (none where the tool axis never changes: then nothing is bridged); ``start_joints`` (M, n_joints) the joints where each move starts."""
+    where one does (none where the tool axis never changes: then nothing is bridged);
+    ``start_joints`` (M, n_joints) the joints where each move starts."""
 
     coef: np.ndarray
     holds: np.ndarray
@@ -96,7 +97,8 @@ def joint_polynomials(machine: Machine, start: np.ndarray, end: np.ndarray, cone
     _, free, _ = rotary_solutions(machine, dense_axis.reshape(-1, 3), bridge_reach(cone))
     near = free.any(axis=(1, 2)).reshape(m, _CHECK).any(axis=1)
     axes = start[:, 3:] - start[:, :3]
-    if np.abs(disp[:, 3:] - disp[:, :3]).max(initial=0.0) <= 1e-12 and np.abs(axes - axes[:1]).max(initial=0.0) <= 1e-12:
+    turning = np.abs(disp[:, 3:] - disp[:, :3]).max(initial=0.0)
+    if turning <= 1e-12 and np.abs(axes - axes[:1]).max(initial=0.0) <= 1e-12:
         # one tool axis throughout (a 3-axis program on a 5-axis machine, the tool vertical on an
         # A/C table): nothing turns, so nothing is bridged (the free axis stands still) and q(s)
         # is linear; the moves take their peaks in closed form, not sampled in sequence

@@ -99,7 +99,8 @@ class StreamSummary:
     def _program_tolerances(self) -> str:
         """Where the program set its own tolerances (G64 P Q, Siemens CTOL/OTOL): the range in effect."""
         o = self.options
-        if not np.isfinite(self._tightest).all() or (np.allclose(self._tightest, [o.position_tolerance, o.orientation_tolerance])
+        command_line = [o.position_tolerance, o.orientation_tolerance]
+        if not np.isfinite(self._tightest).all() or (np.allclose(self._tightest, command_line)
                                                      and np.allclose(self._tolerance, self._tightest)):
             return ""
         (p0, a0), (p1, a1) = self._tightest, self._tolerance

@@ -36,7 +36,7 @@ EXACT_STOP_AIM = 0.999  # a rest-to-rest move over a limit is slowed to this rat
 # at the servo rate depend on where the ticks fall on the pulses, which shifts with earlier moves' feeds
 SEQUENCE_AIM = 0.995  # the aim of a move once measured over in sequence though within on its own
 STALL_STEP = 1.05  # the largest step of a move whose ratios do not answer its slow-downs
-STALLS_ALONE = 2  # exact-stop steps a move near a singularity, measured alone, may not answer before it is measured in sequence
+STALLS_ALONE = 2  # exact-stop steps a move near a singularity measured alone may not answer: then in sequence
 STALLS_OVER = 2.0  # (those steps count where its worst ratio is over this)
 WEAK_FROM = 10  # exact-stop steps after which a move whose ratios answer weakly takes the step they ask for
 LARGEST_STEP = 8.0  # the largest slow-down of one exact-stop step: a few steps reach any feed
