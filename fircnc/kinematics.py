@@ -447,7 +447,11 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
     for k, (free_col, other_col, u_free, first) in enumerate(((f.col1, f.col2, f.u1, True),
                                                              (f.col2, f.col1, f.u2, False))):
         mask = free[:, k]
-        if mask.all():
+        if mask.all():  # nothing to bridge from: the free axis stays as filled; on the first factor's
+            # pole the other reaches the wanted axis nearest from it, as a bridge would set it (a
+            # window continuing these samples bridges them so: else the seam jumps)
+            if first:
+                out[:, other_col], _ = _solve_other(machine, out[:, free_col], out[:, other_col], target, first)
             continue
         levels: list[np.ndarray] = []
         rests = np.zeros(n, dtype=bool)

@@ -98,10 +98,13 @@ def joint_polynomials(machine: Machine, start: np.ndarray, end: np.ndarray, cone
     near = free.any(axis=(1, 2)).reshape(m, _CHECK).any(axis=1)
     axes = start[:, 3:] - start[:, :3]
     turning = np.abs(disp[:, 3:] - disp[:, :3]).max(initial=0.0)
-    if turning <= 1e-12 and np.abs(axes - axes[:1]).max(initial=0.0) <= 1e-12:
-        # one tool axis throughout (a 3-axis program on a 5-axis machine, the tool vertical on an
-        # A/C table): nothing turns, so nothing is bridged (the free axis stands still) and q(s)
-        # is linear; the moves take their peaks in closed form, not sampled in sequence
+    if m and turning <= 1e-12 and np.abs(axes - axes[:1]).max(initial=0.0) <= 1e-12 \
+            and rotary_solutions(machine, unit_rows(axes[:1]), 1e-9)[1].any():
+        # one tool axis throughout, on the pole (a 3-axis program on a 5-axis machine, the tool
+        # vertical on an A/C table): nothing turns, so nothing is bridged (the free axis stands
+        # still, as the exact solution holds it) and q(s) is linear; the moves take their peaks in
+        # closed form, not sampled in sequence. (Beside the pole within the cone the samples hold
+        # the free axis where the exact solution turns it to the axis's azimuth: not the same q.)
         near[:] = False
     try:
         joints = inverse_kinematics(machine, tip, axis, start=start_joints).reshape(m, len(fractions), -1)

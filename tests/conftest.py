@@ -56,8 +56,8 @@ def brute_force_axis_deviation(tip: np.ndarray, axis: np.ndarray, way_tip: np.nd
     tip's fraction s of that move (P and Q move in step; an orientation-only move takes s from
     its Q path). Of all such matchings the one with the smallest worst angle is taken (dynamic
     programming over samples x moves), so a path that comes back near itself with another tool
-    axis is judged against the part being cut, not the nearest point of the whole polyline. A
-    sample no move is within ``band`` of gets inf."""
+    axis is judged against the part being cut, not the nearest point of the whole polyline. From
+    the first sample that no matching reaches on, inf."""
     unit = axis / np.linalg.norm(axis, axis=1, keepdims=True)
     cost = np.empty((len(tip), len(way_tip) - 1))
     for k in range(len(way_tip) - 1):
@@ -79,9 +79,13 @@ def brute_force_axis_deviation(tip: np.ndarray, axis: np.ndarray, way_tip: np.nd
     worst[0] = cost[0]
     for i in range(1, len(tip)):
         worst[i] = np.maximum(cost[i], np.minimum.accumulate(worst[i - 1]))
-    out = np.empty(len(tip))
-    k = int(np.argmin(worst[-1]))
-    for i in range(len(tip) - 1, -1, -1):
+    out = np.full(len(tip), np.inf)
+    matched = np.isfinite(worst).any(axis=1)
+    end = len(tip) if matched.all() else int(np.argmin(matched))  # from here on no matching exists
+    if end == 0:
+        return out
+    k = int(np.argmin(worst[end - 1]))
+    for i in range(end - 1, -1, -1):
         out[i] = cost[i, k]
         if i:
             k = int(np.argmin(worst[i - 1, :k + 1]))
@@ -95,7 +99,9 @@ def assert_within_bounds(traj, program, machine, options) -> None:
     tol_o = np.nanmax(np.append(program.orientation_tolerance, options.orientation_tolerance))
     assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
     assert brute_force_tip_deviation(traj.tip, program.tip).max() <= tol_p + 1e-9
-    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis, tol_p)
+    # the moves a sample may be matched to for its axis: within twice the tolerance (at its edge
+    # the nearest move of a tight zigzag of short moves can step back one while the path stays in)
+    axis_error = brute_force_axis_deviation(traj.tip, traj.axis, program.tip, program.axis, 2.0 * tol_p)
     assert axis_error.max() <= tol_o + 1e-6, axis_error.max()
 
 

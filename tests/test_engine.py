@@ -439,3 +439,19 @@ def test_a_window_slowed_by_the_limits_beyond_its_sample_budget_is_planned_again
     assert len(blocks) > 1
     assert max(len(b.t) for b in blocks) <= opts.window_samples
     _assert_within_bounds(blocks, path, ac_machine, opts)
+
+
+def test_seams_of_a_program_whose_tool_axis_stays_inside_the_cone_continue():
+    """tests/data/nutating-45-in-cone-seams.nc (found by a fuzz): the tool axis stays 4 mrad from
+    vertical, inside the singular cone (5 mrad) of nutating-45, for the whole program. The first
+    window, wholly inside the cone, kept the exact solution's B with C held, 0.0078 rad off the
+    wanted axis; the next, continuing its samples, bridged them and set B nearest (0.0106 rad
+    away): a jump at every seam ("joint X cannot continue the last planning window's motion",
+    jerk x54,000) with 3- and 10-move windows. Now every window sets B as a bridge would: every
+    sample within the limits and tolerances (brute force), the axis 0.0028 rad off at most."""
+    for window in (3, 10):
+        result, program, machine, options = _plan_data("nutating-45", "nutating-45-in-cone-seams.nc",
+                                                       tolerance_mode="contour", window=window)
+        assert result.windows > 2
+        assert_within_bounds(result.trajectory, program, machine, options)
+        assert result.axis_error.max() < 0.004

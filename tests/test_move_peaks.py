@@ -72,7 +72,7 @@ def test_closed_form_peaks_bound_the_servo_differences_tightly(name, own):
         assert np.allclose(tip[0], start[k, :3], atol=1e-9) and np.allclose(axis[0], unit(start[k, 3:] - start[k, :3]))
 
 def test_a_window_with_one_vertical_tool_axis_takes_its_peaks_in_closed_form():
-    """A 3-axis program on an A/C table (the tool vertical throughout, on the pole): nothing
+    """A 3-axis program on an A/C table (the tool vertical throughout, exactly on the pole): nothing
     turns, so nothing is flagged near (the exact-stop plan was sampled whole, 10x the blended
     samples: pocket-vertical.nc planned 0.05 s, arcs-pocket.nc 0.31 s, now 0.02 and 0.08 s), and
     the closed form bounds the servo-rate differences of the inverse kinematics (the free axis
@@ -95,6 +95,11 @@ def test_a_window_with_one_vertical_tool_axis_takes_its_peaks_in_closed_form():
     tilted = end.copy()
     tilted[3, 3:] = tilted[3, :3] + 100.0 * unit([0.02, 0.0, 1.0])
     assert joint_polynomials(machine, start, tilted, 0.015, None).near[3]
+    # one axis throughout but 4 mrad beside the pole: the samples hold C where the exact solution
+    # turns it to the axis's azimuth, so the closed form's q(s) is not theirs: still near
+    beside = 100.0 * unit([0.004, 0.0, 1.0])
+    start[:, 3:], end[:, 3:] = start[:, :3] + beside, end[:, :3] + beside
+    assert joint_polynomials(machine, start, end, 0.015, None).near.all()
 
 
 def test_moves_near_the_pole_are_left_to_the_measurement():

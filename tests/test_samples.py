@@ -66,7 +66,7 @@ def check_sample(machine_path, sample, tmp_path, extra):
     tol_p = np.nanmax(np.append(program.position_tolerance, machine.controller.position_tolerance))
     tol_o = np.nanmax(np.append(program.orientation_tolerance, machine.controller.orientation_tolerance))
     assert brute_force_tip_deviation(data[:, 6:9], program.tip).max() <= tol_p + 1e-9
-    assert brute_force_axis_deviation(data[:, 6:9], data[:, 9:12], program.tip, program.axis, tol_p).max() <= tol_o + 1e-6
+    assert brute_force_axis_deviation(data[:, 6:9], data[:, 9:12], program.tip, program.axis, 2.0 * tol_p).max() <= tol_o + 1e-6
     # at rest on the first and last programmed point
     np.testing.assert_allclose(data[0, 6:9], program.tip[0], atol=1e-9)
     np.testing.assert_allclose(data[-1, 6:9], program.tip[-1], atol=1e-9)
