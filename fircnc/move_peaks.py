@@ -67,7 +67,7 @@ class JointPolynomials:
     """q(s) of M moves: power-series coefficients ``coef`` (M, n_joints, NODES) in the fraction s
     of the move (mm, rad); ``holds`` (M) where the polynomial fits the inverse kinematics to
     :data:`FIT_TOLERANCE` and no tool axis comes within the cone of a singularity, ``near`` (M)
-    where one does (none where the tool axis never changes: then nothing is bridged);
+    where one does (none where the tool axis never changes, exactly on the pole: nothing bridged);
     ``start_joints`` (M, n_joints) the joints where each move starts."""
 
     coef: np.ndarray

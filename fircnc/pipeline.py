@@ -97,7 +97,7 @@ class StreamSummary:
             self.counts[key] = self.counts.get(key, 0) + value
 
     def _program_tolerances(self) -> str:
-        """Where the program set its own tolerances (G64 P Q, Siemens CTOL/OTOL): the range in effect."""
+        """Where the program set its own tolerances (G64 P Q): the range in effect."""
         o = self.options
         command_line = [o.position_tolerance, o.orientation_tolerance]
         if not np.isfinite(self._tightest).all() or (np.allclose(self._tightest, command_line)
