@@ -201,7 +201,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
                 buffer = piece if buffer is None else join_programs(buffer, piece)
 
     while True:
-        before = (fixed, history, first_move, committed_moves)
+        before = dict(fixed=fixed, history=history, first_move=first_move, committed_moves=committed_moves)
         frozen = 0 if fixed is None else len(fixed.pulse)
         far = frozen + max(SEAM_REACH * window, SEAM_REACH_MOVES)
         fill(far + 1 if fixed is not None else max(LOOKAHEAD_WINDOWS * window, far + 1))
@@ -295,7 +295,7 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
                             scale=result.feed_scale[keep_from:end], origin=float(plan.start[keep_from]),
                             check_from=next_from, history=history,
                             delays=None if plan.delays is None else plan.delays[keep_from:end])
-        held = _Held(block, *before, end, program_slice(buffer, 0, keep_from))
+        held = _Held(block=block, end=end, dropped=program_slice(buffer, 0, keep_from), **before)
         buffer = program_slice(buffer, keep_from, buffer.move_count)
         first_move += keep_from
 

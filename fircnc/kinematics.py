@@ -484,7 +484,6 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
         def along_path(a: int, b: int, level: int) -> None:
             """[a, b) bridged along the path (on this solution or onto the other one), else its
             runs within the next reach, down to the cone, bridged in time."""
-            nonlocal alternative
             if level == len(levels) or rests[a:b].any():
                 in_time(a, b)
                 return
@@ -506,23 +505,24 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
                 travel = float(np.abs(np.diff(stencil[S - 1:S + b - a + 1])).sum())
                 if error.max() <= cone or (a == held > 0 and level == 0):
                     tried.append((travel, switch, bridged, other, turns, stencil))
-            if tried and not a == held > 0:  # kept only where it is smoother than the motion it replaces
+            best = min(tried, key=lambda t: t[0]) if tried else None  # the one that turns the free axis least
+            if best is not None and not a == held > 0:  # kept only where smoother than the motion it replaces
                 smoothest = np.abs(np.diff(source[a - 3:b + 3, free_col], 3)).max()
-                if np.abs(np.diff(min(tried, key=lambda t: t[0])[5][S - 3:S + b - a + 3], 3)).max() > smoothest:
-                    tried = []
+                if np.abs(np.diff(best[5][S - 3:S + b - a + 3], 3)).max() > smoothest:
+                    best = None
             slowest = a + int(np.argmin(steps[a:b]))
             if steps[slowest] < STOP_SHARE * steps[a:b].max() and distance[slowest] < np.sin(STOP_NEAR * cone) \
-                    and (not tried or min(t[0] for t in tried) > STOP_TURN):
+                    and (best is None or best[0] > STOP_TURN):
                 # the tool axis stops at the pole and the free axis must turn: a turn along the path
                 # would follow the stop's deceleration (its jerk), one in time uses the stop
                 in_time(a, b)
                 return
-            if not tried:
+            if best is None:
                 within = levels[level + 1] if level + 1 < len(levels) else mask
                 for c, d in true_runs(within[a:b]):
                     along_path(a + c, a + d, level + 1)
                 return
-            _, switch, bridged, other, turns, _ = min(tried, key=lambda t: t[0])
+            _, switch, bridged, other, turns, _ = best
             out[a:b, free_col], out[a:b, other_col] = bridged, other
             if switch:  # from here on the other solution is followed, and this one is the alternative
                 shifted = alternative[b:, rot] + TWO_PI * turns

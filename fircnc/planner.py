@@ -18,7 +18,7 @@ from fircnc.fir import FirChain, rest_to_rest_widths
 from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
-from fircnc.pole_turns import TURN_GAIN, pole_turn_dwells
+from fircnc.pole_turns import TURN_GAIN, pole_turn_costs
 from fircnc.rows import max_last, row_norm, true_runs, unit_rows
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
@@ -1041,7 +1041,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     ``progress(stage, step, of)`` is called once per pass when given.
 
     The free rotary axis turns at rest on a pole waypoint where its estimate says that beats
-    slowing the moves (:func:`~fircnc.pole_turns.pole_turn_dwells`); where the feed scaling
+    slowing the moves (:func:`~fircnc.pole_turns.pole_turn_costs`); where the feed scaling
     then collapses (a :class:`FeedCollapse`, or a :class:`StuckSeam`), the window is planned
     again with a turn at rest wherever the turn does not fit the path inside the cone.
     """
@@ -1054,14 +1054,18 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     args = (machine, options, fixed, progress, start_joints, ends_program, shrinkable)
     if not options.pole_turns:
         return _plan_window(program, *args)
-    estimated = _with_pole_turns(program, machine, options, fixed, TURN_GAIN)
+    frozen = 0 if fixed is None else len(fixed.pulse)
+    turns = pole_turn_costs(program, machine, _window_cone(program, options), options.tool_offset,
+                            free_from=max(frozen - 1, 0))
+    delay = FirChain(options.fir_delays).total_delay
+    estimated = turns.dwells(delay, TURN_GAIN)
     try:
-        return _plan_window(estimated, *args)
+        return _plan_window(_with_dwells(program, estimated), *args)
     except (FeedCollapse, StuckSeam):
-        every = _with_pole_turns(program, machine, options, fixed, 0.0)
-        if np.array_equal(every.dwell, estimated.dwell):
+        every = turns.dwells(delay, 0.0)
+        if np.array_equal(every, estimated):
             raise
-        return _plan_window(every, *args)
+        return _plan_window(_with_dwells(program, every), *args)
 
 
 def _window_cone(program: Program, options: PlanOptions) -> float:
@@ -1070,13 +1074,9 @@ def _window_cone(program: Program, options: PlanOptions) -> float:
                                            program.orientation_tolerance), options.orientation_tolerance))
 
 
-def _with_pole_turns(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None,
-                     gain: float) -> Program:
-    """The program with an exact stop and a dwell where the free axis turns at rest on a pole
-    (:func:`~fircnc.pole_turns.pole_turn_dwells` with ``gain``) after the committed moves."""
-    frozen = 0 if fixed is None else len(fixed.pulse)
-    dwell = pole_turn_dwells(program, machine, _window_cone(program, options), options.tool_offset,
-                             FirChain(options.fir_delays).total_delay, free_from=max(frozen - 1, 0), gain=gain)
+def _with_dwells(program: Program, dwell: np.ndarray) -> Program:
+    """The program with an exact stop and ``dwell`` (s, per move) after each move where the free
+    axis turns at rest on a pole (:mod:`fircnc.pole_turns`)."""
     if not dwell.any():
         return program
     return replace(program, exact_stop=program.exact_stop | (dwell > 0), dwell=program.dwell + dwell)

@@ -13,6 +13,8 @@ tolerances hold. Pure math, no I/O.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from fircnc.gcode import Program
@@ -57,11 +59,32 @@ def _inside_share(program: Program, move: int, cone: float, machine: Machine, to
     return float((outside[0] if len(outside) else ALONG_POINTS) / ALONG_POINTS)
 
 
+@dataclass(frozen=True)
+class PoleTurns:
+    """The turns at rest a program could take (see :func:`pole_turn_costs`): per move (at its
+    end) ``need`` s, the dwell the turn takes (0: no candidate), and ``slow_down`` s, the estimated
+    extra time of the moves slowed instead."""
+
+    need: np.ndarray
+    slow_down: np.ndarray
+
+    def dwells(self, total_delay: float, gain: float = TURN_GAIN) -> np.ndarray:
+        """Dwell (s, per move) of each turn taken at rest: where ``gain`` times the dwell plus
+        ``total_delay`` s of stopping is less than the slow-down (``gain`` 0: every candidate)."""
+        return np.where((self.need > 0) & (gain * (self.need + total_delay) < self.slow_down), self.need, 0.0)
+
+
 def pole_turn_dwells(program: Program, machine: Machine, cone: float, tool_offset: float,
                      total_delay: float, free_from: int = 0, gain: float = TURN_GAIN) -> np.ndarray:
     """Dwell (s, per move: at its end, after an exact stop there) where the tool axis stops on a
     singularity and the free axis turns at rest faster than inside the cone at the programmed
-    feeds; 0 elsewhere.
+    feeds; 0 elsewhere: :meth:`PoleTurns.dwells` of :func:`pole_turn_costs`."""
+    return pole_turn_costs(program, machine, cone, tool_offset, free_from).dwells(total_delay, gain)
+
+
+def pole_turn_costs(program: Program, machine: Machine, cone: float, tool_offset: float,
+                    free_from: int = 0) -> PoleTurns:
+    """The turns of the free axis at rest on a pole a program could take, and what each saves.
 
     Each run of consecutive waypoints within ``cone`` rad of a singularity, with a
     waypoint outside it on both sides, qualifies where the moves from the one before to the one
@@ -69,15 +92,14 @@ def pole_turn_dwells(program: Program, machine: Machine, cone: float, tool_offse
     ``free_from``, i.e. not committed). The turn is the free axis's change from its value on the
     waypoint before the run to its value on the one after (which the bridge spans), with the
     tool tip held on the run's first waypoint, where it is taken (the linear joints following,
-    :func:`quintic_turn_time`). It is taken at rest where that costs less than slowing the moves
-    so that their path inside the cone lasts as long: estimated, the dwell plus ``total_delay``
-    s of stopping, times ``gain``, against the moves' extra time (``gain`` 0: wherever the turn
-    does not fit the path inside the cone at the programmed feeds).
+    :func:`quintic_turn_time`). A candidate is one that does not fit the path inside the cone at
+    the programmed feeds; its slow-down is the extra time of the moves slowed so that their path
+    inside the cone lasts as long.
     """
     moves = program.move_count
-    dwell = np.zeros(moves)
+    need_at, slow_at = np.zeros(moves), np.zeros(moves)
     if moves < 2:
-        return dwell
+        return PoleTurns(need_at, slow_at)
     _, free, unreachable = rotary_solutions(machine, program.axis, cone)
     singular = free[:, 0].any(axis=1) & ~unreachable
     feed = np.where(program.rapid | ~np.isfinite(program.feed), np.nan, program.feed)
@@ -114,7 +136,6 @@ def pole_turn_dwells(program: Program, machine: Machine, cone: float, tool_offse
                   + _inside_share(program, b - 1, cone, machine, tool_offset, from_end=False) * times[-1])
         if need <= inside:
             continue  # the turn fits the path inside the cone at the programmed feeds
-        slow_down = (need / max(inside, 1e-9) - 1.0) * float(times.sum())
-        if gain * (need + total_delay) < slow_down:
-            dwell[a - 1] = need
-    return dwell
+        need_at[a - 1] = need
+        slow_at[a - 1] = (need / max(inside, 1e-9) - 1.0) * float(times.sum())
+    return PoleTurns(need_at, slow_at)
