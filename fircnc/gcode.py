@@ -22,6 +22,10 @@ from fircnc.machine import Machine
 
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)")
 _SIEMENS_VECTOR = re.compile(r"([ABC])3\s*=", re.IGNORECASE)
+# a block of plain words only (letter, number; no O, keyword, Siemens vector or parameter):
+# read by one regex, the same words the general loop of tokenize() reads
+_SIMPLE_WORD = re.compile(r"([A-NP-Za-np-z]) *([+-]?(?:\d+\.?\d*|\.\d+))")
+_SIMPLE_BLOCK = re.compile(r"(?:\s*[A-NP-Za-np-z] *[+-]?(?:\d+\.?\d*|\.\d+))*\s*")
 INCH = 25.4
 
 # Modal groups of the G codes we accept (RS274/NGC numbering where it exists).
@@ -142,6 +146,13 @@ def tokenize(text: str, where: str, line: int) -> list[tuple[str, float, str]]:
 
     Siemens tool-vector words ``A3=``, ``B3=``, ``C3=`` come back as I, J, K.
     """
+    if _SIMPLE_BLOCK.fullmatch(text):
+        return [(word[1].upper(), float(word[2]), word[0]) for word in _SIMPLE_WORD.finditer(text)]
+    return _tokenize_general(text, where, line)
+
+
+def _tokenize_general(text: str, where: str, line: int) -> list[tuple[str, float, str]]:
+    """:func:`tokenize` one character at a time: every word kind, and the errors."""
     words = []
     pos, n = 0, len(text)
     while pos < n:
@@ -188,6 +199,8 @@ def tokenize(text: str, where: str, line: int) -> list[tuple[str, float, str]]:
 
 
 def _strip_comments(raw: str, where: str, line: int) -> str:
+    if "(" not in raw and ";" not in raw:
+        return raw.strip()
     out, depth = [], 0
     for ch in raw:
         if depth:
@@ -247,7 +260,7 @@ class _Builder:
     def add(self, tip: np.ndarray, axis: np.ndarray, line: int, feed: float, duration: float,
             rapid: bool, state: _State) -> bool:
         if self.tip:
-            same_tip = np.allclose(tip, self.tip[-1], rtol=0, atol=1e-9)
+            same_tip = float(np.abs(tip - self.tip[-1]).max()) <= 1e-9
             if same_tip and float(np.dot(axis, self.axis[-1])) > 1.0 - 1e-15:
                 return False
         if self.tip:

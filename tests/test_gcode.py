@@ -2,11 +2,14 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from click.testing import CliRunner
 
 from conftest import write_program
 from fircnc.cli import main
-from fircnc.gcode import parse_program
+from fircnc.errors import FircncError
+from fircnc.gcode import _tokenize_general, parse_program, tokenize
 from fircnc.machine import load_machine
 
 GOOD_START = "G21 G90 G94\nG1 X0 Y0 Z0 I0 J0 K1 F1200\n"
@@ -227,3 +230,23 @@ def test_siemens_fanuc_and_haas_controller_modes(tmp_path, ac):
     assert prog.counts["CYCLE832 (controller transformation or smoothing) ignored"] == 1
     assert prog.counts["controller smoothing modes (G5.1, G187) ignored"] == 2
     assert prog.counts["machine-coordinate moves (G53) ignored: stopped there"] == 1
+
+
+_PIECES = ["X", "y", "Z", "I", "j", "K", "A", "C", "G", "M", "N", "F", "O", "o", "T", "A3=", "c3 =",
+           "TRAORI", "#", "1", "-2", ".5", "1.", "+3.25", "..", "-", "e", "é", " ", "  ", "\t", "=", "_"]
+
+
+@settings(max_examples=3000, deadline=None)
+@given(st.lists(st.sampled_from(_PIECES), max_size=12))
+def test_plain_block_reader_reads_what_the_general_one_does(pieces):
+    """tokenize()'s one-regex reading of plain blocks gives the words (letter, value, text) the
+    character-by-character reader gives, and the same error where that one fails."""
+    text = "".join(pieces).strip()
+    try:
+        expected = _tokenize_general(text, "p.nc", 1)
+    except FircncError as error:
+        with pytest.raises(FircncError) as raised:
+            tokenize(text, "p.nc", 1)
+        assert str(raised.value) == str(error)
+        return
+    assert tokenize(text, "p.nc", 1) == expected
