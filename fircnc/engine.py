@@ -19,18 +19,21 @@ Memory is bounded by the window, not the program. No I/O: input is an iterable o
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import itertools
+from dataclasses import dataclass, field, replace
 from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
 from fircnc.fir import FirChain
 from fircnc.gcode import Program, join_programs, program_slice
-from fircnc.kinematics import BRIDGE_STENCIL, UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
+from fircnc.kinematics import (BRIDGE_STENCIL, UnreachableError, bridge_reach, forward_kinematics, inverse_kinematics,
+                               linear_solve, rotary_solutions)
 from fircnc.machine import Machine
 from fircnc.planner import (FixedPrefix, PlanOptions, StuckSeam, WindowPlan, WindowTooLong, plan_window,
                              programmed_pulses, waypoints_pq)
 from fircnc.measure import angle_between
+from fircnc.pole_turns import start_turn
 from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 
 LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start
@@ -173,7 +176,53 @@ class _Held:
 def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOptions,
                 progress: Callable[[str, int, int], None] | None = None) -> Iterator[Block]:
     """Plan consecutive program pieces (each starting at the last waypoint of the one before)
-    window by window and yield one :class:`Block` per window (see the module docstring)."""
+    window by window and yield one :class:`Block` per window (see the module docstring).
+
+    Where the program gives rotary angles on its first point and its tool axis is singular there
+    (``G0 A0 C0`` on an A/C table), the motion starts at them: the first block begins with the
+    free axis's turn at rest to where the planned motion takes it (:func:`~fircnc.pole_turns.start_turn`),
+    and everything after it is later by the turn's time."""
+    source = iter(pieces)
+    first = next(source, None)
+    if first is None:
+        return
+    blocks = _stream_windows(itertools.chain([first], source), machine, options, progress)
+    if first.start_joints is None:
+        yield from blocks
+        return
+    block = next(blocks)
+    programmed = linear_solve(machine, first.start_joints[None], first.tip[:1])[0]
+    turn = start_turn(machine, first.tip[0], programmed, block.joints[0], options.servo_rate)
+    if not len(turn):
+        yield block
+        yield from blocks
+        return
+    yield _after_turn(block, turn, machine, options.servo_rate, first_block=True)
+    for block in blocks:
+        yield _after_turn(block, turn, machine, options.servo_rate)
+
+
+def _after_turn(block: Block, turn: np.ndarray, machine: Machine, rate: float, first_block: bool = False) -> Block:
+    """``block`` later by the start turn's time (``turn``, its joints at ``rate`` Hz); the first
+    block also begins with the turn's samples, at rest on the first waypoint (errors 0)."""
+    shift = len(turn) / rate
+    later = replace(block, t=block.t + shift, start=block.start + shift)
+    if not first_block:
+        return later
+    n = len(turn)
+    tip, axis = forward_kinematics(machine, turn)
+    return replace(later, t=np.concatenate([np.arange(n) / rate, later.t]), tip=np.concatenate([tip, block.tip]),
+                   axis=np.concatenate([axis, block.axis]), joints=np.concatenate([turn, block.joints]),
+                   tip_error=np.concatenate([np.zeros(n), block.tip_error]),
+                   axis_error=np.concatenate([np.zeros(n), block.axis_error]),
+                   nearest=np.concatenate([np.full(n, block.nearest[0]), block.nearest]),
+                   line=np.concatenate([np.full(n, block.line[0]), block.line]),
+                   exact_stop_time=block.exact_stop_time + shift)
+
+
+def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOptions,
+                    progress: Callable[[str, int, int], None] | None = None) -> Iterator[Block]:
+    """:func:`stream_plan` without the start turn."""
     source = iter(pieces)
     rate = options.servo_rate
     window = max(int(options.window), 2)
@@ -233,8 +282,8 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         last = exhausted and end == buffer.move_count
         start_joints = None
         if fixed is None:  # branch and turns of the rotary axes chosen for all the motion in sight
-            try:
-                start_joints = inverse_kinematics(machine, buffer.tip, buffer.axis)[0]
+            try:  # (from the rotary angles programmed on the first point, where it gives them)
+                start_joints = inverse_kinematics(machine, buffer.tip, buffer.axis, start=buffer.start_joints)[0]
             except UnreachableError:
                 pass  # plan_window names the line
         try:

@@ -77,6 +77,9 @@ class Program:
     ``orientation_tolerance`` rad at the corner ending the move (nan: the command-line value;
     after G61 the path's, which the bridged free axis near a singularity uses: the corner itself
     stops, ``exact_stop``), ``exact_stop`` at its end, ``dwell`` s after it. ``counts`` tallies what was ignored.
+    ``start_joints`` (n_joints; rad, linear joints 0): the rotary angles programmed (A/B/C) on the
+    first point, None where it gives a tool vector: the motion starts from them (the free axis
+    where the tool axis is singular, and the solution branch).
     """
 
     source: str
@@ -91,6 +94,7 @@ class Program:
     exact_stop: np.ndarray
     dwell: np.ndarray
     counts: dict = field(default_factory=dict)
+    start_joints: np.ndarray | None = None
 
     @property
     def move_count(self) -> int:
@@ -110,7 +114,8 @@ def program_slice(program: Program, first: int, stop: int) -> Program:
     return Program(program.source, program.tip[first:stop + 1], program.axis[first:stop + 1],
                    program.lines[first:stop + 1],
                    **{name: getattr(program, name)[first:stop] for name in _MOVE_FIELDS},
-                   counts=program.counts if first == 0 else {})
+                   counts=program.counts if first == 0 else {},
+                   start_joints=program.start_joints if first == 0 else None)
 
 
 def join_programs(head: Program, tail: Program) -> Program:
@@ -121,7 +126,7 @@ def join_programs(head: Program, tail: Program) -> Program:
     return Program(head.source, np.concatenate([head.tip, tail.tip[1:]]), np.concatenate([head.axis, tail.axis[1:]]),
                    np.concatenate([head.lines, tail.lines[1:]]),
                    **{name: np.concatenate([getattr(head, name), getattr(tail, name)]) for name in _MOVE_FIELDS},
-                   counts=counts)
+                   counts=counts, start_joints=head.start_joints)
 
 
 @dataclass
@@ -249,6 +254,7 @@ class _Builder:
         self.tip: list[np.ndarray] = []
         self.axis: list[np.ndarray] = []
         self.lines: list[int] = []
+        self.start_joints: np.ndarray | None = None  # programmed rotary angles of the first point
         self.move: dict[str, list] = {k: [] for k in
                                       ("feed", "duration", "rapid", "pos_tol", "ori_tol", "exact", "dwell")}
 
@@ -258,11 +264,15 @@ class _Builder:
             self.move["dwell"][-1] += dwell
 
     def add(self, tip: np.ndarray, axis: np.ndarray, line: int, feed: float, duration: float,
-            rapid: bool, state: _State) -> bool:
-        if self.tip:
-            same_tip = float(np.abs(tip - self.tip[-1]).max()) <= 1e-9
-            if same_tip and float(np.dot(axis, self.axis[-1])) > 1.0 - 1e-15:
-                return False
+            rapid: bool, state: _State, joints: np.ndarray | None = None) -> bool:
+        """Add a waypoint (False: the same pose as the last, dropped); ``joints``: its programmed
+        rotary angles (rad), kept for the program's first point (also given again there)."""
+        same = bool(self.tip) and float(np.abs(tip - self.tip[-1]).max()) <= 1e-9 \
+            and float(np.dot(axis, self.axis[-1])) > 1.0 - 1e-15
+        if joints is not None and (not self.tip or (same and len(self.tip) == 1)):
+            self.start_joints = joints
+        if same:
+            return False
         if self.tip:
             self.move["feed"].append(feed)
             self.move["duration"].append(duration)
@@ -284,7 +294,9 @@ class _Builder:
             lines=np.array(self.lines[:moves + 1]), feed=m["feed"].astype(float),
             duration=m["duration"].astype(float), rapid=m["rapid"].astype(bool),
             position_tolerance=m["pos_tol"].astype(float), orientation_tolerance=m["ori_tol"].astype(float),
-            exact_stop=m["exact"].astype(bool), dwell=m["dwell"].astype(float), counts=dict(counts))
+            exact_stop=m["exact"].astype(bool), dwell=m["dwell"].astype(float), counts=dict(counts),
+            start_joints=self.start_joints)
+        self.start_joints = None  # the next piece starts where this one ends
         del self.tip[:moves], self.axis[:moves], self.lines[:moves]
         for values in self.move.values():
             del values[:moves]
@@ -599,7 +611,8 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             texts = " ".join(values[k][1] for k in _VECTOR_LETTERS if k in values)
             raise fail(f"{texts}: the tool vector is zero")
         axis = vec / norm
-    elif has_rotary:
+    q = None
+    if has_rotary:
         q = np.zeros(len(machine.joints))
         low, high = machine.ranges()
         for name, col in rotary_names.items():
@@ -616,7 +629,7 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
 
     rapid = state.motion == 0.0
     feed, duration = (math.nan, math.nan) if rapid else _feed_of(state, values[moved[0]][1], fail)
-    if out.add(tip, axis, line, feed, duration, rapid, state):
+    if out.add(tip, axis, line, feed, duration, rapid, state, q):
         counts["blocks with motion"] += 1
         if 9.0 in g_codes:  # G9: this move ends in an exact stop
             out.stop_here()

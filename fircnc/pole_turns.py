@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from fircnc.gcode import Program
-from fircnc.kinematics import UnreachableError, linear_solve, inverse_kinematics, rotary_solutions
+from fircnc.kinematics import (UnreachableError, forward_kinematics, inverse_kinematics, linear_solve,
+                               rotary_solutions)
 from fircnc.machine import Machine
 from fircnc.rows import true_runs
 
@@ -139,3 +140,41 @@ def pole_turn_costs(program: Program, machine: Machine, cone: float, tool_offset
         need_at[a - 1] = need
         slow_at[a - 1] = (need / max(inside, 1e-9) - 1.0) * float(times.sum())
     return PoleTurns(need_at, slow_at)
+
+
+def start_turn(machine: Machine, tip: np.ndarray, programmed: np.ndarray, planned: np.ndarray,
+               rate: float) -> np.ndarray:
+    """Joints (N, n; mm, rad) of the turn at rest at the program's start from the ``programmed``
+    joints to the ``planned`` first joints of its motion, sampled at ``rate`` Hz from the first
+    (t = 0) to the one before ``planned``; (0, n) where there is nothing to turn.
+
+    At a singular first tool axis (the vertical of an A/C table) the program's rotary angles
+    (``G0 A0 C0``) leave the free axis where the program put it, and the planned motion takes it
+    from where its bridge starts: the free axis turns between them with the tool tip held on
+    ``tip`` (mm; the linear joints follow) and the tool axis on the pole, a quintic smoothstep
+    in time within the joint limits (:func:`quintic_turn_time`, ``TURN_MARGIN`` over it). Only a
+    turn of the free axis alone: elsewhere the programmed and planned joints are the same pose
+    only where they are equal (the planned motion already starts from the programmed branch)."""
+    rot = np.where(machine.rotary_mask)[0]
+    turn = planned[rot] - programmed[rot]
+    moving = np.abs(turn) > 1e-9
+    if moving.sum() != 1:
+        return np.empty((0, len(programmed)))
+    _, free, _ = rotary_solutions(machine, forward_kinematics(machine, programmed[None])[1])
+    if not free[0, 0, np.argmax(moving)]:
+        return np.empty((0, len(programmed)))
+
+    def path(s: np.ndarray) -> np.ndarray:
+        q = np.repeat(programmed[None], len(s), axis=0)
+        q[:, rot] += s[:, None] * turn
+        return linear_solve(machine, q, np.repeat(tip[None], len(s), axis=0))
+
+    step = 1.0 / (TURN_POINTS - 1)
+    d1 = np.gradient(path(np.linspace(0.0, 1.0, TURN_POINTS)), step, axis=0)
+    d2 = np.gradient(d1, step, axis=0)
+    d3 = np.gradient(d2, step, axis=0)
+    seconds = TURN_MARGIN * quintic_turn_time(np.abs(d1).max(axis=0), np.abs(d2).max(axis=0),
+                                              np.abs(d3).max(axis=0), machine.limit_table())
+    ticks = max(int(np.ceil(seconds * rate)), 1)
+    u = np.arange(ticks) / ticks
+    return path(u * u * u * (10.0 + u * (6.0 * u - 15.0)))

@@ -250,3 +250,15 @@ def test_plain_block_reader_reads_what_the_general_one_does(pieces):
         assert str(raised.value) == str(error)
         return
     assert tokenize(text, "p.nc", 1) == expected
+
+
+def test_rotary_angles_of_the_first_point_are_kept_as_the_start(tmp_path, ac):
+    """A/C on the first point (or given again there before any move) are the program's start
+    joints; a tool vector there, or angles only on later points, leave none."""
+    def start(text):
+        return parse_program(write_program(tmp_path, "G21 G90 G94\n" + text), ac).start_joints
+
+    assert np.allclose(start("G0 X0 Y0 Z10 A0 C30\nG1 X10 A10 F600\n"), np.radians([0, 0, 0, 0, 30]))
+    assert np.allclose(start("G0 X0 Y0 Z10\nG0 C-45\nG1 X10 A10 F600\n"), np.radians([0, 0, 0, 0, -45]))
+    assert start("G0 X0 Y0 Z10 I0 J0 K1\nG1 X10 A10 C30 F600\n") is None
+    assert start("G0 X0 Y0 Z10\nG1 X10 A10 C30 F600\n") is None

@@ -5,12 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import SAMPLES, assert_within_bounds, write_program
+from conftest import SAMPLES, assert_within_bounds, fd_ratios, write_program
 from fircnc.engine import plan_program
 from fircnc.gcode import parse_program
+from fircnc.kinematics import forward_kinematics
 from fircnc.machine import load_machine
 from fircnc.planner import PlanOptions
-from fircnc.pole_turns import QUINTIC_ACCELERATION, QUINTIC_JERK, QUINTIC_VELOCITY, pole_turn_dwells, quintic_turn_time
+from fircnc.pole_turns import (QUINTIC_ACCELERATION, QUINTIC_JERK, QUINTIC_VELOCITY, pole_turn_dwells,
+                               quintic_turn_time, start_turn)
 
 # into the vertical of the A/C table 100 mm from the C axis, out of it a quarter turn of C later
 INTO_THE_POLE = """G21 G90 G94
@@ -161,3 +163,58 @@ def test_a_turn_at_rest_on_a_run_of_waypoints_inside_the_cone_rescues_a_collapse
     assert result.plan.overlap[3] <= 0.0  # an exact stop there, and the turn at rest after it
     assert result.plan.start[4] - result.plan.end[3] >= every[3] - 1e-9
     assert_within_bounds(result.trajectory, program, machine, options)
+
+
+_VECTOR_START = """G21 G90 G94
+G0 X5 Y-3 Z2 I0 J0 K1
+G1 X15 Y-3 Z2 I{i:.17g} J{j:.17g} K{k:.17g} F1500
+X25 Y2 Z2
+X35 Y2 Z2
+"""
+
+
+@pytest.mark.parametrize("c_deg", [5.0, -120.0])
+def test_programmed_angles_at_a_vertical_start_are_where_the_motion_starts(tmp_path, c_deg):
+    """``G0 A0 C0`` on a vertical tool: the trajectory starts at A0 C0 (not at the C the first
+    tilting move needs), turns C at rest with the tool tip on the first point and the tool axis
+    vertical, within every joint limit, and then runs exactly the plan of the same program given
+    as tool vectors (whose start has no programmed C), later by the turn's time."""
+    machine = load_machine("trunnion-ac")
+    options = PlanOptions.for_machine(machine)
+    fk_axis = forward_kinematics(machine, np.radians([[0, 0, 0, 10.0, c_deg]]))[1][0]
+    vector = write_program(tmp_path, _VECTOR_START.format(i=fk_axis[0], j=fk_axis[1], k=fk_axis[2]), "vector.nc")
+    angles = write_program(tmp_path, f"G21 G90 G94\nG0 X5 Y-3 Z2 A0 C0\nG1 X15 A10 C{c_deg:g} F1500\n"
+                                     f"X25 Y2\nX35\n", "angles.nc")
+    program = parse_program(angles, machine)
+    assert np.allclose(program.axis[1], fk_axis, atol=1e-9) and np.allclose(program.start_joints, 0.0)
+    by_vector = plan_program(parse_program(vector, machine), machine, options)
+    by_angles = plan_program(program, machine, options)
+    joints = by_angles.trajectory.joints
+    n = len(joints) - len(by_vector.trajectory.joints)
+    planned_c = by_vector.trajectory.joints[0, 4]
+    assert abs(planned_c) > np.radians(1.0)  # the vector form starts elsewhere: there is a turn
+    assert n > 0 and np.allclose(joints[0, 3:], 0.0, atol=1e-12)
+    assert np.allclose(joints[n:], by_vector.trajectory.joints, rtol=0, atol=1e-12)
+    assert np.allclose(by_angles.trajectory.t[n:] - n / options.servo_rate, by_vector.trajectory.t, atol=1e-12)
+    assert by_angles.plan.duration == pytest.approx(by_vector.plan.duration + n / options.servo_rate, abs=1e-9)
+    turn_tip, turn_axis = forward_kinematics(machine, joints[:n + 1])
+    assert np.abs(turn_tip - program.tip[0]).max() < 1e-9
+    assert np.abs(turn_axis - [0.0, 0.0, 1.0]).max() < 1e-12
+    assert np.all(np.diff(joints[:n + 1, 4]) * np.sign(planned_c) >= -1e-12)  # one way, no overshoot
+    padded = np.concatenate([np.repeat(joints[:1], 3, axis=0), joints])  # at rest before the start
+    assert fd_ratios(padded * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert_within_bounds(by_angles.trajectory, program, machine, options)
+
+
+def test_start_turn_only_for_the_free_axis_of_a_singular_pose():
+    """No turn where the programmed pose is not singular (the two branches are different tool
+    poses), where the joints already agree, or where more than the free axis differs."""
+    machine = load_machine("trunnion-ac")
+    tip = np.array([5.0, 0.0, 2.0])
+    tilted = np.array([0, 0, 0, 0.3, 0.2])
+    assert start_turn(machine, tip, tilted, tilted + [0, 0, 0, 0, 0.5], 1000.0).shape == (0, 5)
+    vertical = np.zeros(5)
+    assert start_turn(machine, tip, vertical, vertical, 1000.0).shape == (0, 5)
+    assert start_turn(machine, tip, vertical, np.array([0, 0, 0, 0.1, 0.5]), 1000.0).shape == (0, 5)
+    turn = start_turn(machine, tip, vertical, np.array([0, 0, 0, 0, 0.5]), 1000.0)
+    assert len(turn) > 1 and turn[0, 4] == 0.0 and 0.0 < turn[-1, 4] < 0.5
