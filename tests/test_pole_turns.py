@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -218,3 +220,18 @@ def test_start_turn_only_for_the_free_axis_of_a_singular_pose():
     assert start_turn(machine, tip, vertical, np.array([0, 0, 0, 0.1, 0.5]), 1000.0).shape == (0, 5)
     turn = start_turn(machine, tip, vertical, np.array([0, 0, 0, 0, 0.5]), 1000.0)
     assert len(turn) > 1 and turn[0, 4] == 0.0 and 0.0 < turn[-1, 4] < 0.5
+
+
+def test_programmed_angles_on_a_tilted_first_point_choose_the_branch(tmp_path):
+    """A-20 C180 and A20 C0 are the same tool axis on an A/C table: the motion starts on the
+    programmed one, without a turn (the home position would pick A20 C0)."""
+    machine = load_machine("trunnion-ac")
+    options = PlanOptions.for_machine(machine)
+    path = write_program(tmp_path, "G21 G90 G94\nG0 X5 Y-3 Z2 A-20 C180\nG1 X15 A-25 F1500\nX25 Y2\n")
+    program = parse_program(path, machine)
+    result = plan_program(program, machine, options)
+    assert np.allclose(np.degrees(result.trajectory.joints[0, 3:]), [-20.0, 180.0], atol=1e-9)
+    assert result.trajectory.t[0] == 0.0 and result.plan.start[0] == 0.0  # no turn at rest
+    home_start = plan_program(replace(program, start_joints=None), machine, options)
+    assert np.allclose(np.degrees(home_start.trajectory.joints[0, 3:]), [20.0, 0.0], atol=1e-9)
+    assert_within_bounds(result.trajectory, program, machine, options)
