@@ -336,6 +336,7 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
             yield block
             return
         history = np.concatenate([history, block.joints])[-HISTORY_TICKS:]
+        lead_tip, lead_axis = (None, None) if fixed is None else (fixed.lead_tip, fixed.lead_axis)
         first_tick = first_tick_at(next_from, rate) - len(history)
         # the next window starts at the first move still under way at its first tick
         complete = np.maximum.accumulate(plan.end) <= first_tick / rate
@@ -343,7 +344,9 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
         fixed = FixedPrefix(pulse=plan.pulse[keep_from:end], overlap=plan.overlap[keep_from:end - 1],
                             scale=result.feed_scale[keep_from:end], origin=float(plan.start[keep_from]),
                             check_from=next_from, history=history,
-                            delays=None if plan.delays is None else plan.delays[keep_from:end])
+                            delays=None if plan.delays is None else plan.delays[keep_from:end],
+                            lead_tip=buffer.tip[keep_from - 1] if keep_from else lead_tip,
+                            lead_axis=buffer.axis[keep_from - 1] if keep_from else lead_axis)
         held = _Held(block=block, end=end, dropped=program_slice(buffer, 0, keep_from), **before)
         buffer = program_slice(buffer, keep_from, buffer.move_count)
         first_move += keep_from

@@ -578,7 +578,10 @@ class FixedPrefix:
     ``overlap`` (L-1, s); corner L-1, to the first new move, is free. ``origin`` is the global
     start time of the first move (s); samples from ``check_from`` (s) on are the window's own;
     ``history`` (h, n_joints) holds the joints already emitted at the h ticks just before it;
-    ``delays`` (L, n) s the filters of each committed move (None: the chain's for all).
+    ``delays`` (L, n) s the filters of each committed move (None: the chain's for all);
+    ``lead_tip`` mm and ``lead_axis`` (3 each) the waypoint before the window's first (None at
+    the program's start): a sample's tool tip is measured against the move from it too, as the
+    window before measured it (its nearest point may lie on a move already complete).
     """
 
     pulse: np.ndarray
@@ -588,6 +591,8 @@ class FixedPrefix:
     check_from: float
     history: np.ndarray
     delays: np.ndarray | None = None
+    lead_tip: np.ndarray | None = None
+    lead_axis: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -681,12 +686,23 @@ class _Window:
         return Plan(self.way, at + layout(pulse, overlap, program.dwell, td), pulse, overlap,
                     self.fir, self.options.tool_offset, program.move_lines, program.feed, delays)
 
+    def path_errors(self, tip: np.ndarray, axis: np.ndarray, first: np.ndarray,
+                    stop: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:func:`~fircnc.measure.path_errors` of samples on the window's path, with the move
+        into its first waypoint from the committed one before it where there is one (the
+        nearest move is then counted as the window's first)."""
+        program, fixed = self.program, self.fixed
+        if fixed is None or fixed.lead_tip is None:
+            return path_errors(tip, axis, program.tip, program.axis, first, stop)
+        tip_err, axis_err, nearest = path_errors(tip, axis, np.vstack([fixed.lead_tip, program.tip]),
+                                                 np.vstack([fixed.lead_axis, program.axis]), first + 1, stop + 1)
+        return tip_err, axis_err, np.maximum(nearest - 1, 0)
+
     def measure(self, plan: Plan, scale: np.ndarray, tick: int, past: np.ndarray | None, near: np.ndarray | None,
                 previous: "_Measured | None" = None) -> "_Measured":
         """Sample ``plan`` (:meth:`run`) and measure each sample's tool-tip and tool-axis errors;
         with ``previous`` (the measured plan it was made from, :meth:`make_plan`), the samples and
         errors of the unchanged stretches are taken over from it."""
-        program = self.program
         reused = None
         if previous is not None:
             try:
@@ -697,7 +713,7 @@ class _Window:
         if reused is None:
             traj = self.run(plan, scale, tick, past, near)
             first, stop = active_range(plan, traj.t)
-            tip_err, axis_err, nearest = path_errors(traj.tip, traj.axis, program.tip, program.axis, first, stop)
+            tip_err, axis_err, nearest = self.path_errors(traj.tip, traj.axis, first, stop)
             return _Measured(plan, traj, first, stop, tip_err, axis_err, nearest)
         traj, source = reused
         first, stop = active_range(plan, traj.t)
@@ -705,9 +721,8 @@ class _Window:
         tip_err, axis_err, nearest = (np.empty(len(traj.t)), np.empty(len(traj.t)),
                                       np.empty(len(traj.t), dtype=previous.nearest.dtype))
         if fresh.any():
-            tip_err[fresh], axis_err[fresh], nearest[fresh] = path_errors(traj.tip[fresh], traj.axis[fresh],
-                                                                          program.tip, program.axis, first[fresh],
-                                                                          stop[fresh])
+            tip_err[fresh], axis_err[fresh], nearest[fresh] = self.path_errors(traj.tip[fresh], traj.axis[fresh],
+                                                                               first[fresh], stop[fresh])
         kept = source[~fresh]
         tip_err[~fresh], axis_err[~fresh] = previous.tip_err[kept], previous.axis_err[kept]
         nearest[~fresh] = previous.nearest[kept]

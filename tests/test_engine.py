@@ -318,6 +318,19 @@ def test_seams_beside_the_pole_continue_the_emitted_motion():
     assert_within_bounds(result.trajectory, program, machine, options)
 
 
+def test_a_window_measures_its_first_samples_against_the_move_before_it():
+    """tests/data/head-bc-lead-segment.nc (a random constant-axis program shrunk by delta
+    debugging), 3-move windows in contour mode: short moves blended over many ticks, so a sample
+    just after a seam lies nearest a move that is already complete and not in the next window's
+    moves. That window measured it against its own first move only (0.0522 mm against 0.05),
+    could not repair a committed corner, and gave up: "did not meet the tolerances and limits in
+    60 passes". Each window now measures against the move before its first as well."""
+    result, program, machine, options = _plan_data("head-bc", "head-bc-lead-segment.nc",
+                                                   tolerance_mode="contour", window=3)
+    assert result.windows >= 3
+    assert_within_bounds(result.trajectory, program, machine, options)
+
+
 def test_exact_stop_scaling_converges_where_a_move_answers_its_slow_downs_weakly():
     """tests/data/mixed-bc-weak-exact-stop.nc (a random program the fuzz found), 10-move windows:
     a move whose exact-stop ratio fell by only 0.05 % for each 0.25 % slow-down crept towards its
