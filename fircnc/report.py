@@ -15,7 +15,7 @@ import numpy as np
 from fircnc.gcode import Program
 from fircnc.kinematics import forward_kinematics
 from fircnc.machine import Machine
-from fircnc.measure import QUANTITIES, JointPeaks, angle_between, segment_projection
+from fircnc.measure import QUANTITIES, JointPeaks, path_errors
 
 UNIT_SUFFIX = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}
 
@@ -66,27 +66,18 @@ class ProgramReport:
 def nearest_on_path(tip: np.ndarray, axis: np.ndarray, program: Program, chunk: int = 4096
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tool-tip deviation (mm), tool-axis deviation (rad) and move index for every sample,
-    searching every move of the program (a log carries no timing to narrow the search)."""
-    way_tip, way_axis = program.tip, program.axis
-    a, b = way_tip[:-1], way_tip[1:]
-    n, m = len(tip), len(a)
-    dist = np.empty(n)
-    ang = np.empty(n)
-    seg = np.empty(n, dtype=int)
-    per = max(1, chunk * 64 // max(m, 1))
-    for lo in range(0, n, per):
-        p = tip[lo:lo + per]
-        rows = len(p)
-        pr = np.repeat(p, m, axis=0)
-        s, d = segment_projection(pr, np.tile(a, (rows, 1)), np.tile(b, (rows, 1)))
-        d = d.reshape(rows, m)
-        best = np.argmin(d, axis=1)
-        s = s.reshape(rows, m)[np.arange(rows), best]
-        prog = (1 - s)[:, None] * way_axis[best] + s[:, None] * way_axis[best + 1]
-        dist[lo:lo + rows] = d[np.arange(rows), best]
-        ang[lo:lo + rows] = angle_between(axis[lo:lo + per], prog)
-        seg[lo:lo + rows] = best
-    return dist, ang, seg
+    searching every move of the program (a log carries no timing to narrow the search), as
+    :func:`~fircnc.measure.path_errors` measures: of the moves nearest the tip (a tie: a retract
+    and the tool-axis turn at its end, say) the one whose axis is nearest, the axis of a turn in
+    place taken along its Q path."""
+    moves = len(program.tip) - 1
+    per = max(1, chunk * 64 // max(moves, 1))
+    parts = [path_errors(tip[lo:lo + per], axis[lo:lo + per], program.tip, program.axis,
+                         np.ones(len(tip[lo:lo + per]), dtype=int), np.full(len(tip[lo:lo + per]), moves))
+             for lo in range(0, len(tip), per)]
+    if not parts:
+        return np.empty(0), np.empty(0), np.empty(0, dtype=int)
+    return tuple(np.concatenate([part[k] for part in parts]) for k in range(3))
 
 
 SPEED_BINS = np.geomspace(1e-6, 1e6, 24001)  # feed histogram edges, mm/s: percentiles to 0.06 % (log bins)

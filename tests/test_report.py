@@ -131,3 +131,32 @@ def test_report_command_is_the_in_memory_report():
     for key in ("samples", "cycle_time", "tip_deviation", "axis_deviation", "corner_distance", "feed_min",
                 "blended_corners", "tip_deviation_line"):
         assert streamed[key] == pytest.approx(memory[key], rel=1e-12), key
+
+
+def test_log_of_a_retract_then_a_tool_axis_turn_in_place_is_within_tolerance(tmp_path):
+    """A retract (G0 Z) and then a turn of the tool axis in place (G0 A30 C90, as CAM posts
+    write between 3+2 setups): the samples of the turn are as near the retract's end as the
+    turn's own point. Measured against the retract's vertical axis (the first of the tied moves),
+    the report of the log found 0.495 rad and failed a program that interpolate measured within
+    0.03; like the planner's measure, it takes the tied move whose axis is nearest, the turn's
+    axis along its Q path. The independent checker of the tests agrees."""
+    from conftest import assert_within_bounds
+    from fircnc.gcode import parse_program
+    from fircnc.machine import load_machine
+    from fircnc.planner import PlanOptions
+
+    program_path = tmp_path / "setups.nc"
+    program_path.write_text("G21 G90 G94\nG0 A0 C0\nG0 X10 Y10 Z5\nG1 Z-1 F300\nG1 X20 F1500\nX20 Y20\n"
+                            "G0 Z50\nG0 A30 C90\nG0 X0 Y-20 Z20\nG1 Z0 F500\nG1 X10 Y-18 F2000\nX20 Y-20\n")
+    log = tmp_path / "setups.csv"
+    made = CliRunner().invoke(main, ["interpolate", str(program_path), "-o", str(log)])
+    assert made.exit_code == 0, made.output
+    result = CliRunner().invoke(main, ["report", str(program_path), "--log", str(log), "--json"])
+    assert result.exit_code == 0, result.output
+    entry = json.loads(result.output)["programs"][0]
+    assert entry["axis_deviation"] <= 0.03
+    machine = load_machine("trunnion-ac")
+    interp = interpolate(program_path, machine)
+    assert entry["axis_deviation"] == pytest.approx(float(interp.result.axis_error.max()), abs=1e-6)
+    assert_within_bounds(interp.trajectory, parse_program(program_path, machine), machine,
+                         PlanOptions.for_machine(machine))
