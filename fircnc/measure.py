@@ -150,10 +150,30 @@ def segment_projection(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> tupl
     return s, row_norm(points - (a + s[:, None] * d))
 
 
+def arc_angle(axis: np.ndarray, start: np.ndarray, end: np.ndarray) -> np.ndarray:
+    """Angle (rad) of each tool axis (N, 3) to the great-circle arc from ``start`` to ``end``
+    (N, 3 unit vectors): the axes a turn in place programs. Its Q path runs on the chord, so the
+    tool axis (Q - P) / |Q - P| runs on the arc; the angle is the axis's height over the arc's
+    plane where it lies over the arc, else the angle to the nearer end."""
+    normal = cross_rows(start, end)
+    size = row_norm(normal)
+    unit_normal = normal / np.where(size > 0, size, 1.0)[:, None]
+    u = unit_rows(axis)
+    height = row_dot(u, unit_normal)
+    flat = u - height[:, None] * unit_normal
+    over = (size > 1e-12) & (row_dot(cross_rows(start, flat), unit_normal) >= 0) & \
+        (row_dot(cross_rows(flat, end), unit_normal) >= 0)
+    ends = np.minimum(angle_between(u, start), angle_between(u, end))
+    return np.where(over, np.arctan2(np.abs(height), row_norm(flat)), ends)
+
+
 def angle_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Angle (rad) between rows of u and v, accurate for small angles."""
     u, v = unit_rows(u), unit_rows(v)
     return np.arctan2(row_norm(cross_rows(u, v)), row_dot(u, v))
+
+
+PATH_TIE = 1e-9  # mm: segments this much farther from a sample than the nearest tie with it
 
 
 def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis: np.ndarray,
@@ -163,7 +183,9 @@ def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis
     Candidates for each sample are the moves ``[first - 1, stop)`` (see
     :func:`fircnc.trajectory.active_range`). The axis is compared with the programmed axis
     interpolated along the nearest move at the nearest point, ``(1 - s) O_k + s O_k+1``
-    (orientation-only moves: ``s`` from the Q path). Returns both errors and the segment.
+    (orientation-only moves: the angle to the arc their axis programs, :func:`arc_angle`); of
+    segments as near as the nearest (within ``PATH_TIE``) the one whose angle is smallest.
+    Returns both errors and the segment.
     """
     moves = len(way_tip) - 1
     sample, seg, group = _candidate_pairs(first, stop, moves)
@@ -174,21 +196,19 @@ def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis
     d = chord[seg]
     s = np.clip(row_dot(rel, d) * inverse[seg], 0.0, 1.0)
     dist = row_norm(rel - s[:, None] * d)
-    # the nearest segment by tip distance, ties (within what the angle term can add) broken by
-    # the smaller angle: only those pairs need the angle
-    near = dist <= np.minimum.reduceat(dist, group)[sample] + 4e-12
-    sample, seg, s, dist = sample[near], seg[near], s[near], dist[near]
-    turn = length2[seg] <= 1e-18
-    if turn.any():
-        q = tip[sample[turn]] + axis[sample[turn]]
-        s[turn], _ = segment_projection(q, way_tip[seg[turn]] + way_axis[seg[turn]],
-                                        way_tip[seg[turn] + 1] + way_axis[seg[turn] + 1])
+    nearest = np.minimum.reduceat(dist, group)  # each sample's distance to the path
+    # of the segments that near (ties within PATH_TIE mm: a retract and the turn in place at its
+    # end, evaluated with rounding) the one with the smaller angle: only those pairs need the angle
+    near = dist <= nearest[sample] + PATH_TIE
+    sample, seg, s = sample[near], seg[near], s[near]
     programmed = (1.0 - s)[:, None] * way_axis[seg] + s[:, None] * way_axis[seg + 1]
     ang = angle_between(axis[sample], programmed)
-    key = dist + 1e-12 * ang
-    group = np.flatnonzero(np.concatenate([[True], sample[1:] != sample[:-1]]))
-    best_key = np.minimum.reduceat(key, group)
+    turn = length2[seg] <= 1e-18
+    if turn.any():
+        ang[turn] = arc_angle(axis[sample[turn]], way_axis[seg[turn]], way_axis[seg[turn] + 1])
+    starts = np.concatenate([[True], sample[1:] != sample[:-1]])
+    smallest = np.minimum.reduceat(ang, np.flatnonzero(starts))[np.cumsum(starts) - 1]
     best = np.full(len(first), -1)
-    is_best = key <= best_key[np.cumsum(np.concatenate([[0], sample[1:] != sample[:-1]]))]
-    best[sample[is_best][::-1]] = np.arange(len(sample))[is_best][::-1]
-    return dist[best], ang[best], seg[best]
+    is_best = ang <= smallest
+    best[sample[is_best][::-1]] = np.arange(len(sample))[is_best][::-1]  # the first such pair of each sample
+    return nearest, ang[best], seg[best]

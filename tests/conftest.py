@@ -53,8 +53,8 @@ def brute_force_axis_deviation(tip: np.ndarray, axis: np.ndarray, way_tip: np.nd
     matching of the samples to the moves: sample i is matched to a move k_i whose segment lies
     within ``band`` mm (the position tolerance) of its tool tip, k_i never decreasing (the tool
     does not go back along the program), and the programmed axis is (1 - s) O_k + s O_k+1 at the
-    tip's fraction s of that move (P and Q move in step; an orientation-only move takes s from
-    its Q path). Of all such matchings the one with the smallest worst angle is taken (dynamic
+    tip's fraction s of that move (P and Q move in step; for an orientation-only move, whose Q
+    runs on a chord so that its axis runs on the great-circle arc, the nearest axis of that arc). Of all such matchings the one with the smallest worst angle is taken (dynamic
     programming over samples x moves), so a path that comes back near itself with another tool
     axis is judged against the part being cut, not the nearest point of the whole polyline. From
     the first sample that no matching reaches on, inf."""
@@ -66,13 +66,25 @@ def brute_force_axis_deviation(tip: np.ndarray, axis: np.ndarray, way_tip: np.nd
         l2 = d @ d
         if l2 > 0:
             s = np.clip(((tip - a) @ d) / l2, 0, 1)
-        else:
-            qa, qb = a + way_axis[k], b + way_axis[k + 1]
-            s = np.clip(((tip + unit - qa) @ (qb - qa)) / max((qb - qa) @ (qb - qa), 1e-300), 0, 1)
+            want = (1 - s)[:, None] * way_axis[k] + s[:, None] * way_axis[k + 1]
+        else:  # a turn in place: the nearest axis of the arc it programs, v(phi) = O0 cos phi + w sin phi
+            s = np.zeros(len(tip))
+            o0, o1 = way_axis[k] / np.linalg.norm(way_axis[k]), way_axis[k + 1] / np.linalg.norm(way_axis[k + 1])
+            w = o1 - (o1 @ o0) * o0
+            span = np.arctan2(np.linalg.norm(w), o1 @ o0)
+            w = w / max(np.linalg.norm(w), 1e-300)
+            phi = np.clip(np.arctan2(unit @ w, unit @ o0), 0.0, span)  # maximises unit . v(phi) inside the arc
+            want = np.cos(phi)[:, None] * o0 + np.sin(phi)[:, None] * w
         dist = np.linalg.norm(tip - (a + s[:, None] * d), axis=1)
-        want = (1 - s)[:, None] * way_axis[k] + s[:, None] * way_axis[k + 1]
-        want /= np.linalg.norm(want, axis=1, keepdims=True)
-        angle = np.arccos(np.clip(np.einsum("ni,ni->n", unit, want), -1.0, 1.0))
+
+        def angle_to(v):
+            v = v / np.linalg.norm(v, axis=-1, keepdims=True)
+            return np.arctan2(np.linalg.norm(np.cross(unit, v), axis=1), unit @ v if v.ndim == 1 else
+                              np.einsum("ni,ni->n", unit, v))
+
+        angle = angle_to(want)
+        if l2 == 0:  # beyond the arc's ends the nearer end (clipping picks the end on the near side of phi only)
+            angle = np.minimum(angle, np.minimum(angle_to(way_axis[k]), angle_to(way_axis[k + 1])))
         cost[:, k] = np.where(dist <= band + 1e-9, angle, np.inf)
     # worst[i, k]: the smallest worst angle of samples 0..i over matchings ending at move k
     worst = np.empty_like(cost)

@@ -160,3 +160,8 @@ def test_log_of_a_retract_then_a_tool_axis_turn_in_place_is_within_tolerance(tmp
     assert entry["axis_deviation"] == pytest.approx(float(interp.result.axis_error.max()), abs=1e-6)
     assert_within_bounds(interp.trajectory, parse_program(program_path, machine), machine,
                          PlanOptions.for_machine(machine))
+    # at 0.01 mm / 0.001 rad the turn's axis, on its arc, measured 0.0035 rad off (the Q-chord
+    # projection) and a sample at the retract's end 0.0012 rad (the retract's axis, a rounding
+    # nearer): "did not meet the tolerances and limits in 60 passes"
+    tight = interpolate(program_path, machine, position_tolerance=0.01, orientation_tolerance=0.001)
+    assert_within_bounds(tight.trajectory, tight.program, machine, tight.options)
