@@ -209,7 +209,8 @@ def _report_one(args: tuple) -> tuple[str, object, str | None]:
 @click.option("-m", "--machine", default=DEFAULT_MACHINE, show_default=True,
               help="Machine file (YAML) or name of a bundled machine.")
 @click.option("--log", "log", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Measure this joint log (fircnc CSV columns, mm/deg) against the one PROGRAM instead of planning.")
+              help="Measure this joint log against the one PROGRAM instead of planning: fircnc's MCAP (.mcap, "
+                   "/joint_states in m/rad) or CSV (any other name; columns t, joints in mm/deg).")
 @click.option("--tolerance", type=click.FloatRange(min=0), default=None,
               help="Tool-tip tolerance in mm. [default: the machine's]")
 @click.option("--angle-tolerance", type=click.FloatRange(min=0), default=None,

@@ -292,24 +292,40 @@ def report_stream(program_path: str | Path, machine: str | Path | Machine | None
 
 def report_log(program_path: str | Path, log_path: str | Path, machine: str | Path | Machine | None = None,
                position_tolerance: float | None = None, orientation_tolerance: float | None = None):
-    """Measure a joint log in fircnc's CSV format (whoever wrote it) against a program and machine."""
+    """Measure a joint log in fircnc's MCAP (``.mcap``) or CSV format (any other name; whoever
+    wrote it) against a program and machine."""
     from fircnc.errors import FircncError
     from fircnc.report import measure
     from fircnc.writers.csv import csv_header, read_csv
+    from fircnc.writers.mcap import read_mcap_joints
 
     mach = machine if isinstance(machine, Machine) else load_machine(machine)
     program = parse_program(program_path, mach)
-    try:
-        header, data = read_csv(log_path)
-    except (OSError, ValueError) as exc:
-        raise FircncError(f"cannot read the log: {exc}", str(log_path)) from None
-    want = csv_header(mach)[:1 + len(mach.joints)]
-    if header[:len(want)] != want:
-        raise FircncError(f"the log's columns {','.join(header[:len(want)])} are not {','.join(want)}", str(log_path), 1)
-    joints = data[:, 1:1 + len(mach.joints)] / mach.user_scale
+    suffix = Path(log_path).suffix.lower()
+    if suffix == ".rrd":
+        raise FircncError("a Rerun recording is not read as a log: give fircnc's CSV or MCAP", str(log_path))
+    if suffix == ".mcap":
+        try:
+            t, joints = read_mcap_joints(log_path, mach)
+        except Exception as exc:  # the mcap library raises assorted errors (struct, its own) on a file
+            # that is not MCAP or is cut short: each is a log that cannot be read
+            raise FircncError(f"cannot read the log: {exc or type(exc).__name__}", str(log_path)) from None
+    else:
+        try:
+            header, data = read_csv(log_path)
+        except UnicodeDecodeError:
+            raise FircncError("cannot read the log: not a CSV text file", str(log_path)) from None
+        except (OSError, ValueError) as exc:
+            raise FircncError(f"cannot read the log: {exc}", str(log_path)) from None
+        t = data[:, 0]
+        want = csv_header(mach)[:1 + len(mach.joints)]
+        if header[:len(want)] != want:
+            raise FircncError(f"the log's columns {','.join(header[:len(want)])} are not {','.join(want)}",
+                              str(log_path), 1)
+        joints = data[:, 1:1 + len(mach.joints)] / mach.user_scale
     c = mach.controller
     pos = c.position_tolerance if position_tolerance is None else position_tolerance
     ori = c.orientation_tolerance if orientation_tolerance is None else orientation_tolerance
     tol_p = np.where(np.isnan(program.position_tolerance), pos, program.position_tolerance)
     tol_o = np.where(np.isnan(program.orientation_tolerance), ori, program.orientation_tolerance)
-    return measure(mach, program, data[:, 0], joints, float(tol_p.max()), float(tol_o.max()))
+    return measure(mach, program, t, joints, float(tol_p.max()), float(tol_o.max()))

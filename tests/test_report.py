@@ -165,3 +165,31 @@ def test_log_of_a_retract_then_a_tool_axis_turn_in_place_is_within_tolerance(tmp
     # nearer): "did not meet the tolerances and limits in 60 passes"
     tight = interpolate(program_path, machine, position_tolerance=0.01, orientation_tolerance=0.001)
     assert_within_bounds(tight.trajectory, tight.program, machine, tight.options)
+
+
+def test_an_mcap_log_reads_as_its_csv_and_unreadable_logs_are_one_line_errors(paper, tmp_path):
+    """interpolate writes MCAP too: `report --log x.mcap` measures it as the CSV of the same
+    trajectory (its positions are metres and radians, read back to mm and deg); a Rerun
+    recording, an MCAP cut short and a binary file named .csv are one-line errors (exit 2)."""
+    interp, log = paper
+    from fircnc.writers.mcap import write_mcap
+
+    mcap = tmp_path / "paper.mcap"
+    write_mcap(interp.trajectory, interp.machine, mcap)
+    by_csv = report_log(SAMPLES / "paper-table1.nc", log, interp.machine)
+    by_mcap = report_log(SAMPLES / "paper-table1.nc", mcap, interp.machine)
+    assert by_mcap.samples == by_csv.samples and by_mcap.cycle_time == pytest.approx(by_csv.cycle_time, abs=1e-12)
+    assert by_mcap.tip_deviation == pytest.approx(by_csv.tip_deviation, abs=1e-9)
+    assert by_mcap.axis_deviation == pytest.approx(by_csv.axis_deviation, abs=1e-9)
+    for a, b in zip(by_mcap.joints, by_csv.joints):
+        for quantity in ("velocity", "acceleration", "jerk"):
+            assert a.peaks[quantity]["ratio"] == pytest.approx(b.peaks[quantity]["ratio"], rel=1e-6)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(mcap.read_bytes()[:len(mcap.read_bytes()) // 2])
+    binary = tmp_path / "binary.csv"
+    binary.write_bytes(mcap.read_bytes())
+    rrd = tmp_path / "paper.rrd"
+    rrd.write_bytes(b"RRF2")
+    for bad, words in ((cut, "cannot read the log"), (binary, "not a CSV text file"), (rrd, "Rerun recording")):
+        result = CliRunner().invoke(main, ["report", str(SAMPLES / "paper-table1.nc"), "--log", str(bad)])
+        assert result.exit_code == 2 and words in result.output and "Traceback" not in result.output, result.output

@@ -155,3 +155,25 @@ def write_mcap(trajectory: Trajectory, machine: Machine, path: str | Path, metad
         sink = McapSink(machine, stream, trajectory.rate, metadata)
         sink.write(trajectory)
         sink.close(programmed_tip)
+
+
+def read_mcap_joints(path: str | Path, machine: Machine) -> tuple[np.ndarray, np.ndarray]:
+    """The joint log of an MCAP file with fircnc's ``/joint_states`` topic (whoever wrote it):
+    times (N, s, from the log time) and joints (N, n; mm and rad, the machine's internal units).
+    Raises ValueError where the topic is missing or its joint names are not the machine's."""
+    from mcap.reader import make_reader
+
+    names = list(machine.joint_names)
+    si = np.where(machine.rotary_mask, 1.0, 1e-3)
+    times, positions = [], []
+    with open(path, "rb") as stream:
+        for _, _, message in make_reader(stream).iter_messages(topics=["/joint_states"]):
+            body = json.loads(message.data)
+            if body.get("name") != names:
+                raise ValueError(f"joint names {body.get('name')} are not the machine's {names}")
+            times.append(message.log_time)
+            positions.append(body["position"])
+    if not times:
+        raise ValueError("no /joint_states messages")
+    order = np.argsort(np.array(times), kind="stable")
+    return np.array(times, dtype=np.int64)[order] * 1e-9, np.array(positions, dtype=float)[order] / si
