@@ -322,8 +322,7 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
             first_corner=first_move + first_corner, overlap=plan.overlap[first_corner:end - 1],
             passes=result.passes, lines=buffer.move_lines[frozen:end],
             programmed_tip=buffer.tip[(frozen + 1 if fixed is not None else 0):end + 1],
-            exact_stop_time=float((result.exact_stop_pulse + result.exact_stop_delay).sum()
-                                  + result.dwell[frozen:end - 1 if last else end].sum()),
+            exact_stop_time=_exact_stop_time(result, plan, frozen, end, last),
             delays=plan.move_delays[frozen:end],
             pole_turns=int((result.dwell[frozen:end] > buffer.dwell[frozen:end]).sum()),
             programmed_feed=buffer.feed[frozen:end],
@@ -350,6 +349,17 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
         held = _Held(block=block, end=end, dropped=program_slice(buffer, 0, keep_from), **before)
         buffer = program_slice(buffer, keep_from, buffer.move_count)
         first_move += keep_from
+
+
+def _exact_stop_time(result: WindowPlan, plan: Plan, frozen: int, end: int, last: bool) -> float:
+    """The new moves' share (s) of the G61 cycle: at the exact-stop feeds on the window's
+    filters, or the plan's own where it stops at every new corner and is shorter (on the moves'
+    own filters: the plan is then the exact stop)."""
+    dwell = float(result.dwell[frozen:end - 1 if last else end].sum())
+    chain = float((result.exact_stop_pulse + result.exact_stop_delay).sum()) + dwell
+    if np.any(plan.overlap[max(frozen - 1, 0):end - 1] > 0):
+        return chain
+    return min(chain, float((plan.pulse + plan.move_delays.sum(axis=1))[frozen:end].sum()) + dwell)
 
 
 def collect(blocks: Iterable[Block], program: Program, machine: Machine, options: PlanOptions) -> PlanResult:

@@ -103,3 +103,19 @@ def test_never_slower_than_exact_stop(sample):
     # the fallback's exact stop stretches a move measured over a limit in sequence in time (Eq. 14),
     # a --tolerance 0 run cuts its feed in the blending repair: the two agree to a few ppm
     assert result.plan.duration <= stopped.plan.duration * (1 + 1e-5)
+
+
+def test_a_plan_that_stops_at_every_corner_states_its_own_cycle_as_the_exact_stop(tmp_path):
+    """Two moves at F600 whose blend costs more than stopping on the moves' own filters: the
+    plan stops at the corner, and the exact-stop (G61) cycle it states is that plan's, the
+    --tolerance 0 run's, not the longer one of the fixed filters (2.438 s against 2.241 s: it
+    read 'cycle 2.2413 s (exact stop 2.4380 s)' with 0 corners blended)."""
+    from fircnc.pipeline import interpolate
+
+    path = tmp_path / "two.nc"
+    path.write_text("G21 G90 G94\nG0 X0 Y0 Z0\nG1 X10 Y5 F600\nX20\n")
+    result = interpolate(path, "trunnion-ac").result
+    stopped = interpolate(path, "trunnion-ac", position_tolerance=0.0).result
+    assert np.all(result.plan.overlap <= 0.0)
+    assert result.exact_stop_duration == pytest.approx(result.plan.duration, abs=1e-9)
+    assert result.exact_stop_duration == pytest.approx(stopped.plan.duration, abs=1e-9)
