@@ -774,6 +774,13 @@ class FeedCollapse(FircncError):
     """The feed scaling slowed a move so far that the window's plan is too long to sample."""
 
 
+DWELL_STRETCH = (1.5, 2.25)  # longer turns at rest tried, in turn, where the window does not plan with them
+
+
+class RepairExhausted(FircncError):
+    """The measured repair did not bring every sample within bounds in ``max_passes`` passes."""
+
+
 class WindowTooLong(Exception):
     """A window's plan lasts over ``PlanOptions.window_samples`` servo ticks before it is sampled:
     ``moves`` of its new moves (at least one) end within that many ticks of their first start."""
@@ -1057,7 +1064,8 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
 
     The free rotary axis turns at rest on a pole waypoint where its estimate says that beats
     slowing the moves (:func:`~fircnc.pole_turns.pole_turn_costs`); where the feed scaling
-    then collapses (a :class:`FeedCollapse`, or a :class:`StuckSeam`), the window is planned
+    then collapses (a :class:`FeedCollapse`, a :class:`StuckSeam`, or a repair that does not
+    converge, :class:`RepairExhausted`), the window is planned
     again with a turn at rest wherever the turn does not fit the path inside the cone.
     """
     if options.tolerance_mode not in ("corner", "contour"):
@@ -1074,13 +1082,23 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                             free_from=max(frozen - 1, 0))
     delay = FirChain(options.fir_delays).total_delay
     estimated = turns.dwells(delay, TURN_GAIN)
+    failures = (FeedCollapse, StuckSeam, RepairExhausted)
     try:
         return _plan_window(_with_dwells(program, estimated), *args)
-    except (FeedCollapse, StuckSeam):
+    except failures as first_failure:
         every = turns.dwells(delay, 0.0)
-        if np.array_equal(every, estimated):
-            raise
-        return _plan_window(_with_dwells(program, every), *args)
+        # every turn at rest; then those turns longer: the bridge turns the free axis over a
+        # dwell in its own shape, not the estimate's quintic, and a joint over its limit while
+        # no move is under way is out of the repair's reach (a random mixed-bc program's X, 0.5 %
+        # over during a 9 s turn, took 60 passes)
+        tries = ([every] if not np.array_equal(every, estimated) else []) + \
+            [every * factor for factor in DWELL_STRETCH if every.any()]
+        for dwell in tries:
+            try:
+                return _plan_window(_with_dwells(program, dwell), *args)
+            except failures:
+                continue
+        raise first_failure
 
 
 def _window_cone(program: Program, options: PlanOptions) -> float:
@@ -1196,8 +1214,8 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
             factor = np.where(factor < 1.0, 0.0, 1.0)  # late passes: exact stop where still out of bounds
         shrink *= factor
     else:
-        raise FircncError(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
-                          program.source, int(program.move_lines[frozen]))
+        raise RepairExhausted(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
+                              program.source, int(program.move_lines[frozen]))
     if options.repair and moves > frozen:
         if options.refine:
             checked, scale, timed, tries = _speed_up(run, checked, scale, timed, timed_pulse, shrink, over_at,

@@ -235,3 +235,25 @@ def test_programmed_angles_on_a_tilted_first_point_choose_the_branch(tmp_path):
     home_start = plan_program(replace(program, start_joints=None), machine, options)
     assert np.allclose(np.degrees(home_start.trajectory.joints[0, 3:]), [20.0, 0.0], atol=1e-9)
     assert_within_bounds(result.trajectory, program, machine, options)
+
+
+def test_a_turn_at_rest_over_a_limit_is_taken_longer():
+    """tests/data/mixed-bc-turn-at-rest-over.nc (8 moves cut from a random program the fuzz
+    found): the tool axis stops on the pole and leaves it 13 deg round, so C turns at rest for the
+    estimated 9.0 s; the bridge turns it in its own shape over the dwell and X ran 0.5 % over its
+    velocity limit while no move was under way, which no feed cut or shorter blend reaches ("did
+    not meet the tolerances and limits in 60 passes"). The window is planned again with the turns
+    at rest 1.5 times longer: every sample within the limits and tolerances (brute force)."""
+    from fircnc.pole_turns import pole_turn_costs
+
+    machine = load_machine("mixed-bc")
+    options = PlanOptions.for_machine(machine, tolerance_mode="contour")
+    program = parse_program(SAMPLES.parent / "tests" / "data" / "mixed-bc-turn-at-rest-over.nc", machine)
+    need = pole_turn_costs(program, machine, options.cone(np.array([options.orientation_tolerance])),
+                           options.tool_offset).need
+    assert need[3] > 5.0 and np.count_nonzero(need) == 1
+    result = plan_program(program, machine, options)
+    plan = result.plan
+    rest = plan.start[4] - (plan.start[3] + plan.pulse[3] + plan.move_delays[3].sum())
+    assert rest >= 1.5 * need[3] - 1e-9
+    assert_within_bounds(result.trajectory, program, machine, options)
