@@ -44,6 +44,17 @@ def quintic_turn_time(first: np.ndarray, second: np.ndarray, third: np.ndarray, 
     return float(np.max([need_v, need_a, need_j]))
 
 
+def _turn_time(path: np.ndarray, limits: np.ndarray) -> float:
+    """Time (s) of a turn at rest along the joint path ``path`` (TURN_POINTS, n; mm, rad, evenly
+    in the path parameter): :func:`quintic_turn_time` on its derivatives, ``TURN_MARGIN`` over it."""
+    step = 1.0 / (len(path) - 1)
+    d1 = np.gradient(path, step, axis=0)
+    d2 = np.gradient(d1, step, axis=0)
+    d3 = np.gradient(d2, step, axis=0)
+    return TURN_MARGIN * quintic_turn_time(np.abs(d1).max(axis=0), np.abs(d2).max(axis=0), np.abs(d3).max(axis=0),
+                                           limits)
+
+
 def _inside_share(program: Program, move: int, cone: float, machine: Machine, tool_offset: float,
                   from_end: bool) -> float:
     """Share (0..1) of ``move``'s length next to its end (``from_end``) or start whose tool axis
@@ -125,12 +136,7 @@ def pole_turn_costs(program: Program, machine: Machine, cone: float, tool_offset
         path = np.repeat(q[1:2], TURN_POINTS, axis=0)
         path[:, free_col] = q[0, free_col] + np.linspace(0.0, turn, TURN_POINTS)
         path = linear_solve(machine, path, np.repeat(program.tip[a:a + 1], TURN_POINTS, axis=0))
-        step = 1.0 / (TURN_POINTS - 1)
-        d1 = np.gradient(path, step, axis=0)
-        d2 = np.gradient(d1, step, axis=0)
-        d3 = np.gradient(d2, step, axis=0)
-        need = TURN_MARGIN * quintic_turn_time(np.abs(d1).max(axis=0), np.abs(d2).max(axis=0),
-                                               np.abs(d3).max(axis=0), limits)
+        need = _turn_time(path, limits)
         times = length[a - 1:b] / feed[a - 1:b]  # moves a - 1 .. b - 1 at their programmed feeds
         inside = (_inside_share(program, a - 1, cone, machine, tool_offset, from_end=True) * times[0]
                   + float(times[1:-1].sum())
@@ -169,12 +175,7 @@ def start_turn(machine: Machine, tip: np.ndarray, programmed: np.ndarray, planne
         q[:, rot] += s[:, None] * turn
         return linear_solve(machine, q, np.repeat(tip[None], len(s), axis=0))
 
-    step = 1.0 / (TURN_POINTS - 1)
-    d1 = np.gradient(path(np.linspace(0.0, 1.0, TURN_POINTS)), step, axis=0)
-    d2 = np.gradient(d1, step, axis=0)
-    d3 = np.gradient(d2, step, axis=0)
-    seconds = TURN_MARGIN * quintic_turn_time(np.abs(d1).max(axis=0), np.abs(d2).max(axis=0),
-                                              np.abs(d3).max(axis=0), machine.limit_table())
+    seconds = _turn_time(path(np.linspace(0.0, 1.0, TURN_POINTS)), machine.limit_table())
     ticks = max(int(np.ceil(seconds * rate)), 1)
     u = np.arange(ticks) / ticks
     return path(u * u * u * (10.0 + u * (6.0 * u - 15.0)))

@@ -68,13 +68,15 @@ def nearest_on_path(tip: np.ndarray, axis: np.ndarray, program: Program, chunk: 
     """Tool-tip deviation (mm), tool-axis deviation (rad) and move index for every sample,
     searching every move of the program (a log carries no timing to narrow the search), as
     :func:`~fircnc.measure.path_errors` measures: of the moves nearest the tip (a tie: a retract
-    and the tool-axis turn at its end, say) the one whose axis is nearest, the axis of a turn in
-    place taken along its Q path."""
+    and the tool-axis turn at its end, say) the one whose axis is nearest, a turn in place
+    against the arc its axis runs on."""
     moves = len(program.tip) - 1
     per = max(1, chunk * 64 // max(moves, 1))
-    parts = [path_errors(tip[lo:lo + per], axis[lo:lo + per], program.tip, program.axis,
-                         np.ones(len(tip[lo:lo + per]), dtype=int), np.full(len(tip[lo:lo + per]), moves))
-             for lo in range(0, len(tip), per)]
+    parts = []
+    for lo in range(0, len(tip), per):
+        rows = len(tip[lo:lo + per])
+        parts.append(path_errors(tip[lo:lo + per], axis[lo:lo + per], program.tip, program.axis,
+                                 np.ones(rows, dtype=int), np.full(rows, moves)))
     if not parts:
         return np.empty(0), np.empty(0), np.empty(0, dtype=int)
     return tuple(np.concatenate([part[k] for part in parts]) for k in range(3))
