@@ -162,3 +162,27 @@ def test_blocks_arrive_while_planning_proceeds():
         seen.append(len(passes))
     assert len(seen) >= 3 and seen[0] < seen[-1] < len(passes) + 1
     assert seen == sorted(seen) and len(set(seen[:-1])) == len(seen) - 1 and seen[-2] == seen[-1]
+
+
+def test_an_unreachable_rerun_viewer_is_a_one_line_error_before_planning(tmp_path):
+    """--rerun-connect to a port nothing listens on: exit 2, one line naming host and port, no
+    output written (the SDK retried for 7 s, logged errors and dropped the data, exit 0); a
+    listening port passes the check; a URL without a host is named."""
+    import socket
+
+    from fircnc.errors import FircncError
+    from fircnc.writers.rerun import _check_reachable
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    port = server.getsockname()[1]
+    _check_reachable(f"rerun+http://127.0.0.1:{port}/proxy")  # something listens: no error
+    server.close()
+    out = tmp_path / "out.csv"
+    result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-o", str(out),
+                                       "--rerun-connect", f"rerun+http://127.0.0.1:{port}/proxy"])
+    assert result.exit_code == 2 and f"127.0.0.1:{port}" in result.output and not out.exists()
+    assert len(result.output.strip().splitlines()) == 1
+    with pytest.raises(FircncError, match="not a viewer URL"):
+        _check_reachable("nonsense")

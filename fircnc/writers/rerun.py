@@ -111,10 +111,34 @@ def recording(path: str | Path | None = None, spawn: bool = False, connect: str 
                               "--rerun")
         rec.spawn()
     elif connect:
+        _check_reachable(connect)
         rec.connect_grpc(connect)
     else:
         rec.save(str(path))
     return rec
+
+
+RERUN_PORT = 9876  # the viewer's gRPC port where a URL gives none
+
+
+def _check_reachable(url: str, timeout: float = 2.0) -> None:
+    """A one-line error, before any planning, where nothing listens at a viewer URL such as
+    ``rerun+http://127.0.0.1:9876/proxy`` (the SDK would retry for seconds and drop the data)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url.split("+", 1)[1] if url.startswith("rerun+") else url)
+    try:
+        host, port = parts.hostname, parts.port or RERUN_PORT
+    except ValueError:
+        host = port = None
+    if not host:
+        raise FircncError(f"{url!r} is not a viewer URL (e.g. rerun+http://127.0.0.1:9876/proxy)", "--rerun-connect")
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as exc:
+        raise FircncError(f"no Rerun viewer at {host}:{port} ({exc.strerror or exc}): start one with `rerun`, "
+                          f"or write a recording with -o OUT.rrd", "--rerun-connect") from None
 
 
 def finish(rec) -> None:
