@@ -186,3 +186,20 @@ def test_an_unreachable_rerun_viewer_is_a_one_line_error_before_planning(tmp_pat
     assert len(result.output.strip().splitlines()) == 1
     with pytest.raises(FircncError, match="not a viewer URL"):
         _check_reachable("nonsense")
+
+
+def test_an_output_in_a_missing_folder_is_a_one_line_error(tmp_path):
+    """-o into a folder that does not exist: exit 2 and one line naming the file and the folder
+    (a traceback from the temporary file before); a directory given as the output is named too."""
+    from fircnc.errors import FircncError
+    from fircnc.writers.atomic import atomic_path
+
+    out = tmp_path / "missing" / "out.csv"
+    result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-o", str(out)])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert len(result.output.strip().splitlines()) == 1 and str(out.parent) in result.output
+    folder = tmp_path / "out.csv"
+    folder.mkdir()
+    with pytest.raises(FircncError, match="is a directory"):
+        with atomic_path(folder):
+            pass

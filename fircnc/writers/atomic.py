@@ -8,17 +8,25 @@ import tempfile
 from pathlib import Path
 from typing import Iterator
 
+from fircnc.errors import FircncError
+
 
 @contextlib.contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
     """Yield a temporary path in the target's folder; on success it replaces ``target``.
 
     On any exception (KeyboardInterrupt included) the temporary file is removed and an
-    existing ``target`` is left untouched.
+    existing ``target`` is left untouched. A folder that cannot take the file is a
+    :class:`~fircnc.errors.FircncError` naming it.
     """
     target = Path(target)
     folder = target.parent if str(target.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=folder)
+    if target.is_dir():
+        raise FircncError("is a directory: give an output file name", str(target))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".part", dir=folder)
+    except OSError as exc:  # no such folder, no permission, a full or read-only disk
+        raise FircncError(f"cannot write the output in {folder}: {exc.strerror or exc}", str(target)) from None
     os.close(fd)
     umask = os.umask(0)
     os.umask(umask)
