@@ -15,7 +15,8 @@ import numpy as np
 from fircnc.gcode import Program
 from fircnc.kinematics import forward_kinematics
 from fircnc.machine import Machine
-from fircnc.measure import QUANTITIES, JointPeaks, path_errors
+from fircnc.measure import PATH_TIE, QUANTITIES, JointPeaks, path_errors
+from fircnc.rows import row_norm
 
 UNIT_SUFFIX = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}
 
@@ -63,23 +64,46 @@ class ProgramReport:
         return asdict(self) | {"ok": self.ok}
 
 
-def nearest_on_path(tip: np.ndarray, axis: np.ndarray, program: Program, chunk: int = 4096
+def nearest_on_path(tip: np.ndarray, axis: np.ndarray, program: Program, chunk: int = 1 << 20
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Tool-tip deviation (mm), tool-axis deviation (rad) and move index for every sample,
-    searching every move of the program (a log carries no timing to narrow the search), as
+    against every move of the program (a log carries no timing to narrow the search), as
     :func:`~fircnc.measure.path_errors` measures: of the moves nearest the tip (a tie: a retract
     and the tool-axis turn at its end, say) the one whose axis is nearest, a turn in place
-    against the arc its axis runs on."""
+    against the arc its axis runs on.
+
+    The moves are taken in blocks of about sqrt(moves) / 2, each with its bounding box: a sample's
+    distance to the moves of the box nearest it bounds its distance to the path, and only the
+    blocks whose box comes that near (within ``PATH_TIE``) are searched; the result is the whole
+    search's (the distance exactly; of moves tied within the tie window, the nearest axis).
+    ``chunk`` bounds the sample-by-box table held at once."""
     moves = len(program.tip) - 1
-    per = max(1, chunk * 64 // max(moves, 1))
-    parts = []
+    size = max(8, int(np.sqrt(moves) / 2))
+    first_moves = np.arange(0, moves, size)
+    last_moves = np.minimum(first_moves + size, moves)
+    low = np.minimum.reduceat(np.minimum(program.tip[:-1], program.tip[1:]), first_moves)
+    high = np.maximum.reduceat(np.maximum(program.tip[:-1], program.tip[1:]), first_moves)
+    out = (np.empty(len(tip)), np.empty(len(tip)), np.empty(len(tip), dtype=int))
+    per = max(1, chunk // max(len(first_moves), 1))
     for lo in range(0, len(tip), per):
-        rows = len(tip[lo:lo + per])
-        parts.append(path_errors(tip[lo:lo + per], axis[lo:lo + per], program.tip, program.axis,
-                                 np.ones(rows, dtype=int), np.full(rows, moves)))
-    if not parts:
-        return np.empty(0), np.empty(0), np.empty(0, dtype=int)
-    return tuple(np.concatenate([part[k] for part in parts]) for k in range(3))
+        p, a = tip[lo:lo + per], axis[lo:lo + per]
+        box = row_norm(np.maximum(low[None] - p[:, None], 0.0) + np.maximum(p[:, None] - high[None], 0.0))
+        nearest_box = np.argmin(box, axis=1)
+        bound, _, _ = path_errors(p, a, program.tip, program.axis, first_moves[nearest_box] + 1,
+                                  last_moves[nearest_box])
+        rows, blocks = np.nonzero(box <= bound[:, None] + PATH_TIE)
+        dist, ang, seg = path_errors(p[rows], a[rows], program.tip, program.axis, first_moves[blocks] + 1,
+                                     last_moves[blocks])
+        starts = np.flatnonzero(np.concatenate([[True], rows[1:] != rows[:-1]]))
+        each = np.cumsum(np.concatenate([[True], rows[1:] != rows[:-1]])) - 1
+        nearest = np.minimum.reduceat(dist, starts)
+        tied = np.where(dist <= nearest[each] + PATH_TIE, ang, np.inf)
+        smallest = np.minimum.reduceat(tied, starts)
+        best = np.full(len(p), -1)
+        pick = tied <= smallest[each]
+        best[each[pick][::-1]] = np.flatnonzero(pick)[::-1]  # the first such block of each sample
+        out[0][lo:lo + per], out[1][lo:lo + per], out[2][lo:lo + per] = nearest, ang[best], seg[best]
+    return out
 
 
 SPEED_BINS = np.geomspace(1e-6, 1e6, 24001)  # feed histogram edges, mm/s: percentiles to 0.06 % (log bins)

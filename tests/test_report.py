@@ -193,3 +193,34 @@ def test_an_mcap_log_reads_as_its_csv_and_unreadable_logs_are_one_line_errors(pa
     for bad, words in ((cut, "cannot read the log"), (binary, "not a CSV text file"), (rrd, "Rerun recording")):
         result = CliRunner().invoke(main, ["report", str(SAMPLES / "paper-table1.nc"), "--log", str(bad)])
         assert result.exit_code == 2 and words in result.output and "Traceback" not in result.output, result.output
+
+
+def test_the_log_search_by_blocks_is_the_whole_search():
+    """report --log measures each sample against the whole program; it searches only the blocks
+    of moves whose bounding box comes as near as the nearest box's moves: the distances, angles
+    and moves are those of path_errors over every move at once (random polylines with turns in
+    place, samples beside them, on them, at their waypoints and far away)."""
+    from fircnc.gcode import Program
+    from fircnc.measure import path_errors
+    from fircnc.report import nearest_on_path
+
+    rng = np.random.default_rng(11)
+    for trial in range(20):
+        n = int(rng.integers(2, 700))
+        tip = np.cumsum(rng.normal(0, rng.choice([0.1, 2.0, 20.0]), size=(n + 1, 3)), axis=0)
+        turns = rng.random(n + 1) < 0.05
+        tip[1:][turns[1:]] = tip[:-1][turns[1:]]  # turns in place
+        axis = rng.normal(size=(n + 1, 3)) * [0.2, 0.2, 1.0]
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        program = Program("p.nc", tip, axis, np.arange(n + 1), *(np.zeros(n) for _ in range(7)))
+        s = rng.random(500)
+        k = rng.integers(0, n, 500)
+        samples = tip[k] + s[:, None] * (tip[k + 1] - tip[k]) + rng.normal(0, rng.choice([1e-3, 0.3]), (500, 3))
+        samples[:50] = tip[rng.integers(0, n + 1, 50)]  # on waypoints: ties
+        samples[50:60] += rng.normal(0, 500.0, (10, 3))  # far off
+        sample_axis = rng.normal(size=(500, 3))
+        got = nearest_on_path(samples, sample_axis, program, chunk=997)
+        want = path_errors(samples, sample_axis, tip, axis, np.ones(500, dtype=int), np.full(500, n))
+        np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-12)
+        assert np.all((got[2] == want[2]) | (np.abs(got[1] - want[1]) < 1e-12))
