@@ -56,7 +56,9 @@ class Block:
     share of the G61 cycle; corners ``[first_corner, first_corner + C)``: ``overlap`` s and the
     paper's corner errors at each blend midpoint, ``corner_distance`` mm and ``corner_angle`` rad
     (Eqs. 10-11); ``delays`` (M, n) s the filters of each new move. ``passes`` the window took;
-    ``pole_turns`` how many new moves end in a stop to turn the free axis at rest on a pole.
+    ``pole_turns`` how many new moves end in a stop to turn the free axis at rest on a pole;
+    ``start_turn`` s the first block's turn at rest from the programmed start angles (see
+    :func:`stream_plan`).
     """
 
     t: np.ndarray
@@ -85,6 +87,7 @@ class Block:
     corner_angle: np.ndarray
     delays: np.ndarray
     pole_turns: int = 0
+    start_turn: float = 0.0
 
     @property
     def end(self) -> np.ndarray:
@@ -217,7 +220,7 @@ def _after_turn(block: Block, turn: np.ndarray, machine: Machine, rate: float, f
                    axis_error=np.concatenate([np.zeros(n), block.axis_error]),
                    nearest=np.concatenate([np.full(n, block.nearest[0]), block.nearest]),
                    line=np.concatenate([np.full(n, block.line[0]), block.line]),
-                   exact_stop_time=block.exact_stop_time + shift)
+                   exact_stop_time=block.exact_stop_time + shift, start_turn=shift)
 
 
 def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOptions,

@@ -32,6 +32,7 @@ class StreamSummary:
     def __init__(self, machine: Machine, options: PlanOptions, source: str) -> None:
         self.machine, self.options, self.source = machine, options, source
         self.moves = self.blended = self.corners = self.scaled = self.fed = self.pole_turns = 0
+        self.start_turn = 0.0  # s at rest turning from the programmed start angles
         self.exact_stop_duration = self.duration = 0.0
         self.max_scale = 1.0
         self.passes = self.windows = 0
@@ -46,6 +47,7 @@ class StreamSummary:
         self.blended += int((block.overlap > 0).sum())
         self.corners += len(block.overlap)
         self.pole_turns += block.pole_turns
+        self.start_turn += block.start_turn
         # rapids (G0) and inverse-time moves (G93) have no programmed feed to fall short of
         fed = ~np.isnan(block.programmed_feed)
         self.fed += int(fed.sum())
@@ -121,7 +123,9 @@ class StreamSummary:
             f"machine   {self.machine.name}, FIR {delays} ms, {o.tolerance_mode} tolerance "
             f"{o.position_tolerance:g} mm / {o.orientation_tolerance:g} rad" + self._program_tolerances(),
             f"cycle     {self.duration:.4f} s (exact stop {self.exact_stop_duration:.4f} s), "
-            f"{self.samples} samples at {o.servo_rate:g} Hz",
+            f"{self.samples} samples at {o.servo_rate:g} Hz"
+            + (f", the first {self.start_turn:.3f} s turning the free rotary axis at rest from the programmed "
+               f"start angles" if self.start_turn else ""),
             f"feed      {self.scaled} of {self.fed} moves at a programmed feed (G94 F) slowed to the joint "
             f"limits (lowest {100.0 / self.max_scale:.1f} % of programmed)",
             f"errors    tool tip {self.tip_error:.4f} mm, tool axis {self.axis_error:.5f} rad (measured)",

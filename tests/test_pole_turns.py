@@ -203,6 +203,10 @@ def test_programmed_angles_at_a_vertical_start_are_where_the_motion_starts(tmp_p
     assert np.abs(turn_tip - program.tip[0]).max() < 1e-9
     assert np.abs(turn_axis - [0.0, 0.0, 1.0]).max() < 1e-12
     assert np.all(np.diff(joints[:n + 1, 4]) * np.sign(planned_c) >= -1e-12)  # one way, no overshoot
+    from fircnc.pipeline import interpolate
+
+    cycle = next(line for line in interpolate(angles, machine).summary.lines() if line.startswith("cycle"))
+    assert f"the first {n / options.servo_rate:.3f} s turning the free rotary axis at rest" in cycle
     padded = np.concatenate([np.repeat(joints[:1], 3, axis=0), joints])  # at rest before the start
     assert fd_ratios(padded * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
     assert_within_bounds(by_angles.trajectory, program, machine, options)
