@@ -47,6 +47,9 @@ def parse_fir(text: str | None) -> tuple[float, ...] | str | None:
         delays = ()
     if not delays or any(not d > 0 for d in delays):
         raise click.BadParameter(f"{text!r}: give 'auto' or positive delays in s, e.g. 0.1,0.06", param_hint="--fir")
+    if len(delays) < 2:
+        raise click.BadParameter(f"{text!r}: a jerk-limited motion needs at least two filters (one box leaves "
+                                 f"steps in the acceleration), e.g. 0.1,0.06", param_hint="--fir")
     return delays
 
 

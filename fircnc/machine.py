@@ -276,6 +276,9 @@ def machine_from_dict(data: Any, where: str = "<machine>") -> Machine:
             delays = controller.fir_delays
         elif not isinstance(fir, list) or not fir:
             raise r.fail("controller.fir", f"must be 'auto' or a list of filter delays in s, got {fir!r}")
+        elif len(fir) < 2:
+            raise r.fail("controller.fir", f"needs at least two filter delays for a jerk-limited motion (one box "
+                                           f"leaves steps in the acceleration), got {fir!r}")
         else:
             delays = tuple(r.number(d, f"controller.fir[{i}]", positive=True) for i, d in enumerate(fir))
         min_delay = r.number(c.get("fir_min_delay", 0.0), "controller.fir_min_delay", minimum=0)

@@ -62,7 +62,7 @@ class PlanOptions:
     ``window`` is the number of moves planned at once (see :mod:`fircnc.engine`), fewer where
     their motion would last over ``window_samples`` servo ticks (memory grows with a window's samples);
     ``own_filters``: a move with exact stops on both sides takes the shortest filters its
-    limits allow (off: every move on ``fir_delays``, the paper's scheme); ``refine``: after the
+    limits allow (off, and with other than two ``fir_delays``: every move on them, the paper's scheme); ``refine``: after the
     repair, moves it cut deeper than needed are sped up again in measured trials;
     ``pole_turns``: where the tool axis stops on a singularity and leaves it in another
     direction, stop there and turn the free axis at rest when that beats slowing both moves
@@ -1070,6 +1070,9 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     """
     if options.tolerance_mode not in ("corner", "contour"):
         raise ValueError(f"unknown tolerance mode {options.tolerance_mode!r}")
+    if len(options.fir_delays) < 2:
+        raise ValueError("a jerk-limited motion needs at least two FIR filters (one box leaves steps in the "
+                         "acceleration)")
     bad = _first_unreachable(machine, program)
     if bad is not None:
         raise FircncError(f"tool axis {np.round(program.axis[bad], 4).tolist()} is outside the reach "
@@ -1149,7 +1152,8 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
     rest_moves = stop_before & stop_after
     near = start_joints if history is None else history[-1]
     exact_stop = _exact_stop_scale(win, scale, near, progress)
-    if options.own_filters and (rest_moves & free_move).any():
+    own_filters = options.own_filters and fir.order == 2  # own filters are chosen as two boxes
+    if own_filters and (rest_moves & free_move).any():
         exact_stop = _with_own_filters(exact_stop, rest_moves & free_move, near, progress)
     win, scale = exact_stop.window, exact_stop.scale.copy()
     exact_stop_full = win.pulses(scale)
@@ -1226,7 +1230,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         # stop at every new corner (the rest-to-rest feeds were measured feasible), if it measures so
         stopped_wins = [(win, exact_stop_scale, 1)]
         own_stop = free_move & ((np.arange(moves) < moves - 1) | ends_program)
-        if options.own_filters and (own_stop & ~rest_moves).any():
+        if own_filters and (own_stop & ~rest_moves).any():
             # and with every new move on its own filters, where their model says that may pay
             stopped = win.make_plan(exact_stop_full, np.where(free_corner, 0.0, timed), origin)
             share, widths = _own_filters(win, exact_stop.ratio, exact_stop_full, stopped.move_delays,

@@ -27,6 +27,7 @@ MACHINE_CASES = [
     ("bad joint type", lambda d: d["chains"]["tool"][0].__setitem__("type", "prismatic"), "chains.tool[0].type"),
     ("zero axis", lambda d: d["chains"]["workpiece"][0].__setitem__("axis", [0, 0, 0]), "chains.workpiece[0].axis"),
     ("bad fir", lambda d: d["controller"].__setitem__("fir", [0.1, -0.02]), "controller.fir[1]: must be positive"),
+    ("one filter", lambda d: d["controller"].__setitem__("fir", [0.1]), "controller.fir: needs at least two"),
     ("min above max", lambda d: d["joints"]["A"].update({"min": 10, "max": -10}), "joints.A.min: must be below max"),
 ]
 
@@ -173,3 +174,24 @@ def test_a_trajectory_given_as_the_program_is_named_as_one(tmp_path, command):
     assert f"{trajectory}: a trajectory (.csv), not a G-code program" in result.output
     assert "fircnc report PROGRAM --log part.csv" in result.output
     assert trajectory.read_bytes() == before
+
+
+def test_fir_options_one_filter_refused_three_filters_planned(tmp_path):
+    """--fir 0.1 (one box: steps in the acceleration, infinite jerk) is a usage error naming the
+    option (a traceback from the closed form before); three filters plan within the limits and
+    tolerances (the moves' own filters, chosen as two boxes, are not used then: a broadcast error
+    before)."""
+    from conftest import assert_within_bounds
+    from fircnc.gcode import parse_program
+    from fircnc.machine import load_machine
+    from fircnc.pipeline import interpolate
+    from fircnc.planner import PlanOptions
+
+    program = SAMPLES / "zigzag-reversals.nc"
+    one = CliRunner().invoke(main, ["interpolate", str(program), "--fir", "0.1", "-o", str(tmp_path / "o.csv")])
+    assert one.exit_code == 2 and "--fir" in one.output and "two filters" in one.output
+    machine = load_machine("trunnion-ac")
+    three = interpolate(program, machine, fir_delays=(0.08, 0.05, 0.03))
+    assert three.result.plan.move_delays.shape[1] == 3
+    assert_within_bounds(three.trajectory, parse_program(program, machine), machine,
+                         PlanOptions.for_machine(machine, fir_delays=(0.08, 0.05, 0.03)))
