@@ -33,6 +33,7 @@ from fircnc.machine import Machine
 from fircnc.planner import (FixedPrefix, PlanOptions, StuckSeam, WindowPlan, WindowTooLong, plan_window,
                              programmed_pulses, waypoints_pq)
 from fircnc.measure import angle_between
+from fircnc.rows import unit_rows
 from fircnc.pole_turns import start_turn
 from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 
@@ -152,6 +153,43 @@ def _seam(machine: Machine, program: Program, lowest: int, highest: int, furthes
     return None
 
 
+LONG_MOVE_SHARE = 1.0  # a move whose programmed motion lasts over this share of a window's sample budget is split
+
+
+def split_long_moves(program: Program, machine: Machine, options: PlanOptions) -> Program:
+    """The program with each move whose programmed motion (pulse at the programmed feed plus
+    the filter delay) lasts over ``LONG_MOVE_SHARE`` of ``options.window_samples`` ticks cut into
+    equal pieces along it: P and Q = P + H O on their lines (Eq. 8), so the path is the same; the
+    pieces keep the move's feed, line and tolerances (a G93 time in shares of its length), only
+    the last its exact stop and dwell. Their corners are straight, blended over the whole filter
+    delay (no deviation to bound), so the pulses run on as the one move's would, and each piece's
+    samples fit a window (a move of 6,000 s at F10 was refused). Counted in ``counts``."""
+    way = waypoints_pq(program, options.tool_offset)
+    seconds = programmed_pulses(program, machine, way) + FirChain(options.fir_delays).total_delay
+    most = LONG_MOVE_SHARE * options.window_samples / options.servo_rate
+    pieces = np.maximum(np.ceil(seconds / most).astype(int), 1)
+    if np.all(pieces == 1):
+        return program
+    move = np.repeat(np.arange(program.move_count), pieces)
+    first = np.cumsum(pieces) - pieces
+    share = (np.arange(len(move)) - first[move] + 1) / pieces[move]  # each piece's end along its move
+    ends = way[move] + share[:, None] * (way[move + 1] - way[move])
+    last = share >= 1.0
+    ends[last] = way[move[last] + 1]  # the programmed end points exactly
+    tip = np.vstack([program.tip[:1], ends[:, :3]])
+    axis = np.vstack([program.axis[:1], unit_rows(ends[:, 3:] - ends[:, :3])])
+    axis[1:][last] = program.axis[move[last] + 1]
+    counts = dict(program.counts)
+    counts["long moves split into pieces that fit a window"] = counts.get(
+        "long moves split into pieces that fit a window", 0) + int((pieces > 1).sum())
+    return replace(program, tip=tip, axis=axis, lines=np.concatenate([program.lines[:1], program.lines[1:][move]]),
+                   feed=program.feed[move], duration=program.duration[move] / pieces[move], rapid=program.rapid[move],
+                   position_tolerance=program.position_tolerance[move],
+                   orientation_tolerance=program.orientation_tolerance[move],
+                   exact_stop=program.exact_stop[move] & last, dwell=np.where(last, program.dwell[move], 0.0),
+                   counts=counts)
+
+
 def _moves_within(program: Program, machine: Machine, options: PlanOptions, frozen: int) -> int:
     """How many moves after the first ``frozen`` of ``program`` (at least one) last, at their programmed
     feeds from rest to rest, within ``options.window_samples`` servo ticks: a window's samples
@@ -250,6 +288,7 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
             if piece is None:
                 exhausted = True
             else:
+                piece = split_long_moves(piece, machine, options)
                 buffer = piece if buffer is None else join_programs(buffer, piece)
 
     while True:

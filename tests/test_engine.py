@@ -468,3 +468,31 @@ def test_seams_of_a_program_whose_tool_axis_stays_inside_the_cone_continue():
         assert result.windows > 2
         assert_within_bounds(result.trajectory, program, machine, options)
         assert result.axis_error.max() < 0.004
+
+
+def test_a_move_longer_than_the_window_budget_is_planned_in_pieces_as_one(tmp_path):
+    """A 100 mm move at F60 (100 s) with a window budget of 10 s (8 budgets: it was refused, "too
+    long to sample in one window: split it"): cut into pieces along P and Q, blended over the
+    whole filter delay, it runs as the one move: cycle L / F + Td, and between the ramps the tip
+    at X0 + F (t - Td / 2) (a box of width T delays by T / 2), ending exactly on the end point."""
+    from fircnc.engine import plan_program, split_long_moves
+    from fircnc.gcode import parse_program
+
+    machine = load_machine("trunnion-ac")
+    options = PlanOptions.for_machine(machine, window_samples=10000)
+    path = write_program(tmp_path, "G21 G90 G94\nG0 X-50 Y0 Z0\nG1 X50 F60\nG1 X51 Y1 F600\n")
+    program = parse_program(path, machine)
+    pieces = split_long_moves(program, machine, options)
+    assert pieces.move_count == 1 + int(np.ceil((100.0 + 0.16) / 10.0)) and np.all(pieces.lines[1:-1] == 3)
+    assert np.allclose(pieces.tip[1:-1, 1:], 0.0) and np.all(np.diff(pieces.tip[:-1, 0]) > 0)
+    assert np.array_equal(pieces.tip[[0, -2, -1]], program.tip) and np.all(pieces.feed[:-1] == 1.0)
+    assert split_long_moves(program, machine, PlanOptions.for_machine(machine)) is program
+    result = plan_program(program, machine, options)
+    traj = result.trajectory
+    assert_within_bounds(traj, program, machine, options)
+    td = 0.16
+    long_end = float(result.plan.start[len(pieces.tip) - 3] + result.plan.pulse[len(pieces.tip) - 3])
+    assert long_end == pytest.approx(100.0, abs=1e-9)  # the pieces' pulses run on as one pulse of 100 s
+    mid = (traj.t > td) & (traj.t < 100.0)
+    np.testing.assert_allclose(traj.tip[mid, 0], -50.0 + 1.0 * (traj.t[mid] - td / 2), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-12)
