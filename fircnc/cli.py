@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from fircnc.errors import FircncError
+from fircnc.fir import ONE_FILTER
 from fircnc.machine import DEFAULT_MACHINE
 
 
@@ -48,8 +49,7 @@ def parse_fir(text: str | None) -> tuple[float, ...] | str | None:
     if not delays or any(not d > 0 for d in delays):
         raise click.BadParameter(f"{text!r}: give 'auto' or positive delays in s, e.g. 0.1,0.06", param_hint="--fir")
     if len(delays) < 2:
-        raise click.BadParameter(f"{text!r}: a jerk-limited motion needs at least two filters (one box leaves "
-                                 f"steps in the acceleration), e.g. 0.1,0.06", param_hint="--fir")
+        raise click.BadParameter(f"{text!r}: {ONE_FILTER}, e.g. 0.1,0.06", param_hint="--fir")
     return delays
 
 

@@ -179,9 +179,8 @@ def split_long_moves(program: Program, machine: Machine, options: PlanOptions) -
     tip = np.vstack([program.tip[:1], ends[:, :3]])
     axis = np.vstack([program.axis[:1], unit_rows(ends[:, 3:] - ends[:, :3])])
     axis[1:][last] = program.axis[move[last] + 1]
-    counts = dict(program.counts)
-    counts["long moves split into pieces that fit a window"] = counts.get(
-        "long moves split into pieces that fit a window", 0) + int((pieces > 1).sum())
+    counts, key = dict(program.counts), "long moves split into pieces that fit a window"
+    counts[key] = counts.get(key, 0) + int((pieces > 1).sum())
     return replace(program, tip=tip, axis=axis, lines=np.concatenate([program.lines[:1], program.lines[1:][move]]),
                    feed=program.feed[move], duration=program.duration[move] / pieces[move], rapid=program.rapid[move],
                    position_tolerance=program.position_tolerance[move],
@@ -401,7 +400,7 @@ def _exact_stop_time(result: WindowPlan, plan: Plan, frozen: int, end: int, last
     chain = float((result.exact_stop_pulse + result.exact_stop_delay).sum()) + dwell
     if np.any(plan.overlap[max(frozen - 1, 0):end - 1] > 0):
         return chain
-    return min(chain, float((plan.pulse + plan.move_delays.sum(axis=1))[frozen:end].sum()) + dwell)
+    return min(chain, float((plan.end - plan.start)[frozen:end].sum()) + dwell)
 
 
 def collect(blocks: Iterable[Block], program: Program, machine: Machine, options: PlanOptions) -> PlanResult:

@@ -22,6 +22,8 @@ from itertools import combinations
 
 import numpy as np
 
+ONE_FILTER = "needs at least two filters for a jerk-limited motion (one box leaves steps in the acceleration)"
+
 
 @lru_cache(maxsize=8)
 def _subsets(n: int) -> np.ndarray:

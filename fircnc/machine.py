@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from fircnc.errors import FircncError
+from fircnc.fir import ONE_FILTER
 
 MACHINES_DIR = Path(__file__).resolve().parent.parent / "machines"
 PACKAGED_MACHINES_DIR = Path(__file__).resolve().parent / "machines"
@@ -277,8 +278,7 @@ def machine_from_dict(data: Any, where: str = "<machine>") -> Machine:
         elif not isinstance(fir, list) or not fir:
             raise r.fail("controller.fir", f"must be 'auto' or a list of filter delays in s, got {fir!r}")
         elif len(fir) < 2:
-            raise r.fail("controller.fir", f"needs at least two filter delays for a jerk-limited motion (one box "
-                                           f"leaves steps in the acceleration), got {fir!r}")
+            raise r.fail("controller.fir", f"{ONE_FILTER}, got {fir!r}")
         else:
             delays = tuple(r.number(d, f"controller.fir[{i}]", positive=True) for i, d in enumerate(fir))
         min_delay = r.number(c.get("fir_min_delay", 0.0), "controller.fir_min_delay", minimum=0)

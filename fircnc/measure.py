@@ -206,9 +206,21 @@ def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis
     turn = length2[seg] <= 1e-18
     if turn.any():
         ang[turn] = arc_angle(axis[sample[turn]], way_axis[seg[turn]], way_axis[seg[turn] + 1])
-    starts = np.concatenate([[True], sample[1:] != sample[:-1]])
-    smallest = np.minimum.reduceat(ang, np.flatnonzero(starts))[np.cumsum(starts) - 1]
-    best = np.full(len(first), -1)
-    is_best = ang <= smallest
-    best[sample[is_best][::-1]] = np.arange(len(sample))[is_best][::-1]  # the first such pair of each sample
+    _, best = nearest_pairs(sample, dist[near], ang, len(first))
     return nearest, ang[best], seg[best]
+
+
+def nearest_pairs(owner: np.ndarray, dist: np.ndarray, ang: np.ndarray,
+                  count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Of (sample, candidate) pairs grouped by sample (``owner`` (P) sorted, every one of the
+    ``count`` samples present), each sample's smallest distance (mm) and the index of its pair
+    with the smallest angle among those within ``PATH_TIE`` of it (the first of equals)."""
+    starts = np.concatenate([[True], owner[1:] != owner[:-1]])
+    each = np.cumsum(starts) - 1
+    nearest = np.minimum.reduceat(dist, np.flatnonzero(starts))
+    tied = np.where(dist <= nearest[each] + PATH_TIE, ang, np.inf)
+    smallest = np.minimum.reduceat(tied, np.flatnonzero(starts))
+    best = np.full(count, -1)
+    pick = tied <= smallest[each]
+    best[owner[pick][::-1]] = np.flatnonzero(pick)[::-1]
+    return nearest, best

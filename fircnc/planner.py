@@ -14,7 +14,7 @@ from typing import Callable
 import numpy as np
 
 from fircnc.errors import FircncError
-from fircnc.fir import FirChain, rest_to_rest_widths
+from fircnc.fir import ONE_FILTER, FirChain, rest_to_rest_widths
 from fircnc.gcode import Program
 from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
@@ -36,6 +36,7 @@ EXACT_STOP_AIM = 0.999  # a rest-to-rest move over a limit is slowed to this rat
 # at the servo rate depend on where the ticks fall on the pulses, which shifts with earlier moves' feeds
 SEQUENCE_AIM = 0.995  # the aim of a move once measured over in sequence though within on its own
 STALL_STEP = 1.05  # the largest step of a move whose ratios do not answer its slow-downs
+DWELL_STRETCH = (1.5, 2.25)  # longer turns at rest tried, in turn, where a window does not plan with them
 STALLS_ALONE = 2  # exact-stop steps a move near a singularity measured alone may not answer: then in sequence
 STALLS_OVER = 2.0  # (those steps count where its worst ratio is over this)
 WEAK_FROM = 10  # exact-stop steps after which a move whose ratios answer weakly takes the step they ask for
@@ -774,9 +775,6 @@ class FeedCollapse(FircncError):
     """The feed scaling slowed a move so far that the window's plan is too long to sample."""
 
 
-DWELL_STRETCH = (1.5, 2.25)  # longer turns at rest tried, in turn, where the window does not plan with them
-
-
 class RepairExhausted(FircncError):
     """The measured repair did not bring every sample within bounds in ``max_passes`` passes."""
 
@@ -1071,8 +1069,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     if options.tolerance_mode not in ("corner", "contour"):
         raise ValueError(f"unknown tolerance mode {options.tolerance_mode!r}")
     if len(options.fir_delays) < 2:
-        raise ValueError("a jerk-limited motion needs at least two FIR filters (one box leaves steps in the "
-                         "acceleration)")
+        raise ValueError(f"the FIR chain {ONE_FILTER}")
     bad = _first_unreachable(machine, program)
     if bad is not None:
         raise FircncError(f"tool axis {np.round(program.axis[bad], 4).tolist()} is outside the reach "

@@ -15,7 +15,7 @@ import numpy as np
 from fircnc.gcode import Program
 from fircnc.kinematics import forward_kinematics
 from fircnc.machine import Machine
-from fircnc.measure import PATH_TIE, QUANTITIES, JointPeaks, path_errors
+from fircnc.measure import PATH_TIE, QUANTITIES, JointPeaks, nearest_pairs, path_errors
 from fircnc.rows import row_norm
 
 UNIT_SUFFIX = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}
@@ -94,14 +94,7 @@ def nearest_on_path(tip: np.ndarray, axis: np.ndarray, program: Program, chunk: 
         rows, blocks = np.nonzero(box <= bound[:, None] + PATH_TIE)
         dist, ang, seg = path_errors(p[rows], a[rows], program.tip, program.axis, first_moves[blocks] + 1,
                                      last_moves[blocks])
-        starts = np.flatnonzero(np.concatenate([[True], rows[1:] != rows[:-1]]))
-        each = np.cumsum(np.concatenate([[True], rows[1:] != rows[:-1]])) - 1
-        nearest = np.minimum.reduceat(dist, starts)
-        tied = np.where(dist <= nearest[each] + PATH_TIE, ang, np.inf)
-        smallest = np.minimum.reduceat(tied, starts)
-        best = np.full(len(p), -1)
-        pick = tied <= smallest[each]
-        best[each[pick][::-1]] = np.flatnonzero(pick)[::-1]  # the first such block of each sample
+        nearest, best = nearest_pairs(rows, dist, ang, len(p))
         out[0][lo:lo + per], out[1][lo:lo + per], out[2][lo:lo + per] = nearest, ang[best], seg[best]
     return out
 

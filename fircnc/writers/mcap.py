@@ -47,6 +47,11 @@ POSE_SCHEMA = {
 SCENE_SCHEMA = {"title": "foxglove.SceneUpdate", "description": "Programmed tool-tip path, m", "type": "object"}
 
 
+def si_scale(machine: Machine) -> np.ndarray:
+    """Per joint, SI units per internal unit: mm -> m for linear joints, rad stays."""
+    return np.where(machine.rotary_mask, 1.0, 1e-3)
+
+
 def quaternions_from_z_to(axis: np.ndarray) -> np.ndarray:
     """(N,4) x y z w quaternions of the shortest rotation taking +z onto each unit ``axis``."""
     z = np.array([0.0, 0.0, 1.0])
@@ -116,7 +121,7 @@ class McapSink:
         meta.update({k: str(v) for k, v in (metadata or {}).items()})
         writer.add_metadata("fircnc", meta)
         self.differences = BackwardDifferences(len(machine.joints), rate, orders=2)
-        self.si = np.where(machine.rotary_mask, 1.0, 1e-3)  # mm -> m, rad stays
+        self.si = si_scale(machine)
         self.path: list[np.ndarray] = []
 
     def write(self, samples) -> None:
@@ -164,7 +169,7 @@ def read_mcap_joints(path: str | Path, machine: Machine) -> tuple[np.ndarray, np
     from mcap.reader import make_reader
 
     names = list(machine.joint_names)
-    si = np.where(machine.rotary_mask, 1.0, 1e-3)
+    si = si_scale(machine)
     times, positions = [], []
     with open(path, "rb") as stream:
         for _, _, message in make_reader(stream).iter_messages(topics=["/joint_states"]):
