@@ -44,6 +44,8 @@ LARGEST_STEP = 8.0  # the largest slow-down of one exact-stop step: a few steps 
 SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters are chosen again
 OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its model estimate is this close
 SHARP_SHARE = 0.5  # a sample out of tolerance shrinks the corners near it turning this share of the sharpest
+CURVE_TURN = 0.25  # rad: a sample out of tolerance whose corners all turn at most this lies on a curve
+TOLERANCE_SHRINK = 0.98  # a sample r times over its tolerance shrinks its corners, or slows its moves, by this / r^(1/2)
 OWN_STOP_GIVE_UP = 4.0  # the own-filter exact stop is given up where a step's plan is this many blends long
 STOP_TRIES = 6  # measurements of that exact stop in sequence, each stretching the moves over a limit
 REFINE_TRIES = 3  # measured trials of speeding up moves the repair cut deeper than needed
@@ -1195,7 +1197,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
             learn = (slowed[1] > 1.0)[:, None] & (over > 0)
             repair_order = np.where(learn, observed_order(slowed[0], over, slowed[1], 0.5, repair_order),
                                     repair_order)
-        alpha = feed_scale_step(over, repair_order, min_step=1.003)
+        alpha = np.maximum(feed_scale_step(over, repair_order, min_step=1.003), checked.tolerance_step)
         if checked.within:
             break
         if fixed is not None and shrink[frozen - 1] == 0.0:
@@ -1274,12 +1276,15 @@ def _raise_at_a_stuck_seam(ratios: np.ndarray, committed_only: np.ndarray, progr
 class _Checked:
     """A measured plan against the window's bounds: per-sample joint limit ratios ``ratios``
     (N, 3, n_joints), the overlap factor ``corner_shrink`` (K-1) of the corners blended at a
-    sample out of tolerance, the worst error over its tolerance ``tolerance_excess`` (> 1: out)
-    and each move's worst velocity, acceleration and jerk ratios while under way ``over`` (K, 3)."""
+    sample out of tolerance, the feed step ``tolerance_step`` (K, >= 1) of the moves under way
+    at one repaired by a lower feed instead (:func:`_tolerance_shrink`), the worst error over its
+    tolerance ``tolerance_excess`` (> 1: out) and each move's worst velocity, acceleration and
+    jerk ratios while under way ``over`` (K, 3)."""
 
     measured: _Measured
     ratios: np.ndarray
     corner_shrink: np.ndarray
+    tolerance_step: np.ndarray
     tolerance_excess: float
     over: np.ndarray
 
@@ -1344,10 +1349,14 @@ class _Blending:
         :func:`_tolerance_shrink`)."""
         moves = self.win.program.move_count
         ratios = limit_ratio_series(self.win.machine, measured.trajectory.joints, self.win.options.servo_rate)
-        shrink, excess = _tolerance_shrink(measured.tip_err, measured.axis_err, measured.first, measured.stop,
-                                           self.corner_pos, self.corner_ori, moves, self.path_pos, self.path_ori,
-                                           self.corner_turn if sharpest_only else None)
-        return _Checked(measured, ratios, shrink, excess, move_limit_ratios(ratios, measured.first, measured.stop, moves))
+        plan = measured.plan
+        shrink, feed_step, excess = _tolerance_shrink(
+            measured.tip_err, measured.axis_err, measured.first, measured.stop, self.corner_pos, self.corner_ori,
+            moves, self.path_pos, self.path_ori, np.where(self.win.free_move, plan.pulse, np.inf),
+            np.where(self.free_corner, plan.overlap, 0.0), self.corner_turn,
+            plan.overlap >= (1.0 - 1e-9) * plan.total_delay[:-1], sharpest_only)
+        return _Checked(measured, ratios, shrink, np.where(self.win.free_move, feed_step, 1.0), excess,
+                        move_limit_ratios(ratios, measured.first, measured.stop, moves))
 
 
 def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.ndarray, timed_pulse: np.ndarray,
@@ -1386,7 +1395,7 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
             accepted, scale, timed, timed_pulse, trial_scale = trial, trial_scale, trial_timed, trial_pulse, None
             continue
         limit_bad = trial.over.max(axis=1) > 1.0 - LIMIT_MARGIN
-        tolerance_bad = _moves_of(trial.corner_shrink < 1.0)
+        tolerance_bad = _moves_of(trial.corner_shrink < 1.0) | (trial.tolerance_step > 1.0)
         if (tolerance_bad & ~sped).any() or not (limit_bad | tolerance_bad).any():
             # out of tolerance where nothing was sped up (or slower as a whole): all go half-way back
             over_at, trial_scale = np.where(sped, trial_scale, over_at), None
@@ -1517,13 +1526,10 @@ def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse
         sample, corner, group = _ranges_to_pairs(lo[near], hi[near])
         blend_cost = np.add.reduceat(overlap[corner], group)
         closed = np.maximum.reduceat(shrink[corner], group) < 0.05
-        committed = ~np.isfinite(pulse)
-        starts = np.concatenate([[0.0], np.cumsum(np.where(committed, 0.0, pulse))])
-        held = np.concatenate([[0], np.cumsum(committed)])
-        begin, last = first[near].clip(max=moves), np.maximum(stop[near], first[near] + 1).clip(max=moves)
+        begin, last = _moves_under_way(first[near], stop[near], moves)
         exponent = np.minimum.reduceat(np.append(order, np.inf), np.column_stack([begin, last]).ravel())[::2]
-        feed_cost = np.where(held[last] > held[begin], np.inf,
-                             (worst[near] ** (1.0 / exponent) - 1.0) * (starts[last] - starts[begin]))
+        free_pulses, committed = _pulse_sums(pulse, begin, last)
+        feed_cost = np.where(committed > 0, np.inf, (worst[near] ** (1.0 / exponent) - 1.0) * free_pulses)
         by_feed = closed | (feed_cost <= blend_cost)
         stuck[near] = by_feed
         shrink_corner = ~by_feed[sample]
@@ -1532,6 +1538,22 @@ def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse
         # the feed does not answer: a window seam's committed tail)
         np.minimum.at(factor, corner[closed[sample]], 0.0)
     return factor, stuck
+
+
+def _moves_under_way(first: np.ndarray, stop: np.ndarray, moves: int) -> tuple[np.ndarray, np.ndarray]:
+    """Moves [begin, last) under way at samples whose active range is [first, stop); a sample
+    with none under way counts for the next move."""
+    return first.clip(max=moves), np.maximum(stop, first + 1).clip(max=moves)
+
+
+def _pulse_sums(pulse: np.ndarray, begin: np.ndarray, last: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sum (s) of the pulses ``pulse`` (K, s; inf for a committed move, which cannot be slowed)
+    of the free moves among [begin, last) per sample (what slowing them all by a factor 1 + x
+    costs, times x), and how many committed moves are among them."""
+    committed = ~np.isfinite(pulse)
+    starts = np.concatenate([[0.0], np.cumsum(np.where(committed, 0.0, pulse))])
+    held = np.concatenate([[0], np.cumsum(committed)])
+    return starts[last] - starts[begin], held[last] - held[begin]
 
 
 def corner_turns(tip: np.ndarray) -> np.ndarray:
@@ -1545,10 +1567,12 @@ def corner_turns(tip: np.ndarray) -> np.ndarray:
 
 def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarray, stop: np.ndarray,
                       corner_pos: np.ndarray, corner_ori: np.ndarray, moves: int,
-                      path_pos: np.ndarray, path_ori: np.ndarray,
-                      corner_turn: np.ndarray | None = None) -> tuple[np.ndarray, float]:
-    """Factor (<= 1) for the overlap of every corner blended at a sample out of tolerance, and
-    the worst error over its tolerance (> 1: out of tolerance).
+                      path_pos: np.ndarray, path_ori: np.ndarray, pulse: np.ndarray, overlap: np.ndarray,
+                      corner_turn: np.ndarray, full: np.ndarray,
+                      sharpest_only: bool = False) -> tuple[np.ndarray, np.ndarray, float]:
+    """Factor (<= 1) for the overlap of every corner blended at a sample out of tolerance, the
+    feed step (>= 1, K) of the moves repaired by a lower feed instead, and the worst error over
+    its tolerance (> 1: out of tolerance).
 
     A sample may belong to the corners between the moves ``[first - 1, stop)``; its tolerance
     is the tightest of theirs. A sample on a single move has nothing to blend. Where every
@@ -1561,15 +1585,25 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     ``SHARP_SHARE`` of the sharpest one there: on a curve of short moves dozens of nearly
     straight corners are under way with the one that pulls the path off, and shrinking their
     full overlaps costs time without moving the path.
+
+    Each sample out of tolerance (error r times its tolerance) is repaired the cheaper way, as
+    over a limit (:func:`_limit_shrink`): shorter overlaps cost the time they take off the
+    overlaps ``overlap`` (s) of the corners that shrink; a lower feed costs about r^(1/2) - 1
+    times the pulses ``pulse`` (s; inf: committed) of the moves under way. On a smooth curve of
+    short moves the filters act as a moving average, whose pull-in follows the feed squared
+    (0.5 curvature F^2 (T1^2 + T2^2) / 12, see the method notes): there the feed is cheap, while
+    shortening dozens of full overlaps turns the pulse train into stops (a 0.1 mm spiral at
+    0.01 mm planned 12x slower than at 0.05 mm). At a sharp corner between long moves the
+    shorter blend is cheap.
     """
-    factor = np.ones(max(moves - 1, 0))
+    factor, feed_step = np.ones(max(moves - 1, 0)), np.ones(moves)
     if moves < 2:
-        return factor, 0.0
+        return factor, feed_step, 0.0
     c_lo, c_hi = _near_corners(first, stop, moves)
     blended = c_hi > c_lo
     c_lo, c_hi = c_lo[blended], c_hi[blended]
     if len(c_lo) == 0:
-        return factor, 0.0
+        return factor, feed_step, 0.0
     sample, corner, group = _ranges_to_pairs(c_lo, c_hi)
     # an exact-stop corner (tolerance 0) bounds nothing: the path passes through it
     tp = np.minimum.reduceat(np.where(corner_pos[corner] > 0, corner_pos[corner], np.inf), group)
@@ -1579,10 +1613,32 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     tip_over, axis_over = tip_err[blended] / tp, axis_err[blended] / to
     over = np.maximum(tip_over, axis_over)
     worst = over[sample]
-    if corner_turn is not None:
-        sharpest = np.maximum.reduceat(corner_turn[corner], group)
-        minor = (tip_over >= axis_over)[sample] & (corner_turn[corner] < SHARP_SHARE * sharpest[sample])
+    turn = corner_turn[corner]
+    sharpest = np.maximum.reduceat(turn, group)
+    if sharpest_only:
+        minor = (tip_over >= axis_over)[sample] & (turn < SHARP_SHARE * sharpest[sample])
         worst = np.where(minor, 1.0, worst)
     out = worst > 1.0  # (unbuffered minimum.at is slow: only the pairs that shrink)
-    np.minimum.at(factor, corner[out], 0.98 / np.sqrt(worst[out]))
-    return factor, float(over.max())
+    if not out.any():
+        return factor, feed_step, float(over.max())
+    corner_factor = TOLERANCE_SHRINK / np.sqrt(np.maximum(worst, 1.0))
+    blend_cost = np.add.reduceat(np.where(out, overlap[corner] * (1.0 - corner_factor), 0.0), group)
+    # a sharp corner near the sample is what pulls the path off; where all turn gently, the
+    # curve they make, whose pull-in the feed answers where most of those corners overlap by the
+    # whole filter delay (a corner timed shorter is timed again longer at a lower feed, to the
+    # same error: a 0.2 mm chord arc at 0.002 mm took 60 passes of feed cuts that changed nothing)
+    mostly_full = 2 * np.add.reduceat(full[corner].astype(int), group) >= c_hi - c_lo
+    bad = (over > 1.0) & (sharpest <= CURVE_TURN) & mostly_full
+    begin, last = _moves_under_way(first[blended], stop[blended], moves)
+    step = np.sqrt(over) / TOLERANCE_SHRINK
+    # (committed moves under way are not slowed: the free ones are, where they are the most; a
+    # new window's first moves slowed so, not its seam's corners stopped, where the last window
+    # slowed its own for the curve)
+    free_pulses, committed = _pulse_sums(pulse, begin, last)
+    by_feed = bad & (2 * committed <= last - begin) & ((step - 1.0) * free_pulses < blend_cost)
+    # each move under way at such a sample takes the largest step of those samples
+    feed_step = np.maximum(move_limit_ratios(np.where(by_feed, step, 1.0)[:, None, None], first[blended],
+                                             stop[blended], moves)[:, 0], 1.0)
+    out &= ~by_feed[sample]
+    np.minimum.at(factor, corner[out], corner_factor[out])
+    return factor, feed_step, float(over.max())
