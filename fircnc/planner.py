@@ -629,7 +629,8 @@ class _Window:
     :func:`~fircnc.fir.rest_to_rest_widths`) their delays per second of its pulse, so that a
     feed scale stretches the whole motion in time (Eq. 14); NaN rows use the chain ``fir``.
     Own filters are never shorter than ``min_delay`` s. ``shrinkable``: a plan over the sample
-    budget raises :class:`WindowTooLong` (the engine plans fewer moves).
+    budget raises :class:`WindowTooLong` (the engine plans fewer moves). Not ``patient``: a move
+    whose ratio does not answer the exact-stop feed scaling raises :class:`FeedUnanswered`.
     """
 
     program: Program
@@ -644,6 +645,7 @@ class _Window:
     filter_share: np.ndarray | None = None
     min_delay: float = 0.0
     shrinkable: bool = True
+    patient: bool = True
 
     def delays(self, pulse: np.ndarray) -> np.ndarray | None:
         """(K, n) filter delays (s) of each move at pulses ``pulse`` (s); None: the chain's for all."""
@@ -777,6 +779,12 @@ class FeedCollapse(FircncError):
     """The feed scaling slowed a move so far that the window's plan is too long to sample."""
 
 
+class FeedUnanswered(FeedCollapse):
+    """A move of an impatient window (:class:`_Window`) stayed over a limit while the exact-stop
+    feed scaling slowed it :data:`UNANSWERED` times: the window is planned again with its pole
+    turns at rest first, and only then slowed as far as the limits need."""
+
+
 class RepairExhausted(FircncError):
     """The measured repair did not bring every sample within bounds in ``max_passes`` passes."""
 
@@ -790,6 +798,7 @@ class WindowTooLong(Exception):
         self.moves = moves
 
 
+UNANSWERED, PLATEAU_FALL = 50.0, 0.01  # a move whose ratio fell under 1 % over a 50x slow-down
 HARD_SAMPLE_LIMIT = 8  # window budgets a window that cannot be made smaller may last; beyond, it is refused
 
 
@@ -899,6 +908,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
     in_sequence = np.zeros(moves, dtype=bool)
     last_step, last_worst = np.ones(moves), np.zeros(moves)
     stalls = np.zeros(moves, dtype=int)
+    plateau_scale, plateau_worst = scale.copy(), np.full(moves, np.inf)  # where each move's ratio last fell
     singular_since = False  # a stretch measured since the last whole-plan run came near a singularity
     own = np.zeros(moves, dtype=bool) if rest_moves is None else rest_moves & free_move
     if own.any() and resume is None:
@@ -951,6 +961,20 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
                                                       time_scaled=stretched), 1.0)
         worst = ratio.max(axis=1)
         feasible = worst <= 1.0 - LIMIT_MARGIN
+        # a move still over whose ratio has not fallen while its feed came down UNANSWERED times
+        # (a bridged free axis that turns as it must at any feed) is not the feed's to repair:
+        # sampling the plan at ever lower feeds only costs time (a random trunnion-bc-offset
+        # window sampled 3.7 million ticks a step, 66 s, before its pole turns at rest planned it)
+        fell = (worst <= (1.0 - PLATEAU_FALL) * plateau_worst) | feasible | (scale < plateau_scale)
+        plateau_scale = np.where(fell, scale, plateau_scale)
+        plateau_worst = np.where(fell, worst, plateau_worst)
+        hopeless = free_move & ~feasible & (scale > UNANSWERED * plateau_scale)
+        if hopeless.any() and not win.patient:
+            slow = int(np.argmax(np.where(hopeless, scale / plateau_scale, 0.0)))
+            raise FeedUnanswered(
+                f"the joint limits are not met by slowing the feed: the move's worst ratio stays "
+                f"x{worst[slow]:.3g} at {100 / scale[slow]:.2g} % of the programmed feed (a singularity "
+                f"or a move the machine cannot follow)", program.source, int(plan.lines[slow]))
         # a move still over whose ratio did not fall with its last slow-down (a bridged free axis
         # that holds and ramps whatever the feed, say) takes twice that step (log scale) next
         measured = np.zeros(moves, dtype=bool)
@@ -1084,23 +1108,32 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                             free_from=max(frozen - 1, 0))
     delay = FirChain(options.fir_delays).total_delay
     estimated = turns.dwells(delay, TURN_GAIN)
+    every = turns.dwells(delay, 0.0)
+    # every turn at rest; then those turns longer: the bridge turns the free axis over a
+    # dwell in its own shape, not the estimate's quintic, and a joint over its limit while
+    # no move is under way is out of the repair's reach (a random mixed-bc program's X, 0.5 %
+    # over during a 9 s turn, took 60 passes)
+    tries = [estimated] + ([every] if not np.array_equal(every, estimated) else []) + \
+        [every * factor for factor in DWELL_STRETCH if every.any()]
     failures = (FeedCollapse, StuckSeam, RepairExhausted)
-    try:
-        return _plan_window(_with_dwells(program, estimated), *args)
-    except failures as first_failure:
-        every = turns.dwells(delay, 0.0)
-        # every turn at rest; then those turns longer: the bridge turns the free axis over a
-        # dwell in its own shape, not the estimate's quintic, and a joint over its limit while
-        # no move is under way is out of the repair's reach (a random mixed-bc program's X, 0.5 %
-        # over during a 9 s turn, took 60 passes)
-        tries = ([every] if not np.array_equal(every, estimated) else []) + \
-            [every * factor for factor in DWELL_STRETCH if every.any()]
-        for dwell in tries:
+    # a quick look at the estimate and at every turn at rest, each given up where a move's
+    # ratio does not answer its feed (a random trunnion-bc-offset window slowed a move 60,000x
+    # in 66 s of sampling before every turn at rest planned it in 0.3 s); then each try as
+    # patient as the limits need, but those that failed otherwise (the same run again)
+    failed: dict[int, FircncError] = {}
+    for k in range(min(len(tries), 2)):
+        try:
+            return _plan_window(_with_dwells(program, tries[k]), *args, patient=False)
+        except failures as exc:
+            if not isinstance(exc, FeedUnanswered):
+                failed[k] = exc
+    for k, dwell in enumerate(tries):
+        if k not in failed:
             try:
                 return _plan_window(_with_dwells(program, dwell), *args)
-            except failures:
-                continue
-        raise first_failure
+            except failures as exc:
+                failed[k] = exc
+    raise failed[0]
 
 
 def _window_cone(program: Program, options: PlanOptions) -> float:
@@ -1119,8 +1152,8 @@ def _with_dwells(program: Program, dwell: np.ndarray) -> Program:
 
 def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None,
                  progress: Callable[[str, int, int], None] | None, start_joints: np.ndarray | None,
-                 ends_program: bool, shrinkable: bool) -> WindowPlan:
-    """:func:`plan_window` on a program whose pole turns are set."""
+                 ends_program: bool, shrinkable: bool, patient: bool = True) -> WindowPlan:
+    """:func:`plan_window` on a program whose pole turns are set (``patient``: see :class:`_Window`)."""
     fir = FirChain(options.fir_delays)
     rate = options.servo_rate
     moves = program.move_count
@@ -1143,7 +1176,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
     if fixed is not None:
         scale[:frozen] = fixed.scale
     win = _Window(program, machine, options, fir, way, base_pulse, fixed, free_move, cone,
-                  min_delay=max(machine.controller.fir_min_delay, 2.0 / rate), shrinkable=shrinkable)
+                  min_delay=max(machine.controller.fir_min_delay, 2.0 / rate), shrinkable=shrinkable, patient=patient)
     # a move with exact stops on both sides (G61, G9, zero tolerance; the program's start, and
     # its end where this window reaches it) runs on its own filters: nothing blends with it
     stop_before = np.concatenate([[fixed is None], (corner_pos <= 0) | (corner_ori <= 0)])

@@ -261,3 +261,29 @@ def test_a_turn_at_rest_over_a_limit_is_taken_longer():
     rest = plan.start[4] - (plan.start[3] + plan.pulse[3] + plan.move_delays[3].sum())
     assert rest >= 1.5 * need[3] - 1e-9
     assert_within_bounds(result.trajectory, program, machine, options)
+
+
+def test_a_feed_that_does_not_answer_is_given_up_for_the_turns_at_rest(monkeypatch):
+    """tests/data/trunnion-bc-offset-feed-unanswered.nc (a random program the fuzz found), with
+    3-move windows: in one window a move stays 4.2 times over a limit however far the exact-stop
+    feed scaling slows it (a bridged free axis), and the scaling slowed it 60,000 times, sampling
+    plans of up to 3.7 million ticks (66 s), before the window was planned again with every pole
+    turn at rest, which plans it. The scaling now gives up after a 50x slow-down that the ratio
+    does not answer, and that re-plan comes first: no plan sampled in the scaling is over 300,000
+    ticks, and every sample is within bounds (brute force)."""
+    import fircnc.planner as planner
+
+    longest = []
+    sample = planner._Window.run
+
+    def measured_run(self, plan, scale, *args, **kwargs):
+        longest.append((plan.duration - plan.start[0]) * self.options.servo_rate)
+        return sample(self, plan, scale, *args, **kwargs)
+
+    monkeypatch.setattr(planner._Window, "run", measured_run)
+    machine = load_machine("trunnion-bc-offset")
+    options = PlanOptions.for_machine(machine, tolerance_mode="contour", window=3)
+    program = parse_program(SAMPLES.parent / "tests" / "data" / "trunnion-bc-offset-feed-unanswered.nc", machine)
+    result = plan_program(program, machine, options)
+    assert max(longest) < 300_000
+    assert_within_bounds(result.trajectory, program, machine, options)
