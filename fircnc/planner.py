@@ -1216,8 +1216,11 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         measured = run.measure(pulse, overlap, scale, measured)
         if not options.repair:
             break
-        # early passes shrink only the sharpest corners near a sample out of tolerance, later all
-        checked = run.check(measured, sharpest_only=passes <= options.max_passes // 4)
+        # early passes shrink only the sharpest corners near a sample out of tolerance, later all;
+        # and only early passes lower the feed for one on a curve: where a window's first moves
+        # blend with committed ones that pull the path off, slowing them need not help
+        early = passes <= options.max_passes // 4
+        checked = run.check(measured, sharpest_only=early, feed_allowed=early)
         ratios, first, stop = checked.ratios, measured.first, measured.stop
         corner_shrink = np.where(free_corner, checked.corner_shrink, 1.0)
         limit_shrink, stuck = _limit_shrink(ratios, first, stop, np.where(free_move, pulse, np.inf),
@@ -1376,10 +1379,10 @@ class _Blending:
         plan = win.make_plan(pulse, overlap, self.origin, None if previous is None else previous.plan)
         return win.measure(plan, scale, self.first_tick, self.history, self.start_joints, previous)
 
-    def check(self, measured: _Measured, sharpest_only: bool = False) -> _Checked:
+    def check(self, measured: _Measured, sharpest_only: bool = False, feed_allowed: bool = True) -> _Checked:
         """``measured`` against the tolerances and the joint limits; ``sharpest_only``: a sample
-        out of the position tolerance shrinks only the sharpest corners near it (see
-        :func:`_tolerance_shrink`)."""
+        out of the position tolerance shrinks only the sharpest corners near it; not
+        ``feed_allowed``: none is repaired by a lower feed (see :func:`_tolerance_shrink`)."""
         moves = self.win.program.move_count
         ratios = limit_ratio_series(self.win.machine, measured.trajectory.joints, self.win.options.servo_rate)
         plan = measured.plan
@@ -1387,7 +1390,7 @@ class _Blending:
             measured.tip_err, measured.axis_err, measured.first, measured.stop, self.corner_pos, self.corner_ori,
             moves, self.path_pos, self.path_ori, np.where(self.win.free_move, plan.pulse, np.inf),
             np.where(self.free_corner, plan.overlap, 0.0), self.corner_turn,
-            plan.overlap >= (1.0 - 1e-9) * plan.total_delay[:-1], sharpest_only)
+            plan.overlap >= (1.0 - 1e-9) * plan.total_delay[:-1], sharpest_only, feed_allowed)
         return _Checked(measured, ratios, shrink, np.where(self.win.free_move, feed_step, 1.0), excess,
                         move_limit_ratios(ratios, measured.first, measured.stop, moves))
 
@@ -1601,8 +1604,8 @@ def corner_turns(tip: np.ndarray) -> np.ndarray:
 def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarray, stop: np.ndarray,
                       corner_pos: np.ndarray, corner_ori: np.ndarray, moves: int,
                       path_pos: np.ndarray, path_ori: np.ndarray, pulse: np.ndarray, overlap: np.ndarray,
-                      corner_turn: np.ndarray, full: np.ndarray,
-                      sharpest_only: bool = False) -> tuple[np.ndarray, np.ndarray, float]:
+                      corner_turn: np.ndarray, full: np.ndarray, sharpest_only: bool = False,
+                      feed_allowed: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
     """Factor (<= 1) for the overlap of every corner blended at a sample out of tolerance, the
     feed step (>= 1, K) of the moves repaired by a lower feed instead, and the worst error over
     its tolerance (> 1: out of tolerance).
@@ -1661,14 +1664,14 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     # whole filter delay (a corner timed shorter is timed again longer at a lower feed, to the
     # same error: a 0.2 mm chord arc at 0.002 mm took 60 passes of feed cuts that changed nothing)
     mostly_full = 2 * np.add.reduceat(full[corner].astype(int), group) >= c_hi - c_lo
-    bad = (over > 1.0) & (sharpest <= CURVE_TURN) & mostly_full
+    bad = (over > 1.0) & (sharpest <= CURVE_TURN) & mostly_full & feed_allowed
     begin, last = _moves_under_way(first[blended], stop[blended], moves)
     step = np.sqrt(over) / TOLERANCE_SHRINK
     # (committed moves under way are not slowed: the free ones are, where they are the most; a
     # new window's first moves slowed so, not its seam's corners stopped, where the last window
     # slowed its own for the curve)
     free_pulses, committed = _pulse_sums(pulse, begin, last)
-    by_feed = bad & (2 * committed <= last - begin) & ((step - 1.0) * free_pulses < blend_cost)
+    by_feed = bad & (committed < last - begin) & ((step - 1.0) * free_pulses < blend_cost)
     # each move under way at such a sample takes the largest step of those samples
     feed_step = np.maximum(move_limit_ratios(np.where(by_feed, step, 1.0)[:, None, None], first[blended],
                                              stop[blended], moves)[:, 0], 1.0)

@@ -10,10 +10,13 @@ pull-in equals it; shortening the blends instead turns the pulse train into stop
 about 8x slower here).
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from conftest import assert_within_bounds, write_program
+from fircnc.engine import plan_program
 from fircnc.gcode import parse_program
 from fircnc.machine import load_machine
 from fircnc.planner import PlanOptions, plan_window
@@ -76,3 +79,17 @@ def test_a_circle_with_a_turning_tool_axis_at_a_tight_angle_tolerance_runs_at_th
     model = length / speed + sum(opts.fir_delays)
     assert planned.plan.duration <= 1.15 * model, (planned.plan.duration, model)
     assert planned.plan.duration >= 0.8 * length / speed
+
+
+def test_a_curve_planned_in_windows_runs_as_in_one(tmp_path):
+    """At a window's seam its first moves blend with committed ones that the last window slowed
+    for the curve: a sample there lowers the feed of the new moves under way, as inside a window.
+    (Counted out of the feed cut while committed moves were under way, the seams' corners were
+    shortened instead, into stops: a 3,000-move spiral at 0.01 mm ran 7.7 % slower in windows of
+    400 moves than in one, 30 % in windows of 100.)"""
+    text, _ = circle_program(0.3, radial_axis=False)
+    whole, program, machine, opts = _plan(tmp_path, text, position_tolerance=0.01)
+    in_windows = plan_program(program, machine, replace(opts, window=40))
+    assert in_windows.windows >= 3
+    assert in_windows.plan.duration <= 1.01 * whole.plan.duration, (in_windows.plan.duration, whole.plan.duration)
+    assert_within_bounds(in_windows.trajectory, program, machine, opts)
