@@ -44,6 +44,7 @@ LARGEST_STEP = 8.0  # the largest slow-down of one exact-stop step: a few steps 
 SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters are chosen again
 OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its model estimate is this close
 SHARP_SHARE = 0.5  # a sample out of tolerance shrinks the corners near it turning this share of the sharpest
+STOPPED_SHARE = 0.1  # a corner blended over less than this share of its filter delay counts as stopped
 CURVE_TURN = 0.25  # rad: a sample out of tolerance whose corners all turn at most this lies on a curve
 TOLERANCE_SHRINK = 0.98  # a sample r times over its tolerance shrinks its corners, or slows its moves, by this / r^(1/2)
 OWN_STOP_GIVE_UP = 4.0  # the own-filter exact stop is given up where a step's plan is this many blends long
@@ -1390,7 +1391,7 @@ class _Blending:
             measured.tip_err, measured.axis_err, measured.first, measured.stop, self.corner_pos, self.corner_ori,
             moves, self.path_pos, self.path_ori, np.where(self.win.free_move, plan.pulse, np.inf),
             np.where(self.free_corner, plan.overlap, 0.0), self.corner_turn,
-            plan.overlap >= (1.0 - 1e-9) * plan.total_delay[:-1], sharpest_only, feed_allowed)
+            plan.overlap / plan.total_delay[:-1], sharpest_only, feed_allowed)
         return _Checked(measured, ratios, shrink, np.where(self.win.free_move, feed_step, 1.0), excess,
                         move_limit_ratios(ratios, measured.first, measured.stop, moves))
 
@@ -1604,7 +1605,7 @@ def corner_turns(tip: np.ndarray) -> np.ndarray:
 def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarray, stop: np.ndarray,
                       corner_pos: np.ndarray, corner_ori: np.ndarray, moves: int,
                       path_pos: np.ndarray, path_ori: np.ndarray, pulse: np.ndarray, overlap: np.ndarray,
-                      corner_turn: np.ndarray, full: np.ndarray, sharpest_only: bool = False,
+                      corner_turn: np.ndarray, overlap_share: np.ndarray, sharpest_only: bool = False,
                       feed_allowed: bool = True) -> tuple[np.ndarray, np.ndarray, float]:
     """Factor (<= 1) for the overlap of every corner blended at a sample out of tolerance, the
     feed step (>= 1, K) of the moves repaired by a lower feed instead, and the worst error over
@@ -1625,7 +1626,9 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     Each sample out of tolerance (error r times its tolerance) is repaired the cheaper way, as
     over a limit (:func:`_limit_shrink`): shorter overlaps cost the time they take off the
     overlaps ``overlap`` (s) of the corners that shrink; a lower feed costs about r^(1/2) - 1
-    times the pulses ``pulse`` (s; inf: committed) of the moves under way. On a smooth curve of
+    times the pulses ``pulse`` (s; inf: committed) of the moves under way (``overlap_share``,
+    K-1: each corner's overlap over the filter delay that bounds it, committed corners too, see
+    :meth:`_Window.make_plan`). On a smooth curve of
     short moves the filters act as a moving average, whose pull-in follows the feed squared
     (0.5 curvature F^2 (T1^2 + T2^2) / 12, see the method notes): there the feed is cheap, while
     shortening dozens of full overlaps turns the pulse train into stops (a 0.1 mm spiral at
@@ -1649,7 +1652,11 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     tip_over, axis_over = tip_err[blended] / tp, axis_err[blended] / to
     over = np.maximum(tip_over, axis_over)
     worst = over[sample]
-    turn = corner_turn[corner]
+    # a corner stopped or nearly (under a tenth of its delay left) no longer pulls the path off
+    # much: the path runs (nearly) through it (arcs-pocket at 0.01 mm shrank a 90 deg corner
+    # for 25 passes, 1 ms a pass at the end, while the arc's chords beside it, gentler, held
+    # the error at 21x and then 1.2x)
+    turn = np.where(overlap_share[corner] > STOPPED_SHARE, corner_turn[corner], 0.0)
     sharpest = np.maximum.reduceat(turn, group)
     if sharpest_only:
         minor = (tip_over >= axis_over)[sample] & (turn < SHARP_SHARE * sharpest[sample])
@@ -1663,7 +1670,8 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     # curve they make, whose pull-in the feed answers where most of those corners overlap by the
     # whole filter delay (a corner timed shorter is timed again longer at a lower feed, to the
     # same error: a 0.2 mm chord arc at 0.002 mm took 60 passes of feed cuts that changed nothing)
-    mostly_full = 2 * np.add.reduceat(full[corner].astype(int), group) >= c_hi - c_lo
+    full = overlap_share[corner] >= 1.0 - 1e-9
+    mostly_full = 2 * np.add.reduceat(full.astype(int), group) >= c_hi - c_lo
     bad = (over > 1.0) & (sharpest <= CURVE_TURN) & mostly_full & feed_allowed
     begin, last = _moves_under_way(first[blended], stop[blended], moves)
     step = np.sqrt(over) / TOLERANCE_SHRINK

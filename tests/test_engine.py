@@ -399,6 +399,26 @@ def test_a_blend_out_of_tolerance_shrinks_its_sharp_corner_not_the_arc_beside_it
     assert cycles["contour"] < cycles["corner"]
 
 
+def test_a_nearly_stopped_sharp_corner_does_not_hold_the_repair_beside_an_arc():
+    """samples/arcs-pocket.nc at 0.01 mm in contour mode: a sample at the end of an arc of
+    0.2 mm chords lies near a 90 deg corner whose overlap the early passes had shortened to a
+    few ms, and they went on shortening it, 1 ms a pass, while the chords beside it held the
+    error (21x, then 1.2x the tolerance) for 25 passes: 19.39 s against corner mode's 16.31 s.
+    A corner blended over under a tenth of its filter delay no longer counts as the sharp one
+    near a sample: contour mode, the looser measure, is within 2 % of corner mode, and every
+    sample within bounds (brute force)."""
+    from conftest import SAMPLES, assert_within_bounds
+    from fircnc.pipeline import interpolate
+
+    machine = load_machine("trunnion-ac")
+    runs = {mode: interpolate(SAMPLES / "arcs-pocket.nc", machine, tolerance_mode=mode, position_tolerance=0.01)
+            for mode in ("corner", "contour")}
+    cycles = {mode: run.result.plan.duration for mode, run in runs.items()}
+    assert cycles["contour"] <= 1.02 * cycles["corner"], cycles
+    contour = runs["contour"]
+    assert_within_bounds(contour.trajectory, contour.program, machine, contour.options)
+
+
 def _planned_blocks(path, machine, **options):
     from fircnc.gcode import parse_program
 
