@@ -46,7 +46,7 @@ OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its mode
 SHARP_SHARE = 0.5  # a sample out of tolerance shrinks the corners near it turning this share of the sharpest
 STOPPED_SHARE = 0.1  # a corner blended over less than this share of its filter delay counts as stopped
 CURVE_TURN = 0.25  # rad: a sample out of tolerance whose corners all turn at most this lies on a curve
-TOLERANCE_SHRINK = 0.98  # a sample r times over its tolerance shrinks its corners, or slows its moves, by this / r^(1/2)
+TOLERANCE_SHRINK = 0.98  # a sample r times over its tolerance: its corners or moves by this / r^(1/2)
 OWN_STOP_GIVE_UP = 4.0  # the own-filter exact stop is given up where a step's plan is this many blends long
 STOP_TRIES = 6  # measurements of that exact stop in sequence, each stretching the moves over a limit
 REFINE_TRIES = 3  # measured trials of speeding up moves the repair cut deeper than needed
@@ -1177,7 +1177,8 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
     if fixed is not None:
         scale[:frozen] = fixed.scale
     win = _Window(program, machine, options, fir, way, base_pulse, fixed, free_move, cone,
-                  min_delay=max(machine.controller.fir_min_delay, 2.0 / rate), shrinkable=shrinkable, patient=patient)
+                  min_delay=max(machine.controller.fir_min_delay, 2.0 / rate), shrinkable=shrinkable,
+                  patient=patient)
     # a move with exact stops on both sides (G61, G9, zero tolerance; the program's start, and
     # its end where this window reaches it) runs on its own filters: nothing blends with it
     stop_before = np.concatenate([[fixed is None], (corner_pos <= 0) | (corner_ori <= 0)])
@@ -1617,8 +1618,8 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     tolerances of the path there hold instead, ``path_pos`` mm / ``path_ori`` rad (K-1, those
     the program or command line sets at each corner: G61 stops at a corner, it does not tighten
     the path; a bridged free axis near a singularity tilts the tool axis by up to the cone).
-    With ``corner_turn`` (K-1, rad: how far the tool tip's direction turns at each corner), a
-    sample out of the position tolerance shrinks only the corners near it that turn at least
+    ``corner_turn`` (K-1, rad) is how far the tool tip's direction turns at each corner; with
+    ``sharpest_only``, a sample out of the position tolerance shrinks only the corners near it that turn at least
     ``SHARP_SHARE`` of the sharpest one there: on a curve of short moves dozens of nearly
     straight corners are under way with the one that pulls the path off, and shrinking their
     full overlaps costs time without moving the path.
@@ -1626,14 +1627,15 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     Each sample out of tolerance (error r times its tolerance) is repaired the cheaper way, as
     over a limit (:func:`_limit_shrink`): shorter overlaps cost the time they take off the
     overlaps ``overlap`` (s) of the corners that shrink; a lower feed costs about r^(1/2) - 1
-    times the pulses ``pulse`` (s; inf: committed) of the moves under way (``overlap_share``,
-    K-1: each corner's overlap over the filter delay that bounds it, committed corners too, see
-    :meth:`_Window.make_plan`). On a smooth curve of
-    short moves the filters act as a moving average, whose pull-in follows the feed squared
-    (0.5 curvature F^2 (T1^2 + T2^2) / 12, see the method notes): there the feed is cheap, while
-    shortening dozens of full overlaps turns the pulse train into stops (a 0.1 mm spiral at
-    0.01 mm planned 12x slower than at 0.05 mm). At a sharp corner between long moves the
-    shorter blend is cheap.
+    times the pulses ``pulse`` (s; inf: committed) of the moves under way. On a smooth curve of
+    short moves (no corner near the sample turning over ``CURVE_TURN``, most overlapping by the
+    whole filter delay: ``overlap_share``, K-1, is each corner's overlap over the delay that
+    bounds it, see :meth:`_Window.make_plan`; a corner under ``STOPPED_SHARE`` of it counts as
+    stopped, turning nothing) the filters act as a moving average, whose pull-in follows the
+    feed squared (0.5 curvature F^2 (T1^2 + T2^2) / 12, see the method notes): there the feed
+    is cheap, while shortening dozens of full overlaps turns the pulse train into stops (a
+    0.1 mm spiral at 0.01 mm planned 12x slower than at 0.05 mm). At a sharp corner between
+    long moves the shorter blend is cheap. Not ``feed_allowed``: the corners shrink.
     """
     factor, feed_step = np.ones(max(moves - 1, 0)), np.ones(moves)
     if moves < 2:
@@ -1672,14 +1674,14 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     # same error: a 0.2 mm chord arc at 0.002 mm took 60 passes of feed cuts that changed nothing)
     full = overlap_share[corner] >= 1.0 - 1e-9
     mostly_full = 2 * np.add.reduceat(full.astype(int), group) >= c_hi - c_lo
-    bad = (over > 1.0) & (sharpest <= CURVE_TURN) & mostly_full & feed_allowed
+    on_curve = (over > 1.0) & (sharpest <= CURVE_TURN) & mostly_full & feed_allowed
     begin, last = _moves_under_way(first[blended], stop[blended], moves)
     step = np.sqrt(over) / TOLERANCE_SHRINK
-    # (committed moves under way are not slowed: the free ones are, where they are the most; a
-    # new window's first moves slowed so, not its seam's corners stopped, where the last window
-    # slowed its own for the curve)
+    # (committed moves under way cannot be slowed: the free ones are, where there are any; so
+    # a new window's first moves are slowed, not its seam's corners stopped, where the last
+    # window slowed its own for the curve)
     free_pulses, committed = _pulse_sums(pulse, begin, last)
-    by_feed = bad & (committed < last - begin) & ((step - 1.0) * free_pulses < blend_cost)
+    by_feed = on_curve & (committed < last - begin) & ((step - 1.0) * free_pulses < blend_cost)
     # each move under way at such a sample takes the largest step of those samples
     feed_step = np.maximum(move_limit_ratios(np.where(by_feed, step, 1.0)[:, None, None], first[blended],
                                              stop[blended], moves)[:, 0], 1.0)
