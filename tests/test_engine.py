@@ -399,19 +399,23 @@ def test_a_blend_out_of_tolerance_shrinks_its_sharp_corner_not_the_arc_beside_it
     assert cycles["contour"] < cycles["corner"]
 
 
-def test_a_nearly_stopped_sharp_corner_does_not_hold_the_repair_beside_an_arc():
-    """samples/arcs-pocket.nc at 0.01 mm in contour mode: a sample at the end of an arc of
-    0.2 mm chords lies near a 90 deg corner whose overlap the early passes had shortened to a
-    few ms, and they went on shortening it, 1 ms a pass, while the chords beside it held the
-    error (21x, then 1.2x the tolerance) for 25 passes: 19.39 s against corner mode's 16.31 s.
-    A corner blended over under a tenth of its filter delay no longer counts as the sharp one
-    near a sample: contour mode, the looser measure, is within 2 % of corner mode, and every
-    sample within bounds (brute force)."""
+@pytest.mark.parametrize("name, tolerance", [("arcs-pocket", 0.01), ("swarf-ruled", 0.002)])
+def test_contour_mode_at_a_tight_tolerance_is_no_slower_than_corner_mode(name, tolerance):
+    """Contour mode measures the looser error (the path, not the corner point), so with the same
+    repair it should not be slower. samples/arcs-pocket.nc at 0.01 mm: a sample at the end of an
+    arc of 0.2 mm chords lies near a 90 deg corner whose overlap the early passes had shortened
+    to a few ms, and they went on shortening it, 1 ms a pass, while the chords beside it held the
+    error (21x, then 1.2x the tolerance) for 25 passes: 19.39 s against corner mode's 16.31 s (a
+    corner blended over under a tenth of its filter delay no longer counts as the sharp one).
+    samples/swarf-ruled.nc at 0.002 mm: the first pass slowed the curve's moves and shortened its
+    corners at once, 5.2x over the tolerance then 0.78x: 18.59 s against 15.07 s (a corner
+    between two moves slowed for the curve is now repaired by that alone). Within 2 % of corner
+    mode, every sample within bounds (brute force)."""
     from conftest import SAMPLES, assert_within_bounds
     from fircnc.pipeline import interpolate
 
     machine = load_machine("trunnion-ac")
-    runs = {mode: interpolate(SAMPLES / "arcs-pocket.nc", machine, tolerance_mode=mode, position_tolerance=0.01)
+    runs = {mode: interpolate(SAMPLES / f"{name}.nc", machine, tolerance_mode=mode, position_tolerance=tolerance)
             for mode in ("corner", "contour")}
     cycles = {mode: run.result.plan.duration for mode, run in runs.items()}
     assert cycles["contour"] <= 1.02 * cycles["corner"], cycles
