@@ -1689,6 +1689,6 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     np.minimum.at(factor, corner[out], corner_factor[out])
     # a corner between two moves slowed for the curve is repaired by that alone: both at once
     # overshot (swarf-ruled at 0.002 mm: 5.2x over, then 0.78x, slower than corner mode by 23 %)
-    slowed = feed_step > 1.0
+    slowed = (feed_step > 1.0) & np.isfinite(pulse)  # a committed move is not slowed
     factor = np.where(slowed[:-1] & slowed[1:], 1.0, factor)
     return factor, feed_step, float(over.max())
