@@ -1682,13 +1682,12 @@ def _tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarr
     # window slowed its own for the curve)
     free_pulses, committed = _pulse_sums(pulse, begin, last)
     by_feed = on_curve & (committed < last - begin) & ((step - 1.0) * free_pulses < blend_cost)
-    # each move under way at such a sample takes the largest step of those samples
-    feed_step = np.maximum(move_limit_ratios(np.where(by_feed, step, 1.0)[:, None, None], first[blended],
-                                             stop[blended], moves)[:, 0], 1.0)
-    out &= ~by_feed[sample]
+    if by_feed.any():  # each move under way at such a sample takes the largest step of those samples
+        feed_step = np.maximum(move_limit_ratios(np.where(by_feed, step, 1.0)[:, None, None], first[blended],
+                                                 stop[blended], moves)[:, 0], 1.0)
+        # a corner between two moves slowed for the curve is repaired by that alone: both at once
+        # overshot (swarf-ruled at 0.002 mm: 5.2x over, then 0.78x, slower than corner mode by 23 %)
+        slowed = (feed_step > 1.0) & np.isfinite(pulse)  # a committed move is not slowed
+        out &= ~by_feed[sample] & ~(slowed[corner] & slowed[corner + 1])
     np.minimum.at(factor, corner[out], corner_factor[out])
-    # a corner between two moves slowed for the curve is repaired by that alone: both at once
-    # overshot (swarf-ruled at 0.002 mm: 5.2x over, then 0.78x, slower than corner mode by 23 %)
-    slowed = (feed_step > 1.0) & np.isfinite(pulse)  # a committed move is not slowed
-    factor = np.where(slowed[:-1] & slowed[1:], 1.0, factor)
     return factor, feed_step, float(over.max())
