@@ -92,12 +92,16 @@ def main() -> None:
               help="Where the tool axis stops on a singularity (the vertical of an A/C table) and leaves it in "
                    "another direction, stop there and turn the free rotary axis at rest when that is far faster "
                    "than slowing both moves; --no-pole-turns always slows the moves instead.")
+@click.option("--merge-collinear/--keep-collinear", default=True, show_default=True,
+              help="Run consecutive moves on one straight line with one tool axis (CAM point spacing, each "
+                   "waypoint within 1 % of the tolerance and 0.001 mm of the line) as one move; "
+                   "--keep-collinear plans every waypoint as a corner.")
 @click.option("--rerun", "rerun_spawn", is_flag=True, help="Also stream to a Rerun viewer spawned here (needs a display).")
 @click.option("--rerun-connect", metavar="URL", default=None,
               help="Also stream to a running Rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.")
 def interpolate(program: Path, machine: str, output: str | None, tolerance: float | None,
                 angle_tolerance: float | None, tolerance_mode: str, rate: float | None, fir: str | None,
-                window: int | None, own_filters: bool, pole_turns: bool, rerun_spawn: bool,
+                window: int | None, own_filters: bool, pole_turns: bool, merge_collinear: bool, rerun_spawn: bool,
                 rerun_connect: str | None) -> None:
     """Smooth PROGRAM (G-code) into a joint trajectory at the servo rate.
 
@@ -118,7 +122,7 @@ def interpolate(program: Path, machine: str, output: str | None, tolerance: floa
             planned = stream(program, machine, progress=show, position_tolerance=tolerance,
                              orientation_tolerance=angle_tolerance, tolerance_mode=tolerance_mode, servo_rate=rate,
                              window=window, fir_delays=parse_fir(fir), own_filters=own_filters,
-                             pole_turns=pole_turns)
+                             pole_turns=pole_turns, merge_collinear=merge_collinear)
             opts = planned.options
             meta = {"program": str(program), "position_tolerance_mm": opts.position_tolerance,
                     "orientation_tolerance_rad": opts.orientation_tolerance, "tolerance_mode": opts.tolerance_mode}

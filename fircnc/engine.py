@@ -25,6 +25,7 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
+from fircnc.collinear import merge_collinear
 from fircnc.fir import FirChain
 from fircnc.gcode import Program, join_programs, program_slice
 from fircnc.kinematics import (BRIDGE_STENCIL, UnreachableError, bridge_reach, forward_kinematics, inverse_kinematics,
@@ -189,6 +190,15 @@ def split_long_moves(program: Program, machine: Machine, options: PlanOptions) -
                    counts=counts)
 
 
+def prepare_program(program: Program, machine: Machine, options: PlanOptions) -> Program:
+    """A program (or piece of one) as the planner runs it: collinear runs merged into one move
+    (:func:`~fircnc.collinear.merge_collinear`, with ``options.merge_collinear``), then long moves
+    split to fit a window (:func:`split_long_moves`); each counted in ``counts``."""
+    if options.merge_collinear:
+        program = merge_collinear(program, options.position_tolerance, options.orientation_tolerance)
+    return split_long_moves(program, machine, options)
+
+
 def _moves_within(program: Program, machine: Machine, options: PlanOptions, frozen: int) -> int:
     """How many moves after the first ``frozen`` of ``program`` (at least one) last, at their programmed
     feeds from rest to rest, within ``options.window_samples`` servo ticks: a window's samples
@@ -215,8 +225,9 @@ class _Held:
 
 def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOptions,
                 progress: Callable[[str, int, int], None] | None = None) -> Iterator[Block]:
-    """Plan consecutive program pieces (each starting at the last waypoint of the one before)
-    window by window and yield one :class:`Block` per window (see the module docstring).
+    """Plan consecutive program pieces (each starting at the last waypoint of the one before,
+    each as :func:`prepare_program` makes it) window by window and yield one :class:`Block` per
+    window (see the module docstring).
 
     Where the program gives rotary angles on its first point and its tool axis is singular there
     (``G0 A0 C0`` on an A/C table), the motion starts at them: the first block begins with the
@@ -287,7 +298,6 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
             if piece is None:
                 exhausted = True
             else:
-                piece = split_long_moves(piece, machine, options)
                 buffer = piece if buffer is None else join_programs(buffer, piece)
 
     while True:
@@ -421,5 +431,7 @@ def collect(blocks: Iterable[Block], program: Program, machine: Machine, options
 
 def plan_program(program: Program, machine: Machine, options: PlanOptions,
                  progress: Callable[[str, int, int], None] | None = None) -> PlanResult:
-    """Plan a whole program in memory: :func:`stream_plan` collected into one :class:`PlanResult`."""
-    return collect(stream_plan([program], machine, options, progress), program, machine, options)
+    """Plan a whole program in memory (:func:`prepare_program`, then :func:`stream_plan` collected
+    into one :class:`PlanResult`, whose plan is on the prepared program's moves)."""
+    prepared = prepare_program(program, machine, options)
+    return collect(stream_plan([prepared], machine, options, progress), prepared, machine, options)

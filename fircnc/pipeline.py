@@ -10,7 +10,7 @@ import numpy as np
 
 from typing import Iterable, Iterator
 
-from fircnc.engine import Block, PlanResult, collect, stream_plan
+from fircnc.engine import Block, PlanResult, collect, prepare_program, stream_plan
 from fircnc.gcode import Program, iter_program, parse_program, program_slice
 from fircnc.machine import Machine, load_machine
 from fircnc.measure import QUANTITIES, LimitPeak, limit_peaks
@@ -142,7 +142,9 @@ class StreamSummary:
 
 @dataclass(frozen=True)
 class Interpolation:
-    """The result of interpolating one program on one machine, in memory."""
+    """The result of interpolating one program on one machine, in memory: ``program`` as
+    written, ``result`` planned on it as prepared (:func:`~fircnc.engine.prepare_program`:
+    collinear runs merged, long moves split)."""
 
     machine: Machine
     program: Program
@@ -240,9 +242,10 @@ def interpolate(program_path: str | Path, machine: str | Path | Machine | None =
     program = parse_program(program_path, mach)
     opts = PlanOptions.for_machine(mach, **_with_fir(mach, program, options))
     summary = StreamSummary(mach, opts, program.source)
-    summary.add_counts(program.counts)
-    blocks = _summarised(stream_plan([program], mach, opts, progress), summary)
-    return Interpolation(mach, program, opts, collect(blocks, program, mach, opts), summary)
+    prepared = prepare_program(program, mach, opts)
+    summary.add_counts(prepared.counts)
+    blocks = _summarised(stream_plan([prepared], mach, opts, progress), summary)
+    return Interpolation(mach, program, opts, collect(blocks, prepared, mach, opts), summary)
 
 
 @dataclass(frozen=True)
@@ -273,6 +276,7 @@ def stream(program_path: str | Path, machine: str | Path | Machine | None = None
 
     def pieces() -> Iterator[Program]:
         for piece in itertools.chain([first], reader):
+            piece = prepare_program(piece, mach, opts)
             summary.add_counts(piece.counts)
             yield piece
 

@@ -70,7 +70,8 @@ class PlanOptions:
     repair, moves it cut deeper than needed are sped up again in measured trials;
     ``pole_turns``: where the tool axis stops on a singularity and leaves it in another
     direction, stop there and turn the free axis at rest when that beats slowing both moves
-    (:mod:`fircnc.pole_turns`). The default is contour: what a machinist measures and what LinuxCNC's G64 P bounds.
+    (:mod:`fircnc.pole_turns`); ``merge_collinear``: runs of moves on one straight line become
+    one move (:mod:`fircnc.collinear`). The default is contour: what a machinist measures and what LinuxCNC's G64 P bounds.
     """
 
     position_tolerance: float = 0.3
@@ -87,6 +88,7 @@ class PlanOptions:
     own_filters: bool = True
     refine: bool = True
     pole_turns: bool = True
+    merge_collinear: bool = True
 
     def cone(self, orientation_tolerances: np.ndarray) -> float:
         """Cone (rad) around a singularity where the free rotary axis is bridged: half the

@@ -79,3 +79,20 @@ def spiral(moves: int = 600, step: float = 0.1, radius: float = 8.0, tilt: float
     tip = np.column_stack([r * np.cos(phi), r * np.sin(phi), -0.02 * arc])
     axis = np.column_stack([tilt * np.cos(phi), tilt * np.sin(phi), np.ones_like(phi)])
     return tip, axis
+
+
+def zigzag_3p2(step: float, levels: int = 3, rows: int = 20, width: float = 30.0, pitch: float = 1.0,
+               depth: float = 1.0, tilt: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+    """A 3+2 zigzag pocket as CAM writes it with a point spacing: ``levels`` levels ``depth`` mm
+    apart of ``rows`` rows of ``width`` mm along X in moves of ``step`` mm, ``pitch`` mm apart in
+    Y, the tool axis fixed at ``tilt`` rad about X."""
+    per_row = max(int(round(width / step)), 1)
+    xs = np.linspace(0.0, width, per_row + 1)
+    tip = []
+    for level in range(levels):
+        for row in range(rows):
+            x = xs if row % 2 == 0 else xs[::-1]
+            tip.append(np.column_stack([x, np.full_like(x, row * pitch), np.full_like(x, -level * depth)]))
+    tip = np.vstack(tip)
+    axis = np.tile([0.0, np.sin(tilt), np.cos(tilt)], (len(tip), 1))
+    return tip, axis
