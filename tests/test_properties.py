@@ -53,3 +53,40 @@ def test_random_programs_within_bounds(tmp_path, name, text, mode, window):
     np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-9)
     # the windows' samples join into one servo-rate sequence: every tick once, none missing
     np.testing.assert_array_equal(np.rint(traj.t * options.servo_rate), np.arange(len(traj.t)))
+
+
+@st.composite
+def point_spaced_programs(draw):
+    """Straight runs of 1-20 mm cut into moves of 0.05-1 mm (a CAM point spacing), printed to
+    0.1 um, at random corners, with one tool axis (vertical or tilted up to 0.4 rad) per run."""
+    heading, tip, rows = 0.0, np.zeros(3), []
+    for _ in range(draw(st.integers(2, 5))):
+        heading += draw(st.floats(0.0, np.pi)) * draw(st.sampled_from([-1, 1]))
+        climb = draw(st.floats(-0.3, 0.3))
+        direction = np.array([np.cos(heading), np.sin(heading), climb])
+        length, spacing = draw(st.floats(1.0, 20.0)), draw(st.floats(0.05, 1.0))
+        tilt = draw(st.one_of(st.just(0.0), st.floats(0.005, 0.4)))
+        azimuth = draw(st.floats(-np.pi, np.pi))
+        axis = [np.sin(tilt) * np.cos(azimuth), np.sin(tilt) * np.sin(azimuth), np.cos(tilt)]
+        pieces = max(int(length / spacing), 1)
+        rows += [(tip + length * k / pieces * direction, axis) for k in range(1, pieces + 1)]
+        tip = tip + length * direction
+    lines = ["G21 G90 G94", f"G1 X0 Y0 Z0 I0 J0 K1 F{draw(st.sampled_from([600, 3000]))}"]
+    lines += [f"X{p[0]:.4f} Y{p[1]:.4f} Z{p[2]:.4f} I{o[0]:.6f} J{o[1]:.6f} K{o[2]:.6f}" for p, o in rows]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("name", sorted(MACHINES))
+@settings(max_examples=4, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(text=point_spaced_programs(), tolerance=st.sampled_from([0.3, 0.01]))
+def test_point_spaced_programs_merged_stay_within_bounds_of_the_program_as_written(tmp_path, name, text, tolerance):
+    """Collinear runs are merged (fircnc.collinear): measured against every waypoint as written."""
+    machine = MACHINES[name]
+    path = tmp_path / "spaced.nc"
+    path.write_text(text)
+    program = parse_program(path, machine)
+    options = PlanOptions.for_machine(machine, position_tolerance=tolerance)
+    result = plan_program(program, machine, options)
+    assert result.plan.pulse.size < program.move_count or program.move_count <= 5
+    assert_within_bounds(result.trajectory, program, machine, options)
