@@ -19,6 +19,11 @@ from fircnc.errors import FircncError
 from fircnc.planner import PlanOptions, matched_fir_delays, plan_window
 
 
+def _count(n: int, one: str, many: str | None = None) -> str:
+    """``n`` and the noun, plural unless one."""
+    return f"{n} {one if n == 1 else many or one + 's'}"
+
+
 def _span(low: float, high: float) -> str:
     return f"{low:g}" if low == high else f"{low:g}-{high:g}"
 
@@ -131,7 +136,8 @@ class StreamSummary:
             f"errors    tool tip {self.tip_error:.4f} mm, tool axis {self.axis_error:.5f} rad (measured)",
             f"limits    worst {joint.name} {quantity} {value * joint.user_scale:.6g} {joint.unit}{unit} "
             f"= {100 * ratio:.2f} % of limit",
-            f"planning  {self.windows} windows of up to {o.window} moves, at most {self.passes} passes each",
+            f"planning  {_count(self.windows, 'window')} of up to {o.window} moves, at most "
+            f"{_count(self.passes, 'pass', 'passes')} each",
         ]
         for key, value in sorted(self.counts.items()):
             if key != "blocks with motion":

@@ -22,7 +22,7 @@ from fircnc.pole_turns import TURN_GAIN, pole_turn_costs
 from fircnc.rows import max_last, row_norm, true_runs, unit_rows
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.measure import joint_derivatives, limit_ratio_series, path_errors
-from fircnc.trajectory import (Plan, Trajectory, active_range, dilate, evaluate, first_tick_at, layout, poses,
+from fircnc.trajectory import (Plan, Trajectory, active_range, dilate, evaluate, first_tick_at, layout,
                                resample, sample, sample_times)
 
 _TINY = 1e-9
@@ -445,7 +445,7 @@ def sequence_ratios(plan: Plan, first_move: int, stop_move: int, machine: Machin
     lo = int(np.ceil(plan.start[first_move] * rate - 1e-9)) - REST_TICKS
     hi = int(np.floor(plan.end[stop_move - 1] * rate + 1e-9)) + REST_TICKS
     t = np.arange(lo, hi + 1) / rate
-    tip, axis = poses(plan, t)
+    tip, axis = _at_rest_beside(plan, t, np.full(len(t), first_move), np.full(len(t), stop_move))
     joints = inverse_kinematics(machine, tip, axis, start=start_joints, singular_cone=cone)
     first, stop = active_range(plan, t)
     ratios = limit_ratio_series(machine, joints, rate)
@@ -453,6 +453,20 @@ def sequence_ratios(plan: Plan, first_move: int, stop_move: int, machine: Machin
     ratio = move_limit_ratios(ratios[inside], first[inside], stop[inside], len(plan.pulse))[first_move:stop_move]
     at_start = joints[np.minimum(np.searchsorted(t, plan.start[first_move:stop_move] - 1e-12), len(t) - 1)]
     return ratio, at_start
+
+
+def _at_rest_beside(plan: Plan, t: np.ndarray, first_move: np.ndarray, stop_move: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Tool tips (N, 3, mm) and unit axes of an exact-stop ``plan`` at times ``t`` (s) where each
+    sample measures the moves [first_move, stop_move) (N each) at rest on both sides: before the
+    first starts it holds its start point, after the last ends its end point, where the plan
+    runs the move before to its end and starts the next (the jerk of a violent 0.01 mm move's
+    last ticks was counted for the 37 mm move measured after it, slowed with it 512x)."""
+    pq = evaluate(plan, t)
+    before, after = t < plan.start[first_move], t >= plan.end[stop_move - 1]
+    pq[before] = plan.waypoints[first_move[before]]
+    pq[after] = plan.waypoints[stop_move[after]]
+    return pq[:, :3], unit_rows(pq[:, 3:] - pq[:, :3])
 
 
 def sampled_rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine, rate: float, cone: float,
@@ -475,9 +489,7 @@ def sampled_rest_to_rest_ratios(plan: Plan, moves: np.ndarray, machine: Machine,
     segment = np.repeat(np.arange(len(moves)), counts)
     begins = np.cumsum(counts) - counts
     t = (np.repeat(first, counts) + np.arange(counts.sum()) - np.repeat(begins, counts)) / rate
-    pq = evaluate(plan, t)
-    tip, axis = pq[:, :3], pq[:, 3:] - pq[:, :3]
-    axis = unit_rows(axis)
+    tip, axis = _at_rest_beside(plan, t, moves[segment], moves[segment] + 1)
     _, free, _ = rotary_solutions(machine, axis, bridge_reach(cone))
     singular = np.zeros(len(moves), dtype=bool)
     np.logical_or.at(singular, segment, free.any(axis=(1, 2)))
@@ -633,7 +645,8 @@ class _Window:
     feed scale stretches the whole motion in time (Eq. 14); NaN rows use the chain ``fir``.
     Own filters are never shorter than ``min_delay`` s. ``shrinkable``: a plan over the sample
     budget raises :class:`WindowTooLong` (the engine plans fewer moves). Not ``patient``: a move
-    whose ratio does not answer the exact-stop feed scaling raises :class:`FeedUnanswered`.
+    whose ratio does not answer the exact-stop feed scaling raises :class:`FeedUnanswered`; a
+    move of the mask ``crawl_moves`` it slows over :data:`CRAWL_SCALE` times raises :class:`FeedCrawl`.
     """
 
     program: Program
@@ -649,6 +662,7 @@ class _Window:
     min_delay: float = 0.0
     shrinkable: bool = True
     patient: bool = True
+    crawl_moves: np.ndarray | None = None
 
     def delays(self, pulse: np.ndarray) -> np.ndarray | None:
         """(K, n) filter delays (s) of each move at pulses ``pulse`` (s); None: the chain's for all."""
@@ -786,6 +800,16 @@ class FeedUnanswered(FeedCollapse):
     """A move of an impatient window (:class:`_Window`) stayed over a limit while the exact-stop
     feed scaling slowed it :data:`UNANSWERED` times: the window is planned again with its pole
     turns at rest first, and only then slowed as far as the limits need."""
+
+
+class FeedCrawl(FeedCollapse):
+    """The exact-stop feed scaling slowed a move over :data:`CRAWL_SCALE` times near a waypoint
+    that a try with more pole turns at rest turns on (``_Window.crawl_moves``): a feed cut that deep there
+    is the slow-down a turn at rest avoids, and each step of it samples a plan that long (a random
+    trunnion-ac program, tests/data/trunnion-ac-pole-run-turn.nc, crawled 60 s to a 772 s move)."""
+
+
+CRAWL_SCALE, CRAWL_REACH = 100.0, 2  # that slow-down, of a move within 2 moves of such a waypoint
 
 
 class RepairExhausted(FircncError):
@@ -971,6 +995,11 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         fell = (worst <= (1.0 - PLATEAU_FALL) * plateau_worst) | feasible | (scale < plateau_scale)
         plateau_scale = np.where(fell, scale, plateau_scale)
         plateau_worst = np.where(fell, worst, plateau_worst)
+        crawling = free_move & (scale > CRAWL_SCALE) & (False if win.crawl_moves is None else win.crawl_moves)
+        if crawling.any() and resume is None:
+            slow = int(np.argmax(np.where(crawling, scale, 0.0)))
+            raise FeedCrawl(f"the joint limits slow the move to {100 / scale[slow]:.2g} % of the programmed feed",
+                            program.source, int(plan.lines[slow]))
         hopeless = free_move & ~feasible & (scale > UNANSWERED * plateau_scale)
         if hopeless.any() and not win.patient:
             slow = int(np.argmax(np.where(hopeless, scale / plateau_scale, 0.0)))
@@ -1123,19 +1152,30 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     # ratio does not answer its feed (a random trunnion-bc-offset window slowed a move 60,000x
     # in 66 s of sampling before every turn at rest planned it in 0.3 s); then each try as
     # patient as the limits need, but those that failed otherwise (the same run again)
+    # (a try with more turns at rest after it gives up where a move crawls, FeedCrawl: those are
+    # planned first, and the crawl only where none plans)
     failed: dict[int, FircncError] = {}
+    def crawl(k: int) -> np.ndarray | None:
+        """The moves near the waypoints the next try turns at rest and this one does not."""
+        return dilate(tries[k + 1] > tries[k], CRAWL_REACH) if k + 1 < len(tries) else None
+
     for k in range(min(len(tries), 2)):
         try:
-            return _plan_window(_with_dwells(program, tries[k]), *args, patient=False)
+            return _plan_window(_with_dwells(program, tries[k]), *args, patient=False, crawl_moves=crawl(k))
         except failures as exc:
             if not isinstance(exc, FeedUnanswered):
                 failed[k] = exc
     for k, dwell in enumerate(tries):
         if k not in failed:
             try:
-                return _plan_window(_with_dwells(program, dwell), *args)
+                return _plan_window(_with_dwells(program, dwell), *args, crawl_moves=crawl(k))
             except failures as exc:
                 failed[k] = exc
+    for k in [k for k, exc in failed.items() if isinstance(exc, FeedCrawl)]:
+        try:
+            return _plan_window(_with_dwells(program, tries[k]), *args)
+        except failures as exc:
+            failed[k] = exc
     raise failed[0]
 
 
@@ -1155,8 +1195,10 @@ def _with_dwells(program: Program, dwell: np.ndarray) -> Program:
 
 def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None,
                  progress: Callable[[str, int, int], None] | None, start_joints: np.ndarray | None,
-                 ends_program: bool, shrinkable: bool, patient: bool = True) -> WindowPlan:
-    """:func:`plan_window` on a program whose pole turns are set (``patient``: see :class:`_Window`)."""
+                 ends_program: bool, shrinkable: bool, patient: bool = True,
+                 crawl_moves: np.ndarray | None = None) -> WindowPlan:
+    """:func:`plan_window` on a program whose pole turns are set (``patient``, ``crawl_moves``:
+    see :class:`_Window`)."""
     fir = FirChain(options.fir_delays)
     rate = options.servo_rate
     moves = program.move_count
@@ -1180,7 +1222,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         scale[:frozen] = fixed.scale
     win = _Window(program, machine, options, fir, way, base_pulse, fixed, free_move, cone,
                   min_delay=max(machine.controller.fir_min_delay, 2.0 / rate), shrinkable=shrinkable,
-                  patient=patient)
+                  patient=patient, crawl_moves=crawl_moves)
     # a move with exact stops on both sides (G61, G9, zero tolerance; the program's start, and
     # its end where this window reaches it) runs on its own filters: nothing blends with it
     stop_before = np.concatenate([[fixed is None], (corner_pos <= 0) | (corner_ori <= 0)])

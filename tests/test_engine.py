@@ -7,7 +7,7 @@ import pytest
 
 from conftest import assert_within_bounds, fd_ratios, write_program
 from fircnc.engine import LOOKAHEAD_WINDOWS, SEAM_REACH, stream_plan
-from fircnc.gcode import iter_program
+from fircnc.gcode import iter_program, parse_program
 from fircnc.machine import load_machine
 from fircnc.planner import PlanOptions
 
@@ -339,6 +339,40 @@ def test_exact_stop_scaling_converges_where_a_move_answers_its_slow_downs_weakly
     the limits and tolerances (brute force)."""
     result, program, machine, options = _plan_data("mixed-bc", "mixed-bc-weak-exact-stop.nc",
                                                    tolerance_mode="contour", window=10)
+    assert_within_bounds(result.trajectory, program, machine, options)
+
+
+def test_a_move_measured_alone_is_at_rest_on_both_sides():
+    """tests/data/nutating-45-violent-neighbour.nc (the property test's random program): a 0.01 mm
+    move turning the tool 0.3 rad, then a 37 mm move to the vertical. Measured alone in the
+    exact-stop feed scaling, the long move's stretch began with the short one's last ticks, so
+    the short move's jerk was counted for it: it was slowed 8x a step with the short one, to
+    512x, until the window was too long to sample ("the joint limits would need the feed cut to
+    0.2 % of programmed"). Alone, its ratios do not depend on its neighbour's feed (the stretch
+    holds the end points on both sides), and the program plans within every bound."""
+    from fircnc.fir import FirChain
+    from fircnc.kinematics import inverse_kinematics
+    from fircnc.planner import programmed_pulses, sampled_rest_to_rest_ratios, waypoints_pq
+    from fircnc.trajectory import Plan, layout
+
+    machine = load_machine("nutating-45")
+    program = parse_program(Path(__file__).parent / "data" / "nutating-45-violent-neighbour.nc", machine)
+    options = PlanOptions.for_machine(machine)
+    way = waypoints_pq(program, options.tool_offset)
+    fir = FirChain(options.fir_delays)
+    joints = inverse_kinematics(machine, program.tip, program.axis)
+    alone = []
+    for neighbour in (1.0, 675.0):  # the short move at its programmed feed, then slowed to its limits
+        scale = np.ones(program.move_count)
+        scale[1] = neighbour
+        pulse = programmed_pulses(program, machine, way) * scale
+        plan = Plan(way, layout(pulse, np.zeros(len(pulse) - 1), program.dwell, np.full(len(pulse), fir.total_delay)),
+                    pulse, np.zeros(len(pulse) - 1), fir, options.tool_offset, program.move_lines, program.feed)
+        alone.append(sampled_rest_to_rest_ratios(plan, np.array([2]), machine, options.servo_rate, 0.005,
+                                                 joints[[2]])[0][0])
+    np.testing.assert_allclose(alone[0], alone[1], rtol=1e-3)  # (the ticks fall differently on it)
+    assert alone[0].max() < 1.0  # the long move needs no slow-down of its own
+    result, program, machine, options = _plan_data("nutating-45", "nutating-45-violent-neighbour.nc")
     assert_within_bounds(result.trajectory, program, machine, options)
 
 

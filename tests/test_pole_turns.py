@@ -148,7 +148,11 @@ def test_a_turn_at_rest_on_a_run_of_waypoints_inside_the_cone_rescues_a_collapse
     qualifies (turned at rest on its first), and where the feed collapses the window is planned
     again with every turn that does not fit the cone's path taken at rest: it plans, every sample
     within the limits and tolerances (brute force). Needs both that and the exact-stop scaling's
-    measurement in sequence of a near-pole move that does not answer alone (checked)."""
+    measurement in sequence of a near-pole move that does not answer alone (checked). Since a move
+    measured alone is at rest on both sides, the feed no longer collapses without the turn: it
+    crawls (the last move 77,000x slow, 60 s of sampling for a 805 s cycle with --fixed-filters);
+    a move slowed over 100x next to a declined turn now gives that try up for the turn's first
+    (FeedCrawl), as the collapse did."""
     from pathlib import Path
 
     from fircnc.planner import TURN_GAIN, FirChain

@@ -37,17 +37,22 @@ def programs(draw):
     return "\n".join(lines) + "\n"
 
 
+def _planned(tmp_path, name: str, text: str, **options):
+    """The program ``text`` parsed and planned on the bundled machine ``name`` with ``options``."""
+    machine = MACHINES[name]
+    path = tmp_path / "random.nc"
+    path.write_text(text)
+    program = parse_program(path, machine)
+    opts = PlanOptions.for_machine(machine, **options)
+    return program, machine, opts, plan_program(program, machine, opts)
+
+
 @pytest.mark.parametrize("name", sorted(MACHINES))
 @settings(max_examples=10, deadline=None, derandomize=True, database=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(text=programs(), mode=st.sampled_from(["corner", "contour"]), window=st.sampled_from([2, 3, 5, 400]))
 def test_random_programs_within_bounds(tmp_path, name, text, mode, window):
-    machine = MACHINES[name]
-    path = tmp_path / "random.nc"
-    path.write_text(text)
-    program = parse_program(path, machine)
-    options = PlanOptions.for_machine(machine, tolerance_mode=mode, window=window)
-    result = plan_program(program, machine, options)
+    program, machine, options, result = _planned(tmp_path, name, text, tolerance_mode=mode, window=window)
     traj = result.trajectory
     assert_within_bounds(traj, program, machine, options)
     np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-9)
@@ -82,11 +87,6 @@ def point_spaced_programs(draw):
 @given(text=point_spaced_programs(), tolerance=st.sampled_from([0.3, 0.01]))
 def test_point_spaced_programs_merged_stay_within_bounds_of_the_program_as_written(tmp_path, name, text, tolerance):
     """Collinear runs are merged (fircnc.collinear): measured against every waypoint as written."""
-    machine = MACHINES[name]
-    path = tmp_path / "spaced.nc"
-    path.write_text(text)
-    program = parse_program(path, machine)
-    options = PlanOptions.for_machine(machine, position_tolerance=tolerance)
-    result = plan_program(program, machine, options)
+    program, machine, options, result = _planned(tmp_path, name, text, position_tolerance=tolerance)
     assert result.plan.pulse.size < program.move_count or program.move_count <= 5
     assert_within_bounds(result.trajectory, program, machine, options)
