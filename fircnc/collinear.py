@@ -44,8 +44,8 @@ def merge_collinear(program: Program, position_tolerance: float, orientation_tol
     where the program sets none (NaN). Moves merge where each waypoint dropped is between them
     (its projection on the merged move strictly after the last one's) within the offsets
     allowed, the tool axis turns by no more than that over the run, and the moves on both
-    sides of it have the same feed (or are both rapids), no
-    inverse time (G93), the same tolerances (both over zero), no exact stop or dwell at it.
+    sides of it have the same feed (or are both rapids), no inverse time (G93), the same
+    tolerances (both over zero), no exact stop or dwell at it.
     The merged move keeps its last move's line; the offsets tighten the tolerances of the
     merged move and of the one before it. Counted in ``counts`` (:data:`MERGED`)."""
     moves = program.move_count
@@ -106,7 +106,8 @@ def merge_collinear(program: Program, position_tolerance: float, orientation_tol
                    exact_stop=by_move(program.exact_stop), dwell=by_move(program.dwell), counts=counts)
 
 
-def _offsets(tip: np.ndarray, axis: np.ndarray, a: np.ndarray, b: np.ndarray, inner: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _offsets(tip: np.ndarray, axis: np.ndarray, a: np.ndarray, b: np.ndarray,
+             inner: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """For each waypoint ``inner[i]`` against the move from waypoint ``a[i]`` to ``b[i]``: its tool
     tip's distance (mm) from the move's point at its projection s on the tool-tip chord, the
     angle (rad) of its tool axis to the axis there ((1 - s) O_a + s O_b: P and Q move in step,
@@ -119,20 +120,23 @@ def _offsets(tip: np.ndarray, axis: np.ndarray, a: np.ndarray, b: np.ndarray, in
     return off_p, off_o, s
 
 
-def _fits(tip: np.ndarray, axis: np.ndarray, start: int, end: int, allow_p: float, allow_o: float) -> tuple[bool, float, float]:
+def _fits(tip: np.ndarray, axis: np.ndarray, start: int, end: int, allow_p: float,
+          allow_o: float) -> tuple[bool, float, float]:
     """Whether the waypoints between ``start`` and ``end`` lie on the move between them, in
-    order (projections strictly increasing inside it), within the offsets allowed; and the
-    largest offsets (mm, rad)."""
+    order (projections strictly increasing inside it), within the offsets allowed, and the tool
+    axis turns by no more than ``allow_o`` from one end to the other; and the largest offsets
+    (mm, rad)."""
     inner = np.arange(start + 1, end)
     n = len(inner)
     off_p, off_o, s = _offsets(tip, axis, np.full(n, start), np.full(n, end), inner)
     ordered = bool(np.all(np.diff(np.concatenate([[0.0], s, [1.0]])) > 0))
-    turn = angle_between(axis[start][None], axis[end][None])[0]
-    dp, do = float(off_p.max()), float(max(off_o.max(), turn))
-    return ordered and dp <= allow_p and do <= allow_o, dp, do
+    turn = float(angle_between(axis[start][None], axis[end][None])[0])
+    dp, do = float(off_p.max()), float(off_o.max())
+    return ordered and dp <= allow_p and do <= allow_o and turn <= allow_o, dp, do
 
 
-def _longest_chord(tip: np.ndarray, axis: np.ndarray, start: int, last: int, allow_p: float, allow_o: float) -> tuple[int, float, float]:
+def _longest_chord(tip: np.ndarray, axis: np.ndarray, start: int, last: int, allow_p: float,
+                   allow_o: float) -> tuple[int, float, float]:
     """The furthest waypoint ``end`` (start + 1 .. last, at most :data:`MERGE_MOVES` moves on)
     that the moves from ``start`` merge to, and the offsets (mm, rad): the chord is doubled while
     it fits, then bisected (a chord that fits need not be the longest, but each is checked whole)."""
