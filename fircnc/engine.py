@@ -54,7 +54,8 @@ class Block:
     the program) and its program ``line``. Moves ``[first_move, first_move + M)``:
     ``pulse``, ``start`` s, ``feed_scale``, ``exact_stop_pulse`` s, tolerances mm/rad, program
     ``lines``, ``programmed_tip`` (M, 3) mm their end points (the first block also the start,
-    M + 1 rows), ``programmed_feed`` (M) mm/s (nan: rapid or G93); ``exact_stop_time`` s their
+    M + 1 rows), ``programmed_feed`` (M) mm/s (nan: rapid or G93), ``inverse_time`` (M) the G93
+    moves (a programmed time); ``exact_stop_time`` s their
     share of the G61 cycle; corners ``[first_corner, first_corner + C)``: ``overlap`` s and the
     paper's corner errors at each blend midpoint, ``corner_distance`` mm and ``corner_angle`` rad
     (Eqs. 10-11); ``delays`` (M, n) s the filters of each new move. ``passes`` the window took;
@@ -85,6 +86,7 @@ class Block:
     programmed_tip: np.ndarray
     exact_stop_time: float
     programmed_feed: np.ndarray
+    inverse_time: np.ndarray
     corner_distance: np.ndarray
     corner_angle: np.ndarray
     delays: np.ndarray
@@ -376,7 +378,7 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
             exact_stop_time=_exact_stop_time(result, plan, frozen, end, last),
             delays=plan.move_delays[frozen:end],
             pole_turns=int((result.dwell[frozen:end] > buffer.dwell[frozen:end]).sum()),
-            programmed_feed=buffer.feed[frozen:end],
+            programmed_feed=buffer.feed[frozen:end], inverse_time=np.isfinite(buffer.duration[frozen:end]),
             corner_distance=np.linalg.norm(mid_tip - buffer.tip[corners + 1], axis=1),
             corner_angle=angle_between(mid_axis, buffer.axis[corners + 1]))
         if held is not None:

@@ -37,6 +37,7 @@ class StreamSummary:
     def __init__(self, machine: Machine, options: PlanOptions, source: str) -> None:
         self.machine, self.options, self.source = machine, options, source
         self.moves = self.blended = self.corners = self.scaled = self.fed = self.pole_turns = 0
+        self.timed = self.timed_scaled = 0  # inverse-time (G93) moves, and those slowed
         self.start_turn = 0.0  # s at rest turning from the programmed start angles
         self.exact_stop_duration = self.duration = 0.0
         self.max_scale = 1.0
@@ -53,11 +54,14 @@ class StreamSummary:
         self.corners += len(block.overlap)
         self.pole_turns += block.pole_turns
         self.start_turn += block.start_turn
-        # rapids (G0) and inverse-time moves (G93) have no programmed feed to fall short of
-        fed = ~np.isnan(block.programmed_feed)
+        # rapids (G0) have no programmed feed to fall short of; inverse-time moves (G93) a time
+        fed, timed = ~np.isnan(block.programmed_feed), block.inverse_time
+        slowed = block.feed_scale > 1.0 + 1e-9
         self.fed += int(fed.sum())
-        self.scaled += int((block.feed_scale[fed] > 1.0 + 1e-9).sum())
-        self.max_scale = max(self.max_scale, float(np.max(block.feed_scale[fed], initial=1.0)))
+        self.scaled += int((slowed & fed).sum())
+        self.timed += int(timed.sum())
+        self.timed_scaled += int((slowed & timed).sum())
+        self.max_scale = max(self.max_scale, float(np.max(block.feed_scale[fed | timed], initial=1.0)))
         if len(block.feed_scale):
             self.duration = max(self.duration, float(block.end.max()))
         self.exact_stop_duration += block.exact_stop_time
@@ -131,8 +135,9 @@ class StreamSummary:
             f"{self.samples} samples at {o.servo_rate:g} Hz"
             + (f", the first {self.start_turn:.3f} s turning the free rotary axis at rest from the programmed "
                f"start angles" if self.start_turn else ""),
-            f"feed      {self.scaled} of {self.fed} moves at a programmed feed (G94 F) slowed for the joint "
-            f"limits or the tolerances (lowest {100.0 / self.max_scale:.1f} % of programmed)",
+            f"feed      {self.scaled} of {self.fed} moves at a programmed feed (G94 F)"
+            + (f" and {self.timed_scaled} of {self.timed} in inverse time (G93)" if self.timed else "")
+            + f" slowed for the joint limits or the tolerances (lowest {100.0 / self.max_scale:.1f} % of programmed)",
             f"errors    tool tip {self.tip_error:.4f} mm, tool axis {self.axis_error:.5f} rad (measured)",
             f"limits    worst {joint.name} {quantity} {value * joint.user_scale:.6g} {joint.unit}{unit} "
             f"= {100 * ratio:.2f} % of limit",

@@ -149,6 +149,27 @@ def test_summary_feed_line_counts_only_moves_with_a_programmed_feed(tmp_path):
     assert float(lowest) == pytest.approx(100.0 / fed_scale.max(), abs=0.06)
 
 
+def test_summary_feed_line_counts_inverse_time_moves_apart(tmp_path):
+    # G93 moves have a programmed time, not a feed: counted apart, slowed where their time is
+    # too short for the limits (0.01 min for 40 mm is 66.7 mm/s, over the 30 mm/s of X), and
+    # in the lowest share (time programmed over time planned)
+    import re
+
+    from fircnc.pipeline import interpolate
+
+    program = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 F600\nX10\nG93\nX50 F100\nX51 Y1 F1\n", "g93.nc")
+    result = CliRunner().invoke(main, ["interpolate", str(program), "-o", str(tmp_path / "g.csv")])
+    assert result.exit_code == 0, result.output
+    line = next(l for l in result.output.splitlines() if l.startswith("feed"))
+    fed, of, timed, of_timed, lowest = re.search(
+        r"(\d+) of (\d+) moves at a programmed feed \(G94 F\) and (\d+) of (\d+) in inverse time \(G93\) "
+        r".*lowest ([\d.]+) %", line).groups()
+    scale = interpolate(program).result.feed_scale
+    assert (int(of), int(of_timed)) == (1, 2)
+    assert int(timed) == int((scale[1:] > 1 + 1e-9).sum()) >= 1 and int(fed) == int(scale[0] > 1 + 1e-9)
+    assert float(lowest) == pytest.approx(100.0 / scale.max(), abs=0.06)
+
+
 def test_summary_states_the_tolerances_the_program_sets(tmp_path):
     # G64 P0.002 in inches is 0.0508 mm; the bare G64 later goes back to the command line's
     program = write_program(tmp_path, "G20 G90 G94\nG64 P0.002\nG1 X0 Y0 Z0 F60\nX1 Y0.5\nX1.5 Y1\nX2 Y0\nG64\n"
