@@ -289,7 +289,7 @@ def report(programs: tuple[str, ...], machine: str, log: Path | None, tolerance:
             for line in lines:
                 click.echo(line, err=r is None)
         ok = sum(1 for _, r, _ in results if r is not None and r.ok)
-        click.echo(f"{len(results)} programs: {ok} within tolerances and limits, "
+        click.echo(f"{len(results)} program{'' if len(results) == 1 else 's'}: {ok} within tolerances and limits, "
                    f"{sum(1 for _, r, _ in results if r is not None and not r.ok)} not, "
                    f"{sum(1 for _, r, _ in results if r is None)} bad input")
     if junit is not None:
