@@ -108,3 +108,18 @@ def test_the_summary_counts_merged_waypoints_and_split_moves(tmp_path):
     assert f"read      1 {MERGED}" in lines
     assert "read      1 long moves split into pieces that fit a window" in lines
     assert interp.result.plan.pulse.size == int(np.ceil((100.0 + 0.16) / 10.0)) + 1
+
+
+def test_keep_collinear_on_the_command_line(tmp_path):
+    """--keep-collinear plans every waypoint as a corner (the summary's move count); the default merges."""
+    from click.testing import CliRunner
+
+    from fircnc.cli import main
+
+    path = write_program(tmp_path, _zigzag(1.0))
+    moves = parse_program(path, load_machine("trunnion-ac")).move_count
+    for flag, planned in (("--keep-collinear", moves), ("--merge-collinear", 7)):
+        result = CliRunner().invoke(main, ["interpolate", str(path), flag, "-o", str(tmp_path / "z.csv")])
+        assert result.exit_code == 0, result.output
+        assert f"part.nc: {planned} moves" in result.output, result.output
+        assert (MERGED in result.output) == (flag == "--merge-collinear")
