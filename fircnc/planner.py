@@ -806,10 +806,11 @@ class FeedCrawl(FeedCollapse):
     """The exact-stop feed scaling slowed a move over :data:`CRAWL_SCALE` times near a waypoint
     that a try with more pole turns at rest turns on (``_Window.crawl_moves``): a feed cut that deep there
     is the slow-down a turn at rest avoids, and each step of it samples a plan that long (a random
-    trunnion-ac program, tests/data/trunnion-ac-pole-run-turn.nc, crawled 60 s to a 772 s move)."""
+    trunnion-ac program, tests/data/trunnion-ac-pole-run-turn.nc, crawled 60 s to a 772 s move).
+    At 100x, 97 of 333 random programs planned longer cycles (up to 1.74x), 4 shorter."""
 
 
-CRAWL_SCALE, CRAWL_REACH = 100.0, 2  # that slow-down, of a move within 2 moves of such a waypoint
+CRAWL_SCALE, CRAWL_REACH = 1e4, 2  # that slow-down, of a move within 2 moves of such a waypoint
 
 
 class RepairExhausted(FircncError):
