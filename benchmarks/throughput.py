@@ -43,7 +43,8 @@ def one(size: int, machine_name: str, reference_limit: int = 10000) -> dict:
 def _measure(size: int, machine_name: str, reference_limit: int, folder: Path) -> dict:
     import fircnc
     from fircnc.fir import FirChain
-    from fircnc.gcode import parse_program
+    from fircnc.engine import prepare_program
+    from fircnc.gcode import iter_program, join_programs
     from fircnc.kinematics import inverse_kinematics
     from fircnc.machine import load_machine
     from fircnc.programs import moves_to_gcode, wavy_raster
@@ -78,15 +79,18 @@ def _measure(size: int, machine_name: str, reference_limit: int, folder: Path) -
     total = time.perf_counter() - t0
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # the streaming run's peak
     s = planned.summary
-    out = {"moves": s.moves, "samples": samples, "plan": total - write["csv"] - write["mcap"], "csv": write["csv"],
+    out = {"moves": size, "samples": samples, "plan": total - write["csv"] - write["mcap"], "csv": write["csv"],
            "mcap": write["mcap"] if keep else float("nan"), "duration": s.duration, "windows": s.windows,
            "passes": s.passes, "rss_mb": rss,
            "sample_ik": float("nan"), "naive": float("nan"), "drift": float("nan")}
     if not keep:
         return out
     # the final plan evaluated once more in closed form with inverse kinematics, and the naive scheme
-    program = parse_program(program_path, machine)
     opts = planned.options
+    program = None  # as planned: each piece read prepared (collinear runs merged), as the stream does
+    for piece in iter_program(program_path, machine):
+        piece = prepare_program(piece, machine, opts)
+        program = piece if program is None else join_programs(program, piece)
     plan = Plan(np.hstack([program.tip, program.tip + opts.tool_offset * program.axis]),
                 *(np.concatenate(parts[name]) for name in ("start", "pulse", "overlap")),
                 FirChain(opts.fir_delays), opts.tool_offset, program.move_lines, program.feed)
