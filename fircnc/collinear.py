@@ -91,7 +91,10 @@ def merge_collinear(program: Program, position_tolerance: float, orientation_tol
             start = end
     kept = np.where(keep)[0]
     ends = kept[1:] - 1  # the last original move of each kept move
-    by_move = lambda values: values[ends]  # noqa: E731
+
+    def by_move(values: np.ndarray) -> np.ndarray:
+        return values[ends]
+
     merged_p, merged_o = offset[ends], offset_rad[ends]
     # a corner's tolerance holds the samples of both its moves
     tighten_p = np.maximum(merged_p, np.append(merged_p[1:], 0.0))

@@ -996,11 +996,12 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         fell = (worst <= (1.0 - PLATEAU_FALL) * plateau_worst) | feasible | (scale < plateau_scale)
         plateau_scale = np.where(fell, scale, plateau_scale)
         plateau_worst = np.where(fell, worst, plateau_worst)
-        crawling = free_move & (scale > CRAWL_SCALE) & (False if win.crawl_moves is None else win.crawl_moves)
-        if crawling.any() and resume is None:
-            slow = int(np.argmax(np.where(crawling, scale, 0.0)))
-            raise FeedCrawl(f"the joint limits slow the move to {100 / scale[slow]:.2g} % of the programmed feed",
-                            program.source, int(plan.lines[slow]))
+        if win.crawl_moves is not None and resume is None:
+            crawling = free_move & win.crawl_moves & (scale > CRAWL_SCALE)
+            if crawling.any():
+                slow = int(np.argmax(np.where(crawling, scale, 0.0)))
+                raise FeedCrawl(f"the joint limits slow the move to {100 / scale[slow]:.2g} % of the programmed "
+                                f"feed", program.source, int(plan.lines[slow]))
         hopeless = free_move & ~feasible & (scale > UNANSWERED * plateau_scale)
         if hopeless.any() and not win.patient:
             slow = int(np.argmax(np.where(hopeless, scale / plateau_scale, 0.0)))
@@ -1152,14 +1153,14 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     # a quick look at the estimate and at every turn at rest, each given up where a move's
     # ratio does not answer its feed (a random trunnion-bc-offset window slowed a move 60,000x
     # in 66 s of sampling before every turn at rest planned it in 0.3 s); then each try as
-    # patient as the limits need, but those that failed otherwise (the same run again)
-    # (a try with more turns at rest after it gives up where a move crawls, FeedCrawl: those are
-    # planned first, and the crawl only where none plans)
-    failed: dict[int, FircncError] = {}
+    # patient as the limits need, but those that failed otherwise (the same run again); a try
+    # with more turns at rest after it gives up where a move crawls (FeedCrawl) near a waypoint
+    # only those turn on: they are planned first, and the crawl only where none plans
     def crawl(k: int) -> np.ndarray | None:
-        """The moves near the waypoints the next try turns at rest and this one does not."""
+        """Mask of the moves near the waypoints that the next try turns on at rest and try k does not."""
         return dilate(tries[k + 1] > tries[k], CRAWL_REACH) if k + 1 < len(tries) else None
 
+    failed: dict[int, FircncError] = {}
     for k in range(min(len(tries), 2)):
         try:
             return _plan_window(_with_dwells(program, tries[k]), *args, patient=False, crawl_moves=crawl(k))

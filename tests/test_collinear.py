@@ -88,8 +88,8 @@ def test_what_keeps_a_waypoint(tmp_path, change, kept):
 
 
 def test_within_the_allowance_a_waypoint_goes(tmp_path):
-    """The same line with its middle waypoint off it by less than MERGE_MOST_MM merges; a
-    second point off by more than that at 0.3 mm, or by over 1 % of a 0.05 mm tolerance, stays."""
+    """The same line with its middle waypoint 0.0004 mm off it (under MERGE_MOST_MM) merges at
+    0.3 mm, not at 0.03 mm (over 1 % of it); one off by more than MERGE_MOST_MM stays at 0.3 mm."""
     machine = load_machine("head-bc")
     text = lambda off: f"G21 G90 G94\nG0 X0 Y0 Z0 I0 J0 K1\nG1 F3000\nX5 Y{off:.4f}\nX10 Y0\nM30\n"  # noqa: E731
     near = parse_program(write_program(tmp_path, text(0.0004), "near.nc"), machine)
