@@ -646,7 +646,8 @@ class _Window:
     Own filters are never shorter than ``min_delay`` s. ``shrinkable``: a plan over the sample
     budget raises :class:`WindowTooLong` (the engine plans fewer moves). Not ``patient``: a move
     whose ratio does not answer the exact-stop feed scaling raises :class:`FeedUnanswered`; a
-    move of the mask ``crawl_moves`` it slows over :data:`CRAWL_SCALE` times raises :class:`FeedCrawl`.
+    move of the mask ``crawl_moves`` it slows over :data:`CRAWL_SCALE` times in a long plan raises
+    :class:`FeedCrawl`.
     """
 
     program: Program
@@ -804,13 +805,15 @@ class FeedUnanswered(FeedCollapse):
 
 class FeedCrawl(FeedCollapse):
     """The exact-stop feed scaling slowed a move over :data:`CRAWL_SCALE` times near a waypoint
-    that a try with more pole turns at rest turns on (``_Window.crawl_moves``): a feed cut that deep there
-    is the slow-down a turn at rest avoids, and each step of it samples a plan that long (a random
-    trunnion-ac program, tests/data/trunnion-ac-pole-run-turn.nc, crawled 60 s to a 772 s move).
-    At 100x, 97 of 333 random programs planned longer cycles (up to 1.74x), 4 shorter."""
+    that a try with more pole turns at rest turns on (``_Window.crawl_moves``), in a plan over
+    :data:`CRAWL_TICKS` long: a feed cut that deep there is the slow-down a turn at rest avoids,
+    and each step of it samples a plan that long (a random trunnion-ac program,
+    tests/data/trunnion-ac-pole-run-turn.nc, crawled 60 s to a 772 s move). On the slow-down
+    alone, at 100x 97 of 333 random programs planned longer cycles (up to 1.74x), 4 shorter."""
 
 
-CRAWL_SCALE, CRAWL_REACH = 1e4, 2  # that slow-down, of a move within 2 moves of such a waypoint
+CRAWL_SCALE, CRAWL_REACH = 100.0, 2  # that slow-down, of a move within 2 moves of such a waypoint
+CRAWL_TICKS = 100_000  # in a plan of over this many servo ticks
 
 
 class RepairExhausted(FircncError):
@@ -996,7 +999,8 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         fell = (worst <= (1.0 - PLATEAU_FALL) * plateau_worst) | feasible | (scale < plateau_scale)
         plateau_scale = np.where(fell, scale, plateau_scale)
         plateau_worst = np.where(fell, worst, plateau_worst)
-        if win.crawl_moves is not None and resume is None:
+        ticks = (plan.duration - plan.start[0]) * rate
+        if win.crawl_moves is not None and resume is None and ticks > CRAWL_TICKS:
             crawling = free_move & win.crawl_moves & (scale > CRAWL_SCALE)
             if crawling.any():
                 slow = int(np.argmax(np.where(crawling, scale, 0.0)))

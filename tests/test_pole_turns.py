@@ -151,8 +151,8 @@ def test_a_turn_at_rest_on_a_run_of_waypoints_inside_the_cone_rescues_a_collapse
     measurement in sequence of a near-pole move that does not answer alone (checked). Since a move
     measured alone is at rest on both sides, the feed no longer collapses without the turn: it
     crawls (the last move 77,000x slow, 60 s of sampling for a 805 s cycle with --fixed-filters);
-    a move slowed over 10,000x next to a declined turn now gives that try up for the turn's first
-    (FeedCrawl), as the collapse did."""
+    a move slowed over 100x next to a declined turn, in a plan over 100 s, gives that try up for
+    the turn's first (FeedCrawl), as the collapse did."""
     from pathlib import Path
 
     from fircnc.planner import TURN_GAIN, FirChain
