@@ -126,8 +126,8 @@ class StreamSummary:
         unit = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}[quantity]
         delays = " + ".join(f"{d * 1e3:g}" for d in o.fir_delays)
         out = [
-            f"program   {self.source}: {self.moves} moves, {self.blended} corners blended, "
-            f"{self.corners - self.blended} exact stops"
+            f"program   {self.source}: {_count(self.moves, 'move')}, {_count(self.blended, 'corner')} blended, "
+            f"{_count(self.corners - self.blended, 'exact stop')}"
             + (f" ({self.pole_turns} to turn the free rotary axis at rest on a pole)" if self.pole_turns else ""),
             f"machine   {self.machine.name}, FIR {delays} ms, {o.tolerance_mode} tolerance "
             f"{o.position_tolerance:g} mm / {o.orientation_tolerance:g} rad" + self._program_tolerances(),
