@@ -9,7 +9,7 @@ move runs them: its pulse is the run's, and the FIR chain's output is the same p
 corners. Only where the tool axis stays: there the joints move in proportion along the line
 and every move of the run needs the same feed, while a turning axis moves the rotary joints
 unevenly and a long move takes one feed for all of it (near-pole.nc, 41 moves merged into 3,
-planned 9 % slower: the moves away from the pole were slowed with those beside it).
+planned 9-11 % slower: the moves away from the pole were slowed with those beside it).
 
 A dropped waypoint may lie off the merged move by rounding (a 45 degree line printed to 0.1 um
 is off by up to 0.07 um): by at most ``MERGE_SHARE`` of the tolerance in force and
