@@ -195,10 +195,12 @@ REFINE_TRIALS = 4  # ... in up to this many more trials, while that finishes soo
 
 def choose_fir(program: Program, machine: Machine, options: dict) -> tuple[float, ...]:
     """``fir: auto``: of :func:`fir_candidates`, the delays that finish the program's first
-    ``FIR_TRIAL_MOVES`` moves soonest within the tolerances and limits (each fully planned),
-    then shortened one delay at a time (by ``REFINE_STEP``, none below the machine's
-    ``fir_min_delay``) while the trial finishes sooner."""
-    trial = program_slice(program, 0, min(program.move_count, FIR_TRIAL_MOVES))
+    ``FIR_TRIAL_MOVES`` moves as planned (:func:`~fircnc.engine.prepare_program`: collinear runs
+    merged) soonest within the tolerances and limits (each fully planned), then shortened one
+    delay at a time (by ``REFINE_STEP``, none below the machine's ``fir_min_delay``) while the
+    trial finishes sooner."""
+    prepared = prepare_program(program, machine, PlanOptions.for_machine(machine, **{**options, "fir_delays": None}))
+    trial = program_slice(prepared, 0, min(prepared.move_count, FIR_TRIAL_MOVES))
     floor = machine.controller.fir_min_delay
     tried: dict[tuple[float, ...], float] = {}
 

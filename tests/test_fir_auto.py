@@ -49,10 +49,13 @@ def test_delays_respect_the_machines_minimum(tmp_path):
     assert min(interp.options.fir_delays) >= 0.09 - 1e-12
 
 
-@pytest.mark.parametrize("name", ["paper-table1", "zigzag-reversals", "ac-angles", "blend-modes", "dense-spiral"])
+@pytest.mark.parametrize("name", ["paper-table1", "zigzag-reversals", "ac-angles", "blend-modes", "dense-spiral",
+                                  "zigzag-3p2-points"])
 def test_auto_is_never_slower_than_the_fixed_delays(name):
-    """On programs of up to FIR_TRIAL_MOVES moves auto plans the whole program with every candidate
-    (the machine's own delays among them), so it is never slower than those."""
+    """On programs of up to FIR_TRIAL_MOVES moves as planned (collinear runs merged: the 783
+    point-spaced moves of zigzag-3p2-points are 31) auto plans the whole program with every
+    candidate (the machine's own delays among them), so it is never slower than those (the
+    trial on the moves as written chose 67/50 ms for zigzag-3p2-points: 8.53 s against 7.90 s)."""
     machine = load_machine("trunnion-ac")
     fixed = interpolate(SAMPLES / f"{name}.nc", machine)
     auto = interpolate(SAMPLES / f"{name}.nc", machine, fir_delays="auto")
