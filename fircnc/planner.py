@@ -766,13 +766,17 @@ class _Window:
             line = int(plan.lines[min(int(first[0]), program.move_count - 1)])
             raise _leaves_reach(exc, program, line) from None
 
+    def ticks(self, plan: Plan) -> float:
+        """Servo ticks ``plan`` lasts from its first move's start."""
+        return (plan.duration - plan.start[0]) * self.options.servo_rate
+
     def guard(self, plan: Plan, scale: np.ndarray) -> None:
         """Before ``plan`` (at feed scale ``scale``) is sampled: over ``window_samples`` ticks a
         shrinkable window raises :class:`WindowTooLong`; over :data:`HARD_SAMPLE_LIMIT` budgets any
         window is a one-line error."""
         program, rate = self.program, self.options.servo_rate
         budget = self.options.window_samples
-        ticks = (plan.duration - plan.start[0]) * rate
+        ticks = self.ticks(plan)
         frozen = 0 if self.fixed is None else len(self.fixed.pulse)
         if ticks > budget and self.shrinkable and program.move_count - frozen > 1:
             fit = int(((plan.end[frozen:] - plan.start[0]) * rate <= budget).sum())
@@ -999,8 +1003,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
         fell = (worst <= (1.0 - PLATEAU_FALL) * plateau_worst) | feasible | (scale < plateau_scale)
         plateau_scale = np.where(fell, scale, plateau_scale)
         plateau_worst = np.where(fell, worst, plateau_worst)
-        ticks = (plan.duration - plan.start[0]) * rate
-        if win.crawl_moves is not None and resume is None and ticks > CRAWL_TICKS:
+        if win.crawl_moves is not None and resume is None and win.ticks(plan) > CRAWL_TICKS:
             crawling = free_move & win.crawl_moves & (scale > CRAWL_SCALE)
             if crawling.any():
                 slow = int(np.argmax(np.where(crawling, scale, 0.0)))
