@@ -203,3 +203,105 @@ def test_an_output_in_a_missing_folder_is_a_one_line_error(tmp_path):
     with pytest.raises(FircncError, match="is a directory"):
         with atomic_path(folder):
             pass
+
+
+def _library_mcap(path, ticks, texts):
+    """The same messages through the mcap library's own Writer, one add_message each: the reference."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        writer.start(profile="", library="reference")
+        channels = [writer.register_channel(topic, "json", writer.register_schema(topic, "jsonschema", b"{}"))
+                    for topic in ("/a", "/b")]
+        writer.add_metadata("fircnc", {"k": "v"})
+        for i, t in enumerate(ticks.tolist()):
+            for channel, column in zip(channels, texts):
+                writer.add_message(channel, t, column[i], t)
+        writer.finish()
+
+
+def _chunked_mcap(path, ticks, texts, blocks):
+    import pyarrow as pa
+
+    from fircnc.writers.mcap_file import McapFile
+
+    with open(path, "wb") as f:
+        out = McapFile(f, library="fircnc test")
+        out.start()
+        channels = [out.register_channel(topic, "json", out.register_schema(topic, "jsonschema", b"{}"))
+                    for topic in ("/a", "/b")]
+        out.add_metadata("fircnc", {"k": "v"})
+        for part in np.array_split(np.arange(len(ticks)), blocks):
+            out.add_ticks(ticks[part], [(c, [pa.array([column[i] for i in part], pa.binary())])
+                                        for c, column in zip(channels, texts)])
+        out.finish()
+
+
+def _read(path, **query):
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        messages = [(c.topic, m.log_time, m.publish_time, m.data) for _, c, m in reader.iter_messages(**query)]
+        meta = [(m.name, m.metadata) for m in reader.iter_metadata()]
+    return messages, summary, meta
+
+
+@pytest.mark.parametrize("chunk_bytes", [1 << 20, 700, 1])
+def test_chunked_mcap_reads_as_the_library_writer(tmp_path, monkeypatch, chunk_bytes):
+    """Messages built into chunks at once read back, indexed (by time, reversed, one topic) and
+    linearly, exactly as the same messages written one by one through the mcap library's Writer;
+    CRCs valid, statistics and chunk indexes consistent. Chunks of one tick, of a few, of all."""
+    from mcap.reader import NonSeekingReader
+
+    from fircnc.writers import mcap_file
+
+    monkeypatch.setattr(mcap_file, "CHUNK_BYTES", chunk_bytes)
+    rng = np.random.default_rng(7)
+    ticks = np.cumsum(rng.integers(1, 5_000_000, 300)).astype(np.int64)
+    texts = [[json.dumps({"i": i, "x": rng.normal(size=int(rng.integers(0, 6))).tolist()}).encode()
+              for i in range(len(ticks))] for _ in range(2)]
+    texts[1][5] = b""  # an empty message
+    _library_mcap(tmp_path / "ref.mcap", ticks, texts)
+    _chunked_mcap(tmp_path / "ours.mcap", ticks, texts, blocks=3)
+    ref, ref_summary, ref_meta = _read(tmp_path / "ref.mcap")
+    ours, summary, meta = _read(tmp_path / "ours.mcap")
+    assert ours == ref and len(ours) == 600 and meta == ref_meta
+    for query in (dict(starting_at=int(ticks[40]), ending_before=int(ticks[77])), dict(reverse=True),
+                  dict(topics=["/b"])):
+        assert _read(tmp_path / "ours.mcap", **query)[0] == _read(tmp_path / "ref.mcap", **query)[0]
+    assert len(_read(tmp_path / "ours.mcap", starting_at=int(ticks[40]), ending_before=int(ticks[77]))[0]) == 2 * 37
+    stats, ref_stats = summary.statistics, ref_summary.statistics
+    assert (stats.message_count, stats.message_start_time, stats.message_end_time) == \
+        (ref_stats.message_count, ref_stats.message_start_time, ref_stats.message_end_time)
+    assert dict(stats.channel_message_counts) == dict(ref_stats.channel_message_counts) == {1: 300, 2: 300}
+    assert stats.chunk_count == len(summary.chunk_indexes) >= (300 if chunk_bytes == 1 else 1)
+    with open(tmp_path / "ours.mcap", "rb") as f:  # read linearly, as a stream: the records in order
+        linear = [(r.log_time, r.data) for r in NonSeekingReader(f, validate_crcs=True).iter_messages()
+                  for r in [r[2]]]
+    assert linear == [(m[1], m[3]) for m in ref]
+    assert _message_indexes_point_at_their_messages(tmp_path / "ours.mcap") == 600
+
+
+def _message_indexes_point_at_their_messages(path) -> int:
+    """Each message index entry (log time, offset) after a chunk names a message record of its
+    channel at that time at that offset of the decompressed chunk; the number of entries."""
+    import struct
+
+    import zstandard
+    from mcap.records import Chunk, MessageIndex
+    from mcap.stream_reader import StreamReader
+
+    entries, chunk = 0, None
+    with open(path, "rb") as f:
+        for record in StreamReader(f, skip_magic=False, emit_chunks=True).records:
+            if isinstance(record, Chunk):
+                chunk = zstandard.ZstdDecompressor().decompress(record.data, max_output_size=record.uncompressed_size)
+            elif isinstance(record, MessageIndex):
+                for log_time, offset in record.records:
+                    opcode, _, channel, _, at = struct.unpack_from("<BQHIQ", chunk, offset)
+                    assert (opcode, channel, at) == (0x05, record.channel_id, log_time)
+                    entries += 1
+    return entries

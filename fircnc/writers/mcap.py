@@ -10,6 +10,7 @@ trajectory time in ns from 0.
 from __future__ import annotations
 
 import json
+from concurrent.futures import Executor, ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from fircnc.machine import Machine
 from fircnc.measure import BackwardDifferences
 from fircnc.trajectory import Trajectory
 from fircnc.writers.atomic import atomic_path
+from fircnc.writers.mcap_file import McapFile
 
 JOINT_STATE_SCHEMA = {
     "title": "fircnc.JointState",
@@ -44,6 +46,7 @@ POSE_SCHEMA = {
             "orientation": {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}}},
     },
 }
+FORMAT_THREADS = 2  # number formatting tasks at once (the issue's target machine has 2 cores)
 SCENE_SCHEMA = {"title": "foxglove.SceneUpdate", "description": "Programmed tool-tip path, m", "type": "object"}
 
 
@@ -74,28 +77,29 @@ def _scene(points_mm: np.ndarray) -> dict:
                    "color": {"r": 0.2, "g": 0.4, "b": 1.0, "a": 1.0}, "colors": [], "indices": []}]}]}
 
 
-def _json_rows(parts: list) -> list[bytes]:
-    """One JSON text per row, joined from ``parts``: literal strings, (N) number columns and
-    (N, k) columns written as arrays. The numbers are formatted by pyarrow, vectorised (text that
-    reads back to the same double, as json.dumps writes it, though not always the same text):
-    the per-message json.dumps was half of the MCAP writer's time."""
+def _json_pieces(parts: list, pool: Executor) -> list:
+    """The pieces of one JSON text per row, to be joined row by row (see
+    :meth:`~fircnc.writers.mcap_file.McapFile.add_ticks`): literal strings, and (N) number
+    columns and (N, k) columns (written as arrays) formatted by pyarrow, vectorised, a column per
+    task of ``pool`` (text that reads back to the same double, as json.dumps writes it, though not
+    always the same text): the per-message json.dumps was half of the MCAP writer's time."""
     import pyarrow as pa
     import pyarrow.compute as pc
 
-    def text(column: np.ndarray) -> pa.Array:
-        return pc.cast(pa.array(column), pa.string())
-
-    pieces = []
+    columns = [part[:, None] if part.ndim == 1 else part for part in parts if not isinstance(part, str)]
+    texts = iter(pool.map(lambda column: pc.cast(pa.array(column), pa.string()),
+                          [np.ascontiguousarray(c[:, k]) for c in columns for k in range(c.shape[1])]))
+    pieces: list = []
     for part in parts:
         if isinstance(part, str):
-            pieces.append(pa.scalar(part))
+            pieces.append(part)
         elif part.ndim == 1:
-            pieces.append(text(part))
+            pieces.append(next(texts))
         else:
-            pieces.append(pa.scalar("["))
             for k in range(part.shape[1]):
-                pieces.extend([text(part[:, k]), pa.scalar("," if k < part.shape[1] - 1 else "]")])
-    return pc.cast(pc.binary_join_element_wise(*pieces, ""), pa.binary()).to_pylist()
+                pieces.extend(["[" if k == 0 else ",", next(texts)])
+            pieces.append("]")
+    return pieces
 
 
 class McapSink:
@@ -103,14 +107,12 @@ class McapSink:
     or ``programmed_tip``) goes in once at the end, at log time 0."""
 
     def __init__(self, machine: Machine, stream, rate: float, metadata: dict | None = None) -> None:
-        from mcap.writer import CompressionType, Writer
-
         from fircnc import __version__
 
         self.machine, self.rate = machine, rate
         self.names = list(machine.joint_names)
-        self.writer = writer = Writer(stream, compression=CompressionType.ZSTD)
-        writer.start(profile="", library=f"fircnc {__version__}")
+        self.writer = writer = McapFile(stream, library=f"fircnc {__version__}")
+        writer.start()
         joint_schema = writer.register_schema("fircnc.JointState", "jsonschema", json.dumps(JOINT_STATE_SCHEMA).encode())
         pose_schema = writer.register_schema("foxglove.PoseInFrame", "jsonschema", json.dumps(POSE_SCHEMA).encode())
         scene_schema = writer.register_schema("foxglove.SceneUpdate", "jsonschema", json.dumps(SCENE_SCHEMA).encode())
@@ -134,22 +136,20 @@ class McapSink:
         t_ns = np.round(samples.t * 1e9).astype(np.int64)
         stamp = [t_ns // 1_000_000_000, t_ns % 1_000_000_000]
         names = json.dumps(self.names, separators=(",", ":"))
-        joint_msgs = _json_rows(['{"timestamp":{"sec":', stamp[0], ',"nsec":', stamp[1], '},"name":' + names,
-                                 ',"position":', pos, ',"velocity":', vel, ',"acceleration":', acc, "}"])
-        pose_msgs = _json_rows(['{"timestamp":{"sec":', stamp[0], ',"nsec":', stamp[1],
-                                '},"frame_id":"workpiece","pose":{"position":{"x":', samples.tip[:, 0] * 1e-3,
-                                ',"y":', samples.tip[:, 1] * 1e-3, ',"z":', samples.tip[:, 2] * 1e-3,
-                                '},"orientation":{"x":', quat[:, 0], ',"y":', quat[:, 1], ',"z":', quat[:, 2],
-                                ',"w":', quat[:, 3], "}}}"])
-        writer, joint_ch, pose_ch = self.writer, self.joint_ch, self.pose_ch
-        for t, joint_msg, pose_msg in zip(t_ns.tolist(), joint_msgs, pose_msgs):
-            writer.add_message(joint_ch, t, joint_msg, t)
-            writer.add_message(pose_ch, t, pose_msg, t)
+        tip = samples.tip * 1e-3
+        with ThreadPoolExecutor(FORMAT_THREADS) as pool:  # pyarrow formats without the GIL
+            joint_msgs = _json_pieces(['{"timestamp":{"sec":', stamp[0], ',"nsec":', stamp[1], '},"name":' + names,
+                                     ',"position":', pos, ',"velocity":', vel, ',"acceleration":', acc, "}"], pool)
+            pose_msgs = _json_pieces(['{"timestamp":{"sec":', stamp[0], ',"nsec":', stamp[1],
+                                    '},"frame_id":"workpiece","pose":{"position":{"x":', tip[:, 0], ',"y":', tip[:, 1],
+                                    ',"z":', tip[:, 2], '},"orientation":{"x":', quat[:, 0], ',"y":', quat[:, 1],
+                                    ',"z":', quat[:, 2], ',"w":', quat[:, 3], "}}}"], pool)
+        self.writer.add_ticks(t_ns, [(self.joint_ch, joint_msgs), (self.pose_ch, pose_msgs)])
 
     def close(self, programmed_tip: np.ndarray | None = None) -> None:
         path = programmed_tip if programmed_tip is not None else (np.concatenate(self.path) if self.path else None)
         if path is not None:
-            self.writer.add_message(self.scene_ch, 0, json.dumps(_scene(path)).encode(), 0)
+            self.writer.add_ticks(np.zeros(1, dtype=np.int64), [(self.scene_ch, [json.dumps(_scene(path))])])
         self.writer.finish()
 
 
