@@ -61,6 +61,9 @@ _AXIS_LETTERS = ("X", "Y", "Z")
 _VECTOR_LETTERS = ("I", "J", "K")
 _ROTARY_LETTERS = ("A", "B", "C")
 ARC_CHORD_TOLERANCE = 0.001  # mm: an arc becomes chords whose midpoints are this close to it
+ROTARY_CHORD_TOLERANCE = 1e-4  # rad: a move in rotary angles becomes chords whose tool axes are this
+# close to its joint-space path (1 um at a 10 mm tool offset, as the arcs' chords)
+ROTARY_CHORDS_MAX = 4096
 ARC_RADIUS_TOLERANCE = 0.002  # mm (or 0.1 % of the radius): the end point's distance from the centre
 # plane (G17, G18, G19) -> the in-plane axes (first, second: CCW from first to second seen from
 # the normal's positive side), the normal, and the centre-offset letters of the first two
@@ -143,6 +146,7 @@ class _State:
     tip: np.ndarray = field(default_factory=lambda: np.zeros(3))
     axis: np.ndarray | None = None
     rotary: dict = field(default_factory=dict)
+    rotary_known: bool = False  # state.rotary are the joints of the last waypoint (programmed, not after I J K)
     started: bool = False
 
 
@@ -612,6 +616,7 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             raise fail(f"{texts}: the tool vector is zero")
         axis = vec / norm
     q = None
+    before = np.array([math.radians(state.rotary[name]) for name in rotary_names]) if state.rotary_known else None
     if has_rotary:
         q = np.zeros(len(machine.joints))
         low, high = machine.ranges()
@@ -626,14 +631,77 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
                 state.rotary[name] = new
             q[col] = math.radians(state.rotary[name])
         axis = forward_kinematics(machine, q[None, :])[1][0]
+    elif has_vector:
+        state.rotary_known = False
 
     rapid = state.motion == 0.0
     feed, duration = (math.nan, math.nan) if rapid else _feed_of(state, values[moved[0]][1], fail)
-    if out.add(tip, axis, line, feed, duration, rapid, state, q):
+    if has_rotary and before is not None and out.tip:  # (the first point has no move to it)
+        rot = list(rotary_names.values())
+        joints = rotary_path(machine, before, q[rot], rot)
+        if len(joints) > 1:
+            counts["moves in rotary angles as chords along the joint path"] += 1
+    else:
+        joints = [q]
+    added = False
+    for k, chord_joints in enumerate(joints, start=1):
+        share = k / len(joints)
+        chord_axis = axis if k == len(joints) else forward_kinematics(machine, chord_joints[None, :])[1][0]
+        added |= out.add(state.tip + share * (tip - state.tip), chord_axis, line, feed, duration / len(joints),
+                         rapid, state, chord_joints)
+    if added:
         counts["blocks with motion"] += 1
         if 9.0 in g_codes:  # G9: this move ends in an exact stop
             out.stop_here()
     else:
         counts["zero-length moves dropped"] += 1
+    if has_rotary:
+        state.rotary_known = True
     _end_move(state, tip, axis)
     return False
+
+
+def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary: list[int]) -> list[np.ndarray]:
+    """Joints (n_joints each; rad, linear joints 0) at the ends of the fewest equal chords (in
+    the joint-space parameter) of a move from the rotary angles ``before`` to ``after`` (rad, of
+    the joints ``rotary``) whose tool axes, interpolated along each chord's great circle, stay
+    within ``ROTARY_CHORD_TOLERANCE`` of the axis the rotary joints give as they turn together
+    linearly (a controller's TCP mode with rotary angles, G43.4): checked at each chord's middle.
+
+    A limited rotary axis turns as programmed (C-20 after C340 is a turn of -360 deg: a post's
+    unwind on an axis with cables, which keeps the tool vector but sweeps it round); an endless
+    one the short way (as a modulo axis: C1 after C359 is +2 deg). Where the tool axis stays
+    near the great circle between its ends (CAM moves of a degree or two; a turn of the free
+    axis on a singularity, which keeps the tool vector) one chord: the move as given."""
+    low, high = machine.ranges()
+    endless = ~np.isfinite(low[rotary])
+    turn = np.where(endless, np.angle(np.exp(1j * (after - before))), after - before)
+    count = len(machine.joints)
+
+    def joints_at(s: np.ndarray) -> np.ndarray:
+        q = np.zeros((len(s), count))
+        q[:, rotary] = before + s[:, None] * turn
+        return q
+
+    def deviation(n: int) -> float:
+        ends = forward_kinematics(machine, joints_at(np.arange(n + 1) / n))[1]
+        middle = forward_kinematics(machine, joints_at((np.arange(n) + 0.5) / n))[1]
+        chord = ends[:-1] + ends[1:]
+        norm = np.linalg.norm(chord, axis=1)
+        if (norm < 1e-9).any():  # a chord between opposite axes: no great circle to follow
+            return math.inf
+        cos = np.einsum("ij,ij->i", chord / norm[:, None], middle)
+        return float(np.arccos(np.clip(cos, -1.0, 1.0)).max())
+
+    n = 1
+    while deviation(n) > ROTARY_CHORD_TOLERANCE and n < ROTARY_CHORDS_MAX:
+        n *= 2
+    if n > 1:  # the fewest between n / 2 (too few) and n
+        lo, hi = n // 2, n
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            lo, hi = (lo, mid) if deviation(mid) <= ROTARY_CHORD_TOLERANCE else (mid, hi)
+        n = hi
+    out = list(joints_at(np.arange(1, n + 1) / n))
+    out[-1][rotary] = after  # the programmed angles exactly (an endless axis as programmed, not wrapped)
+    return out

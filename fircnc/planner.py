@@ -53,6 +53,7 @@ REFINE_TRIES = 3  # measured trials of speeding up moves the repair cut deeper t
 REFINE_GAP = 1.05  # a move is sped up while its scale is this far above the programmed feed or its last cut
 REFINE_BELOW = 0.9  # and its worst joint ratio in the accepted plan below this
 REFINE_GAIN = 0.01  # a trial is measured only where it would shorten the window by this share
+REFINE_AIM = 0.95  # and no faster than its worst ratio there says (the ratios follow the feed linearly, Eq. 15)
 
 
 @dataclass(frozen=True)
@@ -1459,8 +1460,12 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
     from the rest-to-rest feeds: where that is far slower than the blended motion needs (a
     bridged free axis, whose jerk answers the feed cubed; a move stopped near a singularity),
     moves well within their limits are sped up again, half-way (log scale) to the programmed
-    feed or the scale ``over_at`` last cut, each trial measured whole and kept only within every
-    bound; moves out of bounds in a trial go back and narrow their bracket. ``shrink`` (K-1) is
+    feed or the scale ``over_at`` last cut, but no further than their worst ratio in the accepted
+    plan says (``REFINE_AIM``: the ratios of blended moves follow the feed linearly, Eq. 15; a
+    chord of a rapid turn at 17 % of its limits went 33x faster at once, 2.6x over), each trial
+    measured whole and kept only within every bound; moves out of bounds in a trial go back and
+    narrow their bracket. Where the ratios allow too little to be worth a trial (``REFINE_GAIN``;
+    a move's worst ratio may be its neighbour's), half-way as before. ``shrink`` (K-1) is
     the repair's overlap factor, ``repair_order`` (K, 3) the answer each move showed."""
     free_move = run.win.free_move
     trial_scale, tries = None, 0
@@ -1468,10 +1473,13 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
         plan = accepted.measured.plan
         lower = np.maximum(over_at, 1.0)
         room = free_move & (scale > REFINE_GAP * lower) & (accepted.over.max(axis=1) < REFINE_BELOW)
+        enough = REFINE_GAIN * (plan.duration - plan.start[0])
         if trial_scale is None:
-            trial_scale = np.where(room, np.sqrt(scale * lower), scale)
-        gain = float((plan.pulse * (1.0 - trial_scale / scale)).sum())
-        if gain < REFINE_GAIN * (plan.duration - plan.start[0]):
+            half_way = np.where(room, np.sqrt(scale * lower), scale)
+            trial_scale = np.maximum(half_way, np.where(room, scale * accepted.over.max(axis=1) / REFINE_AIM, scale))
+            if _gain(plan, scale, trial_scale) < enough:  # too little to measure: half-way as the bracket says
+                trial_scale = half_way
+        if _gain(plan, scale, trial_scale) < enough:
             break
         tries += 1
         trial_pulse = run.win.pulses(trial_scale)
@@ -1498,6 +1506,11 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
         alpha = np.where(cut, feed_scale_step(trial.over, repair_order, min_step=1.003), 1.0)
         trial_scale = np.where(back, scale, trial_scale * alpha)
     return accepted, scale, timed, tries
+
+
+def _gain(plan: Plan, scale: np.ndarray, trial_scale: np.ndarray) -> float:
+    """About how much shorter (s) ``plan`` at feed scales ``scale`` runs at ``trial_scale``."""
+    return float((plan.pulse * (1.0 - trial_scale / scale)).sum())
 
 
 def _measured_exact_stop(run: _Blending, stop_scale: np.ndarray, tries: int, scale: np.ndarray, timed: np.ndarray,

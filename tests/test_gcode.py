@@ -262,3 +262,74 @@ def test_rotary_angles_of_the_first_point_are_kept_as_the_start(tmp_path, ac):
     assert np.allclose(start("G0 X0 Y0 Z10\nG0 C-45\nG1 X10 A10 F600\n"), np.radians([0, 0, 0, 0, -45]))
     assert start("G0 X0 Y0 Z10 I0 J0 K1\nG1 X10 A10 C30 F600\n") is None
     assert start("G0 X0 Y0 Z10\nG1 X10 A10 C30 F600\n") is None
+
+
+def _unwind_text() -> str:
+    """A post's program for head-bc (C limited to +-360 deg by its cables): a circle with the tool
+    tilted 20 deg and C following it 0 -> 360, a retract, the unwind G0 C0 (the same tool vector),
+    the circle again."""
+    lines = ["G21 G90 G94", "G0 X20 Y0 Z10 B20 C0", "G1 Z0 F1500"]
+    for _ in range(2):
+        lines += [f"G1 X{20 * np.cos(np.radians(a)):.4f} Y{20 * np.sin(np.radians(a)):.4f} C{a}"
+                  for a in range(10, 370, 10)]
+        lines += ["G0 Z20", "G0 C0", "G1 Z0"]
+    return "\n".join(lines[:-2]) + "\nM30\n"
+
+
+def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
+    """Rotary angles are joint positions moving together linearly (TCP mode, G43.4): where the
+    tool axis of that path leaves the great circle between its ends by over 1e-4 rad, the move is
+    the fewest chords along it (brute force: one fewer is over). The unwind G0 C0 after C360,
+    which keeps the tool vector, sweeps it round the 20 deg cone backwards; a 1 deg step stays
+    one move; an endless axis takes the short way (C1 after C359)."""
+    from fircnc.gcode import ROTARY_CHORD_TOLERANCE, rotary_path
+    from fircnc.kinematics import forward_kinematics
+
+    bc = load_machine("head-bc")
+    prog = parse_program(write_program(tmp_path, _unwind_text()), bc)
+    tilt = np.degrees(np.arccos(prog.axis[:, 2]))
+    np.testing.assert_allclose(tilt, 20.0, atol=1e-9)  # every waypoint on the cone
+    azimuth = np.unwrap(np.arctan2(prog.axis[:, 1], prog.axis[:, 0]))
+    retract = np.where(prog.rapid)[0]
+    turns = np.diff(azimuth)
+    unwind = [k for k in range(len(prog.rapid)) if prog.rapid[k] and np.allclose(prog.tip[k], prog.tip[k + 1])]
+    assert np.isclose(turns[unwind].sum(), -2 * np.pi) and (turns[unwind] < 0).all()  # backwards, once round
+    assert len(retract) > len(unwind) > 1 and prog.counts["moves in rotary angles as chords along the joint path"] > 0
+
+    def worst(before, after, n):  # brute force: the axis along the joint path against each chord's great circle
+        s = np.linspace(0.0, 1.0, 40 * n + 1)
+        q = np.zeros((len(s), 5))
+        q[:, 3:] = before + s[:, None] * (after - before)
+        axes = forward_kinematics(bc, q)[1]
+        ends = axes[::40]
+        out = 0.0
+        for k in range(n):
+            normal = np.cross(ends[k], ends[k + 1])
+            normal /= np.linalg.norm(normal)
+            out = max(out, float(np.abs(np.arcsin(axes[40 * k:40 * k + 41] @ normal)).max()))
+        return out
+
+    before, after = np.radians([0.0, 20.0]), np.radians([10.0, 20.0])  # (C, B): one step of the circle
+    chords = len(rotary_path(bc, before, after, [3, 4]))
+    assert chords > 1
+    assert worst(before, after, chords) <= 1.05 * ROTARY_CHORD_TOLERANCE < worst(before, after, chords - 1)
+    assert len(rotary_path(bc, before, np.radians([1.0, 20.0]), [3, 4])) == 1  # a CAM step: one move
+    ac = load_machine("trunnion-ac")  # C endless: C1 after C359 turns +2 deg, one move
+    prog = parse_program(write_program(tmp_path, "G21 G90 G94\nG0 X0 Y0 Z10 A20 C359\nG1 X1 C1 F600\n"), ac)
+    assert prog.move_count == 1
+    azimuth = np.degrees(np.arctan2(prog.axis[:, 0], prog.axis[:, 1]))
+    assert np.isclose((azimuth[1] - azimuth[0]) % 360, 2.0) or np.isclose((azimuth[0] - azimuth[1]) % 360, 2.0)
+
+
+def test_a_posted_unwind_plans_from_the_programmed_angles(tmp_path):
+    """The unwind program starts at the programmed C0 and winds 0 -> 360, back to 0 and to 360
+    again, inside C's range (the unwind dropped as a zero-length move, the plan started at
+    C = -360 to fit both circles: a 360 deg jump from where the program put the machine)."""
+    from fircnc.pipeline import interpolate
+
+    it = interpolate(write_program(tmp_path, _unwind_text()), "head-bc")
+    c = np.degrees(it.trajectory.joints[:, 3])
+    assert abs(c[0]) < 1e-9 and abs(c[-1] - 360.0) < 1e-6 and c.min() > -1e-6 and c.max() < 360.0 + 1e-6
+    low = np.where(c < 1.0)[0]
+    assert low.min() == 0 and (np.diff(c) < -1e-6).any() and (c[low.max():] > -1e-6).all()
+    assert it.summary.tip_error <= it.options.position_tolerance and it.summary.axis_error <= it.options.orientation_tolerance

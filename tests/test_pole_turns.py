@@ -181,16 +181,18 @@ X35 Y2 Z2
 
 @pytest.mark.parametrize("c_deg", [5.0, -120.0])
 def test_programmed_angles_at_a_vertical_start_are_where_the_motion_starts(tmp_path, c_deg):
-    """``G0 A0 C0`` on a vertical tool: the trajectory starts at A0 C0 (not at the C the first
-    tilting move needs), turns C at rest with the tool tip on the first point and the tool axis
-    vertical, within every joint limit, and then runs exactly the plan of the same program given
-    as tool vectors (whose start has no programmed C), later by the turn's time."""
+    """``G0 A0 C0`` on a vertical tool, then a move given as a tool vector: the trajectory starts
+    at A0 C0 (not at the C the first tilting move needs), turns C at rest with the tool tip on
+    the first point and the tool axis vertical, within every joint limit, and then runs exactly
+    the plan of the same program given as tool vectors throughout (whose start has no
+    programmed C), later by the turn's time. (Given as rotary angles, the move turns A and C
+    together from A0 C0: no turn at rest, see test_a_tilting_move_in_angles_turns_c_with_a.)"""
     machine = load_machine("trunnion-ac")
     options = PlanOptions.for_machine(machine)
     fk_axis = forward_kinematics(machine, np.radians([[0, 0, 0, 10.0, c_deg]]))[1][0]
     vector = write_program(tmp_path, _VECTOR_START.format(i=fk_axis[0], j=fk_axis[1], k=fk_axis[2]), "vector.nc")
-    angles = write_program(tmp_path, f"G21 G90 G94\nG0 X5 Y-3 Z2 A0 C0\nG1 X15 A10 C{c_deg:g} F1500\n"
-                                     f"X25 Y2\nX35\n", "angles.nc")
+    angles = write_program(tmp_path, "G21 G90 G94\nG0 X5 Y-3 Z2 A0 C0\n" + _VECTOR_START.split("\n", 2)[2].format(
+        i=fk_axis[0], j=fk_axis[1], k=fk_axis[2]), "angles.nc")
     program = parse_program(angles, machine)
     assert np.allclose(program.axis[1], fk_axis, atol=1e-9) and np.allclose(program.start_joints, 0.0)
     by_vector = plan_program(parse_program(vector, machine), machine, options)
@@ -214,6 +216,28 @@ def test_programmed_angles_at_a_vertical_start_are_where_the_motion_starts(tmp_p
     padded = np.concatenate([np.repeat(joints[:1], 3, axis=0), joints])  # at rest before the start
     assert fd_ratios(padded * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
     assert_within_bounds(by_angles.trajectory, program, machine, options)
+
+
+@pytest.mark.parametrize("c_deg", [5.0, -120.0])
+def test_a_tilting_move_in_angles_turns_c_with_a(tmp_path, c_deg):
+    """``G0 A0 C0`` then ``G1 A10 C..``: the rotary joints turn together along the move (chords
+    along the joint path), so C runs one way from the programmed C0 to the programmed C, and the
+    turn at rest at the start is only the bridge's (the free axis inside the cones around the
+    vertical), under half of the turn the same move given as a tool vector needs (before, the
+    move in angles kept only its end's tool vector: the whole turn); within bounds (brute force)."""
+    from fircnc.pipeline import interpolate
+
+    machine = load_machine("trunnion-ac")
+    angles = write_program(tmp_path, f"G21 G90 G94\nG0 X5 Y-3 Z2 A0 C0\nG1 X15 A10 C{c_deg:g} F1500\n"
+                                     f"X25 Y2\nX35\n", "angles.nc")
+    fk_axis = forward_kinematics(machine, np.radians([[0, 0, 0, 10.0, c_deg]]))[1][0]
+    vector = write_program(tmp_path, "G21 G90 G94\nG0 X5 Y-3 Z2 A0 C0\n" + _VECTOR_START.split("\n", 2)[2].format(
+        i=fk_axis[0], j=fk_axis[1], k=fk_axis[2]), "vector.nc")
+    it = interpolate(angles, machine)
+    c = np.degrees(it.trajectory.joints[:, 4])
+    assert abs(c[0]) < 1e-9 and abs(c[-1] - c_deg) < 1e-6 and np.all(np.diff(c) * np.sign(c_deg) >= -1e-9)
+    assert 0.0 <= it.summary.start_turn < 0.5 * interpolate(vector, machine).summary.start_turn
+    assert_within_bounds(it.trajectory, it.program, machine, it.options)
 
 
 def test_start_turn_only_for_the_free_axis_of_a_singular_pose():

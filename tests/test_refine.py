@@ -49,3 +49,26 @@ def test_a_pass_beside_the_pole_within_the_cone_costs_little(tmp_path, miss):
     assert beside.plan.duration <= 1.07 * through.plan.duration
     traj = beside.trajectory
     assert_within_bounds(traj, program, machine, options)
+
+
+def test_a_circle_of_short_chords_far_within_the_limits_runs_near_its_feed(tmp_path):
+    """A 20 mm circle in 144 moves of 0.87 mm (the tool tilted 20 deg, C following) on head-bc at
+    F1500, whose joints never come near their limits (X and Y at 35 of 200 mm/s): the rest-to-rest
+    feeds stretch each move to the filters' 90 ms, and the speed-up trials must take it back to
+    within 20 % of the time at the programmed feed (1.14x, a first step as far as the moves'
+    ratios allow; stepping half-way to the feed whatever the ratios, the trials overshot and
+    ended at 1.29x). Within bounds (brute force)."""
+    machine = load_machine("head-bc")
+    n, tilt = 144, np.radians(20.0)
+    a = 2 * np.pi * np.arange(1, n + 1) / n
+    tip = np.vstack([[20.0, 0.0, 10.0], np.column_stack([20 * np.cos(a), 20 * np.sin(a), np.zeros(n)])])
+    tip = np.vstack([tip[:1], [20.0, 0.0, 0.0], tip[1:]])
+    axis = np.vstack([[np.sin(tilt), 0, np.cos(tilt)]] * 2 + [np.column_stack(
+        [np.sin(tilt) * np.cos(a), np.sin(tilt) * np.sin(a), np.full(n, np.cos(tilt))])])
+    program = parse_program(write_program(tmp_path, "\n".join(moves_to_gcode(tip, axis, 1500)) + "\n"), machine)
+    options = PlanOptions.for_machine(machine)
+    planned = plan_window(program, machine, options)
+    at_feed = float(np.linalg.norm(np.diff(program.tip, axis=0), axis=1)[1:].sum()) / 25.0
+    rapid_in = planned.plan.end[0]
+    assert planned.plan.duration - rapid_in < 1.2 * at_feed
+    assert_within_bounds(planned.trajectory, program, machine, options)
