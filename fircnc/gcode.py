@@ -63,6 +63,9 @@ _ROTARY_LETTERS = ("A", "B", "C")
 ARC_CHORD_TOLERANCE = 0.001  # mm: an arc becomes chords whose midpoints are this close to it
 ROTARY_CHORD_TOLERANCE = 1e-4  # rad: a move in rotary angles becomes chords whose tool axes are this
 # close to its joint-space path (1 um at a 10 mm tool offset, as the arcs' chords)
+ROTARY_RAPID_CHORD_TOLERANCE = 3e-3  # rad, for a rapid (G0): a positioning move, not cut, whose chords
+# need only follow the joint path's way round (a third of a typical tool-axis tolerance); fewer,
+# longer chords run faster (a 360 deg unwind on head-bc: 128 chords 8.8 s, 25 chords 7.9 s)
 ROTARY_CHORDS_MAX = 4096
 ARC_RADIUS_TOLERANCE = 0.002  # mm (or 0.1 % of the radius): the end point's distance from the centre
 # plane (G17, G18, G19) -> the in-plane axes (first, second: CCW from first to second seen from
@@ -638,17 +641,18 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
     feed, duration = (math.nan, math.nan) if rapid else _feed_of(state, values[moved[0]][1], fail)
     if has_rotary and before is not None and out.tip:  # (the first point has no move to it)
         rot = list(rotary_names.values())
-        joints = rotary_path(machine, before, q[rot], rot)
+        joints = rotary_path(machine, before, q[rot], rot,
+                             ROTARY_RAPID_CHORD_TOLERANCE if state.motion == 0.0 else ROTARY_CHORD_TOLERANCE)
         if len(joints) > 1:
             counts["moves in rotary angles as chords along the joint path"] += 1
     else:
         joints = [q]
     added = False
     for k, chord_joints in enumerate(joints, start=1):
-        share = k / len(joints)
-        chord_axis = axis if k == len(joints) else forward_kinematics(machine, chord_joints[None, :])[1][0]
-        added |= out.add(state.tip + share * (tip - state.tip), chord_axis, line, feed, duration / len(joints),
-                         rapid, state, chord_joints)
+        last = k == len(joints)  # the block's own end point and axis, exactly
+        chord_tip = tip if last else state.tip + (k / len(joints)) * (tip - state.tip)
+        chord_axis = axis if last else forward_kinematics(machine, chord_joints[None, :])[1][0]
+        added |= out.add(chord_tip, chord_axis, line, feed, duration / len(joints), rapid, state, chord_joints)
     if added:
         counts["blocks with motion"] += 1
         if 9.0 in g_codes:  # G9: this move ends in an exact stop
@@ -661,11 +665,12 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
     return False
 
 
-def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary: list[int]) -> list[np.ndarray]:
+def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary: list[int],
+                tolerance: float = ROTARY_CHORD_TOLERANCE) -> list[np.ndarray]:
     """Joints (n_joints each; rad, linear joints 0) at the ends of the fewest equal chords (in
     the joint-space parameter) of a move from the rotary angles ``before`` to ``after`` (rad, of
     the joints ``rotary``) whose tool axes, interpolated along each chord's great circle, stay
-    within ``ROTARY_CHORD_TOLERANCE`` of the axis the rotary joints give as they turn together
+    within ``tolerance`` (rad) of the axis the rotary joints give as they turn together
     linearly (a controller's TCP mode with rotary angles, G43.4): checked at each chord's middle.
 
     A limited rotary axis turns as programmed (C-20 after C340 is a turn of -360 deg: a post's
@@ -694,13 +699,13 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
         return float(np.arccos(np.clip(cos, -1.0, 1.0)).max())
 
     n = 1
-    while deviation(n) > ROTARY_CHORD_TOLERANCE and n < ROTARY_CHORDS_MAX:
+    while deviation(n) > tolerance and n < ROTARY_CHORDS_MAX:
         n *= 2
     if n > 1:  # the fewest between n / 2 (too few) and n
         lo, hi = n // 2, n
         while hi - lo > 1:
             mid = (lo + hi) // 2
-            lo, hi = (lo, mid) if deviation(mid) <= ROTARY_CHORD_TOLERANCE else (mid, hi)
+            lo, hi = (lo, mid) if deviation(mid) <= tolerance else (mid, hi)
         n = hi
     out = list(joints_at(np.arange(1, n + 1) / n))
     out[-1][rotary] = after  # the programmed angles exactly (an endless axis as programmed, not wrapped)

@@ -726,9 +726,11 @@ class _Window:
                 previous: "_Measured | None" = None) -> "_Measured":
         """Sample ``plan`` (:meth:`run`) and measure each sample's tool-tip and tool-axis errors;
         with ``previous`` (the measured plan it was made from, :meth:`make_plan`), the samples and
-        errors of the unchanged stretches are taken over from it."""
+        errors of the unchanged stretches are taken over from it. A plan too slow to sample is
+        refused first (:meth:`guard`), whichever way it is sampled."""
         reused = None
         if previous is not None:
+            self.guard(plan, scale)  # (a feed scaled 10^10 x: 44 trillion ticks to resample)
             try:
                 reused = resample(previous.plan, previous.trajectory, plan, self.machine, self.options.servo_rate,
                                   self.cone, tick, past, (previous.first, previous.stop))

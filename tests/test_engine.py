@@ -554,3 +554,30 @@ def test_a_move_longer_than_the_window_budget_is_planned_in_pieces_as_one(tmp_pa
     mid = (traj.t > td) & (traj.t < 100.0)
     np.testing.assert_allclose(traj.tip[mid, 0], -50.0 + 1.0 * (traj.t[mid] - td / 2), rtol=0, atol=1e-9)
     np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-12)
+
+
+def test_a_plan_too_long_to_sample_is_refused_when_resampled_too(tmp_path):
+    """A measured pass that re-samples only around its changes (the previous pass given) refuses
+    a plan too long to sample as the whole-plan sampling does, with a one-line error naming the
+    program line: a random nutating-45 program's blending once scaled a feed 10^10 x and asked
+    numpy for 44 trillion ticks (MemoryError)."""
+    from fircnc.errors import FircncError
+    from fircnc.fir import FirChain
+    from fircnc.planner import PlanOptions, _Window, _window_cone, programmed_pulses, waypoints_pq
+
+    machine = load_machine("trunnion-ac")
+    program = parse_program(write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 F1200\nX10\nX10 Y10\nX20 Y10\n"),
+                            machine)
+    options = PlanOptions.for_machine(machine)
+    way = waypoints_pq(program, options.tool_offset)
+    win = _Window(program, machine, options, FirChain(options.fir_delays), way,
+                  programmed_pulses(program, machine, way), None, np.ones(3, dtype=bool),
+                  _window_cone(program, options), shrinkable=False)
+    scale = np.ones(3)
+    plan = win.make_plan(win.pulses(scale), np.zeros(2), 0.0)
+    first = win.measure(plan, scale, 0, None, None)
+    slow = np.array([1.0, 1e10, 1.0])
+    long_plan = win.make_plan(win.pulses(slow), np.zeros(2), 0.0, plan)
+    with pytest.raises(FircncError) as raised:
+        win.measure(long_plan, slow, 0, None, None, first)
+    assert raised.value.line == 4 and "feed cut" in str(raised.value)  # the slowed move, X10 Y10

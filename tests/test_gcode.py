@@ -282,7 +282,7 @@ def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
     the fewest chords along it (brute force: one fewer is over). The unwind G0 C0 after C360,
     which keeps the tool vector, sweeps it round the 20 deg cone backwards; a 1 deg step stays
     one move; an endless axis takes the short way (C1 after C359)."""
-    from fircnc.gcode import ROTARY_CHORD_TOLERANCE, rotary_path
+    from fircnc.gcode import ROTARY_CHORD_TOLERANCE, ROTARY_RAPID_CHORD_TOLERANCE, rotary_path
     from fircnc.kinematics import forward_kinematics
 
     bc = load_machine("head-bc")
@@ -313,6 +313,16 @@ def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
     chords = len(rotary_path(bc, before, after, [3, 4]))
     assert chords > 1
     assert worst(before, after, chords) <= 1.05 * ROTARY_CHORD_TOLERANCE < worst(before, after, chords - 1)
+    # the unwind, a rapid: chords to ROTARY_RAPID_CHORD_TOLERANCE, the fewest
+    wound, unwound = np.radians([360.0, 20.0]), np.radians([0.0, 20.0])
+    assert len(unwind) == len(rotary_path(bc, wound, unwound, [3, 4], ROTARY_RAPID_CHORD_TOLERANCE))
+    assert worst(wound, unwound, len(unwind)) <= 1.05 * ROTARY_RAPID_CHORD_TOLERANCE < worst(wound, unwound,
+                                                                                            len(unwind) - 1)
+    # the chords of a turn in place keep the tip exactly, and a block in X Y Z ends exactly where it says
+    assert all(np.array_equal(prog.tip[k], prog.tip[k + 1]) for k in unwind)
+    assert prog.tip[unwind[0]][2] == 20.0 and prog.tip[retract[0] + 1][2] == 20.0
+    turn = parse_program(write_program(tmp_path, "G21 G90 G94\nG0 X0 Y0 Z4.7918 B20 C0\nG0 Z24.7918\nG0 C90\n"), bc)
+    assert (turn.tip[1:, 2] == 24.7918).all() and turn.move_count > 2  # (4.7918 + 20.0 is 24.791800000000002)
     assert len(rotary_path(bc, before, np.radians([1.0, 20.0]), [3, 4])) == 1  # a CAM step: one move
     ac = load_machine("trunnion-ac")  # C endless: C1 after C359 turns +2 deg, one move
     prog = parse_program(write_program(tmp_path, "G21 G90 G94\nG0 X0 Y0 Z10 A20 C359\nG1 X1 C1 F600\n"), ac)
