@@ -1581,7 +1581,8 @@ def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Progr
     out = (traj.joints < low - 1e-9) | (traj.joints > high + 1e-9)
     if not out.any():
         return
-    i, j = np.argwhere(out)[0]
+    j = int(np.argwhere(out)[0][1])  # the first joint out; its farthest sample (0.0577 deg over, not the
+    i = int(np.argmax(np.maximum(traj.joints[:, j] - high[j], low[j] - traj.joints[:, j])))  # first's 0.0000)
     first, stop = active_range(plan, traj.t[i:i + 1])
     move = int(min(max(stop[0] - 1, 0), len(plan.lines) - 1))
     joint = machine.joints[j]

@@ -331,6 +331,19 @@ def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
     assert np.isclose((azimuth[1] - azimuth[0]) % 360, 2.0) or np.isclose((azimuth[0] - azimuth[1]) % 360, 2.0)
 
 
+def test_a_joint_out_of_range_is_named_at_its_farthest(tmp_path):
+    """The range error gives the joint's farthest value beyond its range (not the first sample
+    out, a hair over: "110.0000 deg beyond 110 deg"): here B, programmed at its 100 deg limit on
+    head-bc while C turns, which the blended tool axis passes."""
+    from fircnc.pipeline import interpolate
+
+    text = "G21 G90 G94\nG0 X0 Y0 Z5 B100 C0\nG1 X5 C40 F1500\nX10 C80\nX15 C120\n"
+    with pytest.raises(FircncError) as raised:
+        interpolate(write_program(tmp_path, text), "head-bc")
+    value = float(str(raised.value).split(": ")[-1].split(" deg")[0])
+    assert "joint B leaves its range" in str(raised.value) and value > 100.0005
+
+
 def test_a_posted_unwind_plans_from_the_programmed_angles(tmp_path):
     """The unwind program starts at the programmed C0 and winds 0 -> 360, back to 0 and to 360
     again, inside C's range (the unwind dropped as a zero-length move, the plan started at
