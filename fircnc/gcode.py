@@ -619,7 +619,9 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             raise fail(f"{texts}: the tool vector is zero")
         axis = vec / norm
     q = None
-    before = np.array([math.radians(state.rotary[name]) for name in rotary_names]) if state.rotary_known else None
+    # the rotary joints of the last waypoint, where programmed (the start of a move in angles)
+    before = np.array([math.radians(state.rotary[name]) for name in rotary_names]) \
+        if has_rotary and state.rotary_known else None
     if has_rotary:
         q = np.zeros(len(machine.joints))
         low, high = machine.ranges()
@@ -639,7 +641,7 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
 
     rapid = state.motion == 0.0
     feed, duration = (math.nan, math.nan) if rapid else _feed_of(state, values[moved[0]][1], fail)
-    if has_rotary and before is not None and out.tip:  # (the first point has no move to it)
+    if before is not None and out.tip:  # (the first point has no move to it)
         rot = list(rotary_names.values())
         joints = rotary_path(machine, before, q[rot], rot,
                              ROTARY_RAPID_CHORD_TOLERANCE if state.motion == 0.0 else ROTARY_CHORD_TOLERANCE)

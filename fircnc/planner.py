@@ -1474,11 +1474,12 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
     for _ in range(REFINE_TRIES):
         plan = accepted.measured.plan
         lower = np.maximum(over_at, 1.0)
-        room = free_move & (scale > REFINE_GAP * lower) & (accepted.over.max(axis=1) < REFINE_BELOW)
+        worst = accepted.over.max(axis=1)
+        room = free_move & (scale > REFINE_GAP * lower) & (worst < REFINE_BELOW)
         enough = REFINE_GAIN * (plan.duration - plan.start[0])
         if trial_scale is None:
             half_way = np.where(room, np.sqrt(scale * lower), scale)
-            trial_scale = np.maximum(half_way, np.where(room, scale * accepted.over.max(axis=1) / REFINE_AIM, scale))
+            trial_scale = np.maximum(half_way, np.where(room, scale * worst / REFINE_AIM, scale))
             if _gain(plan, scale, trial_scale) < enough:  # too little to measure: half-way as the bracket says
                 trial_scale = half_way
         if _gain(plan, scale, trial_scale) < enough:
@@ -1581,8 +1582,8 @@ def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Progr
     out = (traj.joints < low - 1e-9) | (traj.joints > high + 1e-9)
     if not out.any():
         return
-    j = int(np.argwhere(out)[0][1])  # the first joint out; its farthest sample (0.0577 deg over, not the
-    i = int(np.argmax(np.maximum(traj.joints[:, j] - high[j], low[j] - traj.joints[:, j])))  # first's 0.0000)
+    j = int(np.argwhere(out)[0][1])  # the first joint out, named at its farthest sample (not the first)
+    i = int(np.argmax(np.maximum(traj.joints[:, j] - high[j], low[j] - traj.joints[:, j])))
     first, stop = active_range(plan, traj.t[i:i + 1])
     move = int(min(max(stop[0] - 1, 0), len(plan.lines) - 1))
     joint = machine.joints[j]

@@ -46,8 +46,8 @@ POSE_SCHEMA = {
             "orientation": {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}}},
     },
 }
-FORMAT_THREADS = 2  # number formatting tasks at once (the target machine has 2 cores)
 SCENE_SCHEMA = {"title": "foxglove.SceneUpdate", "description": "Programmed tool-tip path, m", "type": "object"}
+FORMAT_THREADS = 2  # number formatting tasks at once (the target machine has 2 cores)
 
 
 def si_scale(machine: Machine) -> np.ndarray:
