@@ -90,3 +90,60 @@ def test_point_spaced_programs_merged_stay_within_bounds_of_the_program_as_writt
     program, machine, options, result = _planned(tmp_path, name, text, position_tolerance=tolerance)
     assert result.plan.pulse.size < program.move_count or program.move_count <= 5
     assert_within_bounds(result.trajectory, program, machine, options)
+
+
+@st.composite
+def programs_in_angles(draw, machine):
+    """A posted program in rotary angles for ``machine``: CAM steps (tip 0.05-3 mm, each angle by
+    up to 8 deg), index moves between retracts (each angle by up to 120 deg) and unwinds (an
+    axis by a whole turn, where its range allows), every angle 5 deg inside a limited range."""
+    idx = [i for i, j in enumerate(machine.joints) if j.is_rotary]
+    low, high = machine.ranges()
+    lo = [np.degrees(low[i]) + 5 if np.isfinite(low[i]) else -400.0 for i in idx]
+    hi = [np.degrees(high[i]) - 5 if np.isfinite(high[i]) else 400.0 for i in idx]
+    names = [machine.joints[i].name for i in idx]
+
+    def words(angles):
+        return " ".join(f"{n}{a:.3f}" for n, a in zip(names, angles))
+
+    angles = [draw(st.floats(max(l, -30.0), min(h, 30.0))) for l, h in zip(lo, hi)]
+    tip = np.array([0.0, 0.0, 5.0])
+    lines = ["G21 G90 G94", f"G0 X0 Y0 Z5 {words(angles)}", f"G1 Z0 F{draw(st.sampled_from([600, 1500, 3000]))}"]
+    for _ in range(draw(st.integers(2, 6))):
+        kind = draw(st.sampled_from(["step", "step", "index", "unwind"]))
+        if kind == "step":
+            tip = tip + np.array([draw(st.floats(-3, 3)), draw(st.floats(-3, 3)), draw(st.floats(-0.5, 0.5))])
+            angles = [float(np.clip(a + draw(st.floats(-8, 8)), l, h)) for a, l, h in zip(angles, lo, hi)]
+            lines.append(f"G1 X{tip[0]:.4f} Y{tip[1]:.4f} Z{tip[2]:.4f} {words(angles)}")
+        elif kind == "index":
+            angles = [float(np.clip(a + draw(st.floats(-120, 120)), l, h)) for a, l, h in zip(angles, lo, hi)]
+            lines += [f"G0 Z{tip[2] + 20:.4f}", f"G0 {words(angles)}", f"G1 Z{tip[2]:.4f}"]
+        else:
+            k = draw(st.integers(0, len(angles) - 1))
+            turn = 360.0 if angles[k] + 360.0 <= hi[k] else -360.0
+            if lo[k] <= angles[k] + turn <= hi[k]:
+                angles[k] += turn
+                lines += [f"G0 Z{tip[2] + 20:.4f}", f"G0 {words(angles)}", f"G1 Z{tip[2]:.4f}"]
+    return "\n".join(lines) + "\nM30\n"
+
+
+@pytest.mark.parametrize("name", sorted(MACHINES))
+@settings(max_examples=5, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(data=st.data(), mode=st.sampled_from(["corner", "contour"]), window=st.sampled_from([3, 400]))
+def test_random_programs_in_rotary_angles_within_bounds(tmp_path, name, data, mode, window):
+    """Moves in rotary angles follow their joint path (chords): every sample within bounds of
+    the program as parsed, the motion ending on the last waypoint and starting at the programmed
+    angles (winds, unwinds and index moves after it included), unless the start is within 0.1 rad
+    of a singularity, where the free axis is bridged (see the README's Kinematics)."""
+    from fircnc.kinematics import forward_kinematics, rotary_solutions
+
+    text = data.draw(programs_in_angles(MACHINES[name]))
+    program, machine, options, result = _planned(tmp_path, name, text, tolerance_mode=mode, window=window)
+    traj = result.trajectory
+    assert_within_bounds(traj, program, machine, options)
+    np.testing.assert_allclose(traj.tip[-1], program.tip[-1], atol=1e-9)
+    start_axis = forward_kinematics(machine, program.start_joints[None])[1]
+    if not rotary_solutions(machine, start_axis, 0.1)[1].any():
+        rotary = machine.rotary_mask
+        np.testing.assert_allclose(traj.joints[0, rotary], program.start_joints[rotary], atol=1e-9)
