@@ -32,7 +32,7 @@ from fircnc.kinematics import (BRIDGE_STENCIL, UnreachableError, bridge_reach, f
                                linear_solve, rotary_solutions)
 from fircnc.machine import Machine
 from fircnc.planner import (FixedPrefix, PlanOptions, StuckSeam, WindowPlan, WindowTooLong, plan_window,
-                             programmed_pulses, waypoints_pq)
+                             programmed_pulses, waypoints_pq, window_cone)
 from fircnc.measure import angle_between
 from fircnc.rows import unit_rows
 from fircnc.pole_turns import start_turn
@@ -245,7 +245,8 @@ def stream_plan(pieces: Iterable[Program], machine: Machine, options: PlanOption
         return
     block = next(blocks)
     programmed = linear_solve(machine, first.start_joints[None], first.tip[:1])[0]
-    turn = start_turn(machine, first.tip[0], programmed, block.joints[0], options.servo_rate)
+    turn = start_turn(machine, first.tip[0], programmed, block.joints[0], options.servo_rate,
+                      window_cone(program_slice(first, 0, min(first.move_count, options.window)), options))
     if not len(turn):
         yield block
         yield from blocks

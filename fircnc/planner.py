@@ -1148,7 +1148,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     if not options.pole_turns:
         return _plan_window(program, *args)
     frozen = 0 if fixed is None else len(fixed.pulse)
-    turns = pole_turn_costs(program, machine, _window_cone(program, options), options.tool_offset,
+    turns = pole_turn_costs(program, machine, window_cone(program, options), options.tool_offset,
                             free_from=max(frozen - 1, 0))
     delay = FirChain(options.fir_delays).total_delay
     estimated = turns.dwells(delay, TURN_GAIN)
@@ -1191,7 +1191,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     raise failed[0]
 
 
-def _window_cone(program: Program, options: PlanOptions) -> float:
+def window_cone(program: Program, options: PlanOptions) -> float:
     """The singular cone (rad) of the window, from the orientation tolerances in force."""
     return options.cone(np.append(np.where(np.isnan(program.orientation_tolerance), options.orientation_tolerance,
                                            program.orientation_tolerance), options.orientation_tolerance))
@@ -1215,7 +1215,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
     rate = options.servo_rate
     moves = program.move_count
     frozen = 0 if fixed is None else len(fixed.pulse)
-    cone = _window_cone(program, options)
+    cone = window_cone(program, options)
     way = waypoints_pq(program, options.tool_offset)
     free_move = np.arange(moves) >= frozen
     free_corner = np.arange(moves - 1) >= frozen - 1

@@ -18,8 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from fircnc.gcode import Program
-from fircnc.kinematics import (UnreachableError, forward_kinematics, inverse_kinematics, linear_solve,
-                               rotary_solutions)
+from fircnc.kinematics import (UnreachableError, bridge_reach, forward_kinematics, inverse_kinematics,
+                               linear_solve, rotary_solutions)
+from fircnc.measure import angle_between
 from fircnc.machine import Machine
 from fircnc.rows import true_runs
 
@@ -149,25 +150,29 @@ def pole_turn_costs(program: Program, machine: Machine, cone: float, tool_offset
 
 
 def start_turn(machine: Machine, tip: np.ndarray, programmed: np.ndarray, planned: np.ndarray,
-               rate: float) -> np.ndarray:
+               rate: float, cone: float = 0.0) -> np.ndarray:
     """Joints (N, n; mm, rad) of the turn at rest at the program's start from the ``programmed``
     joints to the ``planned`` first joints of its motion, sampled at ``rate`` Hz from the first
     (t = 0) to the one before ``planned``; (0, n) where there is nothing to turn.
 
     At a singular first tool axis (the vertical of an A/C table) the program's rotary angles
     (``G0 A0 C0``) leave the free axis where the program put it, and the planned motion takes it
-    from where its bridge starts: the free axis turns between them with the tool tip held on
-    ``tip`` (mm; the linear joints follow) and the tool axis on the pole, a quintic smoothstep
-    in time within the joint limits (:func:`quintic_turn_time`, ``TURN_MARGIN`` over it). Only a
-    turn of the free axis alone: elsewhere the programmed and planned joints are the same pose
-    only where they are equal (the planned motion already starts from the programmed branch)."""
+    from where its bridge starts: the rotary axes turn between them with the tool tip held on
+    ``tip`` (mm; the linear joints follow), a quintic smoothstep in time within the joint limits
+    (:func:`quintic_turn_time`, ``TURN_MARGIN`` over it). So too where the programmed axis is
+    within the bridge's reach of a singularity for the window's ``cone`` (rad) and the planned
+    one within twice the cone of it, the bridge's share of the tolerance (B0.5 C0 on a B/C table
+    whose bridge starts the motion at C-0.26 deg: both axes turn, the tool axis by under the
+    cone; the motion jumped there at t = 0 before). Elsewhere the programmed and planned joints
+    are the same pose only where they are equal (the planned motion already starts from the
+    programmed branch)."""
     rot = np.where(machine.rotary_mask)[0]
     turn = planned[rot] - programmed[rot]
-    moving = np.abs(turn) > 1e-9
-    if moving.sum() != 1:
+    if not (np.abs(turn) > 1e-9).any():
         return np.empty((0, len(programmed)))
-    _, free, _ = rotary_solutions(machine, forward_kinematics(machine, programmed[None])[1])
-    if not free[0, 0, np.argmax(moving)]:
+    axes = forward_kinematics(machine, np.stack([programmed, planned]))[1]
+    _, free, _ = rotary_solutions(machine, axes[:1], bridge_reach(cone))
+    if not free[0, 0].any() or angle_between(axes[:1], axes[1:])[0] > 2.0 * cone + 1e-12:
         return np.empty((0, len(programmed)))
 
     def path(s: np.ndarray) -> np.ndarray:

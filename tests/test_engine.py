@@ -563,7 +563,7 @@ def test_a_plan_too_long_to_sample_is_refused_when_resampled_too(tmp_path):
     numpy for 44 trillion ticks (MemoryError)."""
     from fircnc.errors import FircncError
     from fircnc.fir import FirChain
-    from fircnc.planner import PlanOptions, _Window, _window_cone, programmed_pulses, waypoints_pq
+    from fircnc.planner import PlanOptions, _Window, programmed_pulses, waypoints_pq, window_cone
 
     machine = load_machine("trunnion-ac")
     program = parse_program(write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 F1200\nX10\nX10 Y10\nX20 Y10\n"),
@@ -572,7 +572,7 @@ def test_a_plan_too_long_to_sample_is_refused_when_resampled_too(tmp_path):
     way = waypoints_pq(program, options.tool_offset)
     win = _Window(program, machine, options, FirChain(options.fir_delays), way,
                   programmed_pulses(program, machine, way), None, np.ones(3, dtype=bool),
-                  _window_cone(program, options), shrinkable=False)
+                  window_cone(program, options), shrinkable=False)
     scale = np.ones(3)
     plan = win.make_plan(win.pulses(scale), np.zeros(2), 0.0)
     first = win.measure(plan, scale, 0, None, None)

@@ -315,3 +315,28 @@ def test_a_feed_that_does_not_answer_is_given_up_for_the_turns_at_rest(monkeypat
     result = plan_program(program, machine, options)
     assert max(longest) < 300_000
     assert_within_bounds(result.trajectory, program, machine, options)
+
+
+def test_programmed_angles_beside_a_singularity_are_where_the_motion_starts(tmp_path):
+    """``G0 B0.5 C0`` on trunnion-bc-offset: a tool axis 0.5 deg from the vertical, inside the
+    cone where the free C axis is bridged. The motion starts at the programmed B0.5 C0 (it began
+    at C-5.5 deg before, a jump at t = 0, as B differed too and only a turn of the free axis
+    alone was made) and both axes turn at rest, the tool tip held on the first point and the
+    tool axis within twice the cone of the programmed one, within every joint limit."""
+    from fircnc.pipeline import interpolate
+
+    machine = load_machine("trunnion-bc-offset")
+    path = write_program(tmp_path, "G21 G90 G94\nG0 X0 Y0 Z5 B0.5 C0\nG1 Z0 F1500\nG1 X3 Y1 Z0.2 B2 C-40\n"
+                                   "G1 X6 Y1 Z0 B6 C-60\nX9 Y3 B10 C-70\n")
+    it = interpolate(path, machine)
+    joints, options = it.trajectory.joints, it.options
+    np.testing.assert_allclose(joints[0, 3:], np.radians([0.5, 0.0]), atol=1e-12)
+    n = int(round(it.summary.start_turn * options.servo_rate))
+    assert n > 1
+    tip, axis = forward_kinematics(machine, joints[:n])
+    assert np.abs(tip - it.program.tip[0]).max() < 1e-9
+    cone = options.cone(np.array([options.orientation_tolerance]))
+    assert np.arccos(np.clip(axis @ it.program.axis[0], -1, 1)).max() <= 2 * cone + 1e-9
+    padded = np.concatenate([np.repeat(joints[:1], 3, axis=0), joints])  # at rest before the start
+    assert fd_ratios(padded * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    assert_within_bounds(it.trajectory, it.program, machine, options)
