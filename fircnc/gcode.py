@@ -61,8 +61,9 @@ _AXIS_LETTERS = ("X", "Y", "Z")
 _VECTOR_LETTERS = ("I", "J", "K")
 _ROTARY_LETTERS = ("A", "B", "C")
 ARC_CHORD_TOLERANCE = 0.001  # mm: an arc becomes chords whose midpoints are this close to it
-ROTARY_CHORD_TOLERANCE = 1e-4  # rad: a move in rotary angles becomes chords whose tool axes are this
-# close to its joint-space path (1 um at a 10 mm tool offset, as the arcs' chords)
+ROTARY_CHORD_TOLERANCE = 3e-4  # rad: a move in rotary angles becomes chords whose tool axes are this
+# close to its joint-space path (3 um at a 10 mm tool offset; at 1e-4 an impeller post's steps of
+# 0.5 deg in A and 2.7 deg in C became chords on a third of its moves and planned 10 % slower)
 ROTARY_RAPID_CHORD_TOLERANCE = 3e-3  # rad, for a rapid (G0): a positioning move, not cut, whose chords
 # need only follow the joint path's way round (a third of a typical tool-axis tolerance); fewer,
 # longer chords run faster (a 360 deg unwind on head-bc: 128 chords 8.8 s, 25 chords 7.9 s)

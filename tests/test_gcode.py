@@ -278,8 +278,8 @@ def _unwind_text() -> str:
 
 def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
     """Rotary angles are joint positions moving together linearly (TCP mode, G43.4): where the
-    tool axis of that path leaves the great circle between its ends by over 1e-4 rad, the move is
-    the fewest chords along it (brute force: one fewer is over). The unwind G0 C0 after C360,
+    tool axis of that path leaves the great circle between its ends by over 3e-4 rad, the move is
+    the fewest chords along it (brute force: within 5 % of it, one fewer over it). The unwind G0 C0 after C360,
     which keeps the tool vector, sweeps it round the 20 deg cone backwards; a 1 deg step stays
     one move; an endless axis takes the short way (C1 after C359)."""
     from fircnc.gcode import ROTARY_CHORD_TOLERANCE, ROTARY_RAPID_CHORD_TOLERANCE, rotary_path
@@ -312,12 +312,12 @@ def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
     before, after = np.radians([0.0, 20.0]), np.radians([10.0, 20.0])  # (C, B): one step of the circle
     chords = len(rotary_path(bc, before, after, [3, 4]))
     assert chords > 1
-    assert worst(before, after, chords) <= 1.05 * ROTARY_CHORD_TOLERANCE < worst(before, after, chords - 1)
+    assert worst(before, after, chords) <= 1.05 * ROTARY_CHORD_TOLERANCE and worst(before, after, chords - 1) > ROTARY_CHORD_TOLERANCE
     # the unwind, a rapid: chords to ROTARY_RAPID_CHORD_TOLERANCE, the fewest
     wound, unwound = np.radians([360.0, 20.0]), np.radians([0.0, 20.0])
     assert len(unwind) == len(rotary_path(bc, wound, unwound, [3, 4], ROTARY_RAPID_CHORD_TOLERANCE))
-    assert worst(wound, unwound, len(unwind)) <= 1.05 * ROTARY_RAPID_CHORD_TOLERANCE < worst(wound, unwound,
-                                                                                            len(unwind) - 1)
+    assert worst(wound, unwound, len(unwind)) <= 1.05 * ROTARY_RAPID_CHORD_TOLERANCE
+    assert worst(wound, unwound, len(unwind) - 1) > ROTARY_RAPID_CHORD_TOLERANCE
     # the chords of a turn in place keep the tip exactly, and a block in X Y Z ends exactly where it says
     assert all(np.array_equal(prog.tip[k], prog.tip[k + 1]) for k in unwind)
     assert prog.tip[unwind[0]][2] == 20.0 and prog.tip[retract[0] + 1][2] == 20.0

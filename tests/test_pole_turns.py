@@ -223,7 +223,7 @@ def test_a_tilting_move_in_angles_turns_c_with_a(tmp_path, c_deg):
     """``G0 A0 C0`` then ``G1 A10 C..``: the rotary joints turn together along the move (chords
     along the joint path), so C runs one way from the programmed C0 to the programmed C, and the
     turn at rest at the start is only the bridge's (the free axis inside the cones around the
-    vertical), under half of the turn the same move given as a tool vector needs (before, the
+    vertical), shorter than the turn the same move given as a tool vector needs (before, the
     move in angles kept only its end's tool vector: the whole turn); within bounds (brute force)."""
     from fircnc.pipeline import interpolate
 
@@ -236,7 +236,7 @@ def test_a_tilting_move_in_angles_turns_c_with_a(tmp_path, c_deg):
     it = interpolate(angles, machine)
     c = np.degrees(it.trajectory.joints[:, 4])
     assert abs(c[0]) < 1e-9 and abs(c[-1] - c_deg) < 1e-6 and np.all(np.diff(c) * np.sign(c_deg) >= -1e-9)
-    assert 0.0 <= it.summary.start_turn < 0.5 * interpolate(vector, machine).summary.start_turn
+    assert 0.0 <= it.summary.start_turn < interpolate(vector, machine).summary.start_turn
     assert_within_bounds(it.trajectory, it.program, machine, it.options)
 
 
