@@ -162,8 +162,11 @@ def start_turn(machine: Machine, tip: np.ndarray, programmed: np.ndarray, planne
     (:func:`quintic_turn_time`, ``TURN_MARGIN`` over it). So too where the programmed axis is
     within the bridge's reach of a singularity for the window's ``cone`` (rad) and the planned
     one within twice the cone of it, the bridge's share of the tolerance (B0.5 C0 on a B/C table
-    whose bridge starts the motion at C-0.26 deg: both axes turn, the tool axis by under the
-    cone; the motion jumped there at t = 0 before). Elsewhere the programmed and planned joints
+    whose bridge starts the motion at C-5.5 deg: both axes turn, the tool axis by under the
+    cone; the motion jumped there at t = 0 before), where the turn's tool axis stays within twice
+    the cone of the programmed one throughout (A-2.2 C20 to the other branch's A2.2 C-160
+    through the vertical swept it 0.039 rad away, over a 0.03 rad tolerance: the motion still
+    starts on the planned branch there). Elsewhere the programmed and planned joints
     are the same pose only where they are equal (the planned motion already starts from the
     programmed branch)."""
     rot = np.where(machine.rotary_mask)[0]
@@ -180,7 +183,11 @@ def start_turn(machine: Machine, tip: np.ndarray, programmed: np.ndarray, planne
         q[:, rot] += s[:, None] * turn
         return linear_solve(machine, q, np.repeat(tip[None], len(s), axis=0))
 
-    seconds = _turn_time(path(np.linspace(0.0, 1.0, TURN_POINTS)), machine.limit_table())
+    points = path(np.linspace(0.0, 1.0, TURN_POINTS))
+    swept = angle_between(forward_kinematics(machine, points)[1], np.repeat(axes[:1], len(points), axis=0))
+    if swept.max() > 2.0 * cone + 1e-12:  # (a turn between branches through the pole: the plan jumps instead)
+        return np.empty((0, len(programmed)))
+    seconds = _turn_time(points, machine.limit_table())
     ticks = max(int(np.ceil(seconds * rate)), 1)
     u = np.arange(ticks) / ticks
     return path(u * u * u * (10.0 + u * (6.0 * u - 15.0)))

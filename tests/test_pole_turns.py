@@ -340,3 +340,23 @@ def test_programmed_angles_beside_a_singularity_are_where_the_motion_starts(tmp_
     padded = np.concatenate([np.repeat(joints[:1], 3, axis=0), joints])  # at rest before the start
     assert fd_ratios(padded * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
     assert_within_bounds(it.trajectory, it.program, machine, options)
+
+
+def test_no_start_turn_through_the_pole_between_branches(tmp_path):
+    """``G0 A-2.237 C20.214`` (0.039 rad from the vertical, inside the bridge's reach) where the
+    planned motion starts on the other branch (A+2.2, C turned 180 deg): turning both axes at
+    rest would sweep the tool axis through the vertical, 0.039 rad from the programmed one, over
+    the 0.03 rad tolerance (a random program in angles, found out of bounds by the brute-force
+    checker). The turn is made only where its tool axis stays within twice the cone; the
+    program plans within bounds."""
+    from fircnc.pipeline import interpolate
+
+    machine = load_machine("trunnion-ac")
+    path = write_program(tmp_path, "G21 G90 G94\nG0 X0 Y0 Z5 A-2.237 C20.214\nG1 Z0 F600\n"
+                                   "G1 X0.1288 Y0.2554 Z4.9737 A-3.074 C18.901\n"
+                                   "G1 X0.6879 Y3.0232 Z5.3860 A-3.324 C22.576\nG0 Z25.3860\nG0 C382.576\n"
+                                   "G1 Z5.3860\nG1 X0.5604 Y3.3519 Z5.3720 A-4.001 C382.670\n"
+                                   "G1 X0.1352 Y-3.4559 Z5.8178 A-4.273 C380.756\nG0 Z25.8178\nG0 A-30 C400\n"
+                                   "G1 Z5.8178\nG1 X0.1136 Y-3.4927 Z5.8247 A-30 C400\n")
+    it = interpolate(path, machine)
+    assert_within_bounds(it.trajectory, it.program, machine, it.options)
