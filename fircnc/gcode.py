@@ -691,6 +691,14 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
         q[:, rotary] = before + s[:, None] * turn
         return q
 
+    # the tool axis turns at most sum|turn| per unit of the move's parameter and bends by at most
+    # its square: it stays within sum|turn|^2 / 8 of its chord, as the great circle does, so
+    # within a quarter of that square of the great circle (CAM steps: no kinematics to evaluate)
+    if float(np.abs(turn).sum()) ** 2 / 4.0 <= tolerance:
+        out = joints_at(np.ones(1))
+        out[0, rotary] = after
+        return list(out)
+
     def deviation(n: int) -> float:
         ends = forward_kinematics(machine, joints_at(np.arange(n + 1) / n))[1]
         middle = forward_kinematics(machine, joints_at((np.arange(n) + 0.5) / n))[1]
