@@ -356,3 +356,32 @@ def test_a_posted_unwind_plans_from_the_programmed_angles(tmp_path):
     low = np.where(c < 1.0)[0]
     assert low.min() == 0 and (np.diff(c) < -1e-6).any() and (c[low.max():] > -1e-6).all()
     assert it.summary.tip_error <= it.options.position_tolerance and it.summary.axis_error <= it.options.orientation_tolerance
+
+
+@pytest.mark.parametrize("name", ["trunnion-ac", "head-bc", "nutating-45", "mixed-bc", "trunnion-bc-offset"])
+def test_small_rotary_turns_stay_one_move_within_the_tolerance(name):
+    """Turns whose sum is within the bound (sum^2 / 4 <= tolerance) stay one move without the
+    kinematics being evaluated: by brute force (the joint path's tool axis sampled finely,
+    its angle to the plane of the great circle through its ends) each stays within the chord
+    tolerance, on every machine, from random angles."""
+    from fircnc.gcode import ROTARY_CHORD_TOLERANCE, rotary_path
+    from fircnc.kinematics import forward_kinematics
+
+    machine = load_machine(name)
+    rot = [i for i, j in enumerate(machine.joints) if j.is_rotary]
+    rng = np.random.default_rng(3)
+    limit = 2.0 * np.sqrt(ROTARY_CHORD_TOLERANCE)
+    for _ in range(200):
+        before = rng.uniform(-1.5, 1.5, 2)
+        turn = rng.normal(size=2)
+        turn *= rng.uniform(0.5, 1.0) * limit / np.abs(turn).sum()
+        assert len(rotary_path(machine, before, before + turn, rot)) == 1
+        s = np.linspace(0.0, 1.0, 201)
+        q = np.zeros((len(s), len(machine.joints)))
+        q[:, rot] = before + s[:, None] * turn
+        axes = forward_kinematics(machine, q)[1]
+        normal = np.cross(axes[0], axes[-1])
+        if np.linalg.norm(normal) < 1e-12:
+            continue
+        normal /= np.linalg.norm(normal)
+        assert np.abs(np.arcsin(np.clip(axes @ normal, -1, 1))).max() <= ROTARY_CHORD_TOLERANCE
