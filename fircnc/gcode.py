@@ -19,6 +19,8 @@ import numpy as np
 from fircnc.errors import FircncError
 from fircnc.kinematics import forward_kinematics
 from fircnc.machine import Machine
+from fircnc.measure import angle_between
+from fircnc.rows import row_norm
 
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)")
 _SIEMENS_VECTOR = re.compile(r"([ABC])3\s*=", re.IGNORECASE)
@@ -645,16 +647,18 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
     if before is not None and out.tip:  # (the first point has no move to it)
         rot = list(rotary_names.values())
         joints = rotary_path(machine, before, q[rot], rot,
-                             ROTARY_RAPID_CHORD_TOLERANCE if state.motion == 0.0 else ROTARY_CHORD_TOLERANCE)
+                             ROTARY_RAPID_CHORD_TOLERANCE if rapid else ROTARY_CHORD_TOLERANCE)
         if len(joints) > 1:
             counts["moves in rotary angles as chords along the joint path"] += 1
     else:
         joints = [q]
+    # the chords' axes from their joints; the block's own end point and axis, exactly, for the last
+    chord_axes = forward_kinematics(machine, np.array(joints[:-1]))[1] if len(joints) > 1 else []
     added = False
     for k, chord_joints in enumerate(joints, start=1):
-        last = k == len(joints)  # the block's own end point and axis, exactly
+        last = k == len(joints)
         chord_tip = tip if last else state.tip + (k / len(joints)) * (tip - state.tip)
-        chord_axis = axis if last else forward_kinematics(machine, chord_joints[None, :])[1][0]
+        chord_axis = axis if last else chord_axes[k - 1]
         added |= out.add(chord_tip, chord_axis, line, feed, duration / len(joints), rapid, state, chord_joints)
     if added:
         counts["blocks with motion"] += 1
@@ -702,12 +706,10 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
     def deviation(n: int) -> float:
         ends = forward_kinematics(machine, joints_at(np.arange(n + 1) / n))[1]
         middle = forward_kinematics(machine, joints_at((np.arange(n) + 0.5) / n))[1]
-        chord = ends[:-1] + ends[1:]
-        norm = np.linalg.norm(chord, axis=1)
-        if (norm < 1e-9).any():  # a chord between opposite axes: no great circle to follow
+        chord = ends[:-1] + ends[1:]  # towards each chord's great-circle midpoint
+        if (row_norm(chord) < 1e-9).any():  # a chord between opposite axes: no great circle to follow
             return math.inf
-        cos = np.einsum("ij,ij->i", chord / norm[:, None], middle)
-        return float(np.arccos(np.clip(cos, -1.0, 1.0)).max())
+        return float(angle_between(chord, middle).max())
 
     n = 1
     while deviation(n) > tolerance and n < ROTARY_CHORDS_MAX:
