@@ -584,7 +584,10 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         rot_excess = (np.maximum(low[rot] - q[:, rot], 0) + np.maximum(q[:, rot] - high[rot], 0)).max()
         # after a history both labels share it: the branch that continues it has no jump
         jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
-        candidates.append(((rot_excess > 1e-9, jump > 0.5, rot_excess, float(np.abs(q[0, rot] - home[rot]).sum())), q))
+        # (an excess within the 1e-9 of rounding is none: an axis programmed at the end of its range
+        # is not pushed onto the other solution, far from the programmed start, by 1e-14 rad)
+        rot_excess = rot_excess if rot_excess > 1e-9 else 0.0
+        candidates.append(((rot_excess > 0.0, jump > 0.5, rot_excess, float(np.abs(q[0, rot] - home[rot]).sum())), q))
     candidates.sort(key=lambda c: c[0])
     best, best_key = None, None
     for rotary_key, q in candidates:
@@ -592,9 +595,10 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         if h:
             q[:h] = history
         excess = (np.maximum(low - q, 0) + np.maximum(q - high, 0)).max()
-        key = (excess > 1e-9, rotary_key[1], excess, rotary_key[3])
+        excess = excess if excess > 1e-9 else 0.0
+        key = (excess > 0.0, rotary_key[1], excess, rotary_key[3])
         if best_key is None or key < best_key:
             best, best_key = q, key
-        if excess <= 1e-9:  # in range and first by the rotary key: the other cannot beat it
+        if excess == 0.0:  # in range and first by the rotary key: the other cannot beat it
             break
     return (best, bridged) if return_bridged else best

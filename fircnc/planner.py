@@ -49,11 +49,12 @@ CURVE_TURN = 0.25  # rad: a sample out of tolerance whose corners all turn at mo
 TOLERANCE_SHRINK = 0.98  # a sample r times over its tolerance: its corners or moves by this / r^(1/2)
 OWN_STOP_GIVE_UP = 4.0  # the own-filter exact stop is given up where a step's plan is this many blends long
 STOP_TRIES = 6  # measurements of that exact stop in sequence, each stretching the moves over a limit
-REFINE_TRIES = 3  # measured trials of speeding up moves the repair cut deeper than needed
+REFINE_TRIES = 4  # measured trials of speeding up moves the repair cut deeper than needed
 REFINE_GAP = 1.05  # a move is sped up while its scale is this far above the programmed feed or its last cut
 REFINE_BELOW = 0.9  # and its worst joint ratio in the accepted plan below this
 REFINE_GAIN = 0.01  # a trial is measured only where it would shorten the window by this share
 REFINE_AIM = 0.95  # and no faster than its worst ratio there says (the ratios follow the feed linearly, Eq. 15)
+REFINE_RAMP = 1.5  # and at most this many times as much as its neighbour across a blended corner
 
 
 @dataclass(frozen=True)
@@ -1465,8 +1466,11 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
     feed or the scale ``over_at`` last cut, but no further than their worst ratio in the accepted
     plan says (``REFINE_AIM``: the ratios of blended moves follow the feed linearly, Eq. 15; a
     chord of a rapid turn at 17 % of its limits went 33x faster at once, 2.6x over), each trial
-    measured whole and kept only within every bound; moves out of bounds in a trial go back and
-    narrow their bracket. Where the ratios allow too little to be worth a trial (``REFINE_GAIN``;
+    measured whole and kept only within every bound, the speed-ups ramped across blended corners
+    (:func:`_ramped`). A sped-up move over a limit in a trial is cut as a neighbour over one is
+    (Eq. 15), but at least half-way back (log scale) and never below the accepted feed; one out of
+    tolerance goes back; both narrow their bracket (going back whole, the unwind's end chords
+    failed trial after trial, one chord further in each time). Where the ratios allow too little to be worth a trial (``REFINE_GAIN``;
     a move's worst ratio may be its neighbour's), half-way as before. ``shrink`` (K-1) is
     the repair's overlap factor, ``repair_order`` (K, 3) the answer each move showed."""
     free_move = run.win.free_move
@@ -1485,6 +1489,7 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
         if _gain(plan, scale, trial_scale) < enough:
             break
         tries += 1
+        trial_scale = _ramped(scale, trial_scale, run.free_corner & (run.corner_pos > 0) & (run.corner_ori > 0))
         trial_pulse = run.win.pulses(trial_scale)
         trial_timed = run.retime(trial_pulse, timed, timed_pulse)
         sped = trial_scale < scale
@@ -1502,13 +1507,42 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
             # out of tolerance where nothing was sped up (or slower as a whole): all go half-way back
             over_at, trial_scale = np.where(sped, trial_scale, over_at), None
             continue
-        # a sped-up move out of bounds goes back; a neighbour just over a limit is cut a little
-        back = sped & (limit_bad | tolerance_bad)
-        over_at = np.where(back, trial_scale, over_at)
-        cut = limit_bad & ~sped & free_move
+        # a sped-up move out of tolerance goes back, one over a limit at least half-way (log scale);
+        # a neighbour just over a limit is cut a little
+        back = sped & tolerance_bad
+        over_at = np.where(sped & (limit_bad | tolerance_bad), trial_scale, over_at)
+        cut = limit_bad & ~back & free_move
         alpha = np.where(cut, feed_scale_step(trial.over, repair_order, min_step=1.003), 1.0)
-        trial_scale = np.where(back, scale, trial_scale * alpha)
+        cut_back = np.minimum(np.maximum(trial_scale * alpha, np.sqrt(scale * trial_scale)), scale)
+        trial_scale = np.where(back, scale, np.where(sped & limit_bad, cut_back, trial_scale * alpha))
     return accepted, scale, timed, tries
+
+
+def _ramped(scale: np.ndarray, trial_scale: np.ndarray, blended: np.ndarray) -> np.ndarray:
+    """``trial_scale`` (K) with each move's speed-up over ``scale`` (K) at most ``REFINE_RAMP``
+    times its neighbour's across a blended corner (``blended``, K-1; a move not sped up counts as
+    1), forwards and then backwards: blended moves' feeds step up in a ramp. A move sped up by
+    3.2x beside one at its limits leaves a velocity step between them that the filters turn into
+    a jerk 2.3x over (the chords of a 360 deg unwind: every trial then failed where the sweep
+    starts, one chord further in at each try, and the circles blended with it ran at 1/2.3 of
+    their feed)."""
+    asked = np.log(scale / trial_scale)
+    step = float(np.log(REFINE_RAMP))
+    chain = np.concatenate([[0], np.cumsum(~blended)])  # moves joined by blended corners share a chain
+    bound = 4.0 * step * len(asked) + 1e3  # above any in-chain value: a later chain's offset dominates
+
+    def forwards(gain: np.ndarray, chain_of: np.ndarray) -> np.ndarray:
+        # a_k = max(gain'_k, 0) = min over j <= k in the chain of max(gain_j, 0) + step (k - j)
+        k = np.arange(len(gain))
+        offset = chain_of * bound
+        reach = np.minimum.accumulate(np.maximum(gain, 0.0) - step * k - offset) + step * k + offset
+        before = np.concatenate([[np.inf], reach[:-1] + step])
+        before[1:][chain_of[1:] != chain_of[:-1]] = np.inf
+        return np.minimum(gain, before)
+
+    gain = forwards(asked, chain)
+    gain = forwards(gain[::-1], chain[-1] - chain[::-1])[::-1]
+    return np.where(gain < asked, scale * np.exp(-gain), trial_scale)
 
 
 def _gain(plan: Plan, scale: np.ndarray, trial_scale: np.ndarray) -> float:

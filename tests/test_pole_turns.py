@@ -360,3 +360,24 @@ def test_no_start_turn_through_the_pole_between_branches(tmp_path):
                                    "G1 Z5.8178\nG1 X0.1136 Y-3.4927 Z5.8247 A-30 C400\n")
     it = interpolate(path, machine)
     assert_within_bounds(it.trajectory, it.program, machine, it.options)
+
+
+def test_programmed_branch_kept_when_its_path_ends_at_the_end_of_a_range(tmp_path):
+    """A circle on head-bc at B20 whose C turns 0 -> 360 (the end of C's range): the motion
+    starts at the programmed C0 B20 and ends at C360. The old solution order ranked the rounding
+    excess of 5.7e-13 rad at C360 above the distance from the programmed start, and ran the
+    circle on the other solution, C-180 B-20 -> C180, with no turn to it."""
+    machine = load_machine("head-bc")
+    options = PlanOptions.for_machine(machine)
+    steps = 72
+    blocks = [f"X{30 * np.cos(2 * np.pi * k / steps):.4f} Y{30 * np.sin(2 * np.pi * k / steps):.4f} "
+              f"B20 C{360 * k / steps:.4f}" for k in range(1, steps + 1)]
+    path = write_program(tmp_path, "G21 G90 G94\nG0 X30 Y0 Z50 B20 C0\nG0 Z5\nG1 Z0 F3000\n"
+                         + "\n".join(blocks) + "\nG0 Z50\n")
+    program = parse_program(path, machine)
+    result = plan_program(program, machine, options)
+    c, b = (np.degrees(result.trajectory.joints[:, machine.index(name)]) for name in ("C", "B"))
+    assert abs(c[0]) < 1e-9 and abs(b[0] - 20.0) < 1e-9
+    assert abs(c[-1] - 360.0) < 1e-9 and abs(b[-1] - 20.0) < 1e-6
+    assert c.min() > -1e-6 and abs(b - 20.0).max() < 1.0  # on the programmed solution all the way
+    assert_within_bounds(result.trajectory, program, machine, options)
