@@ -17,7 +17,7 @@ from typing import Iterable, Iterator
 import numpy as np
 
 from fircnc.errors import FircncError
-from fircnc.kinematics import forward_kinematics
+from fircnc.kinematics import forward_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.measure import angle_between
 from fircnc.rows import row_norm
@@ -720,6 +720,61 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
             mid = (lo + hi) // 2
             lo, hi = (lo, mid) if deviation(mid) <= tolerance else (mid, hi)
         n = hi
-    out = list(joints_at(np.arange(1, n + 1) / n))
-    out[-1][rotary] = after  # the programmed angles exactly (an endless axis as programmed, not wrapped)
-    return out
+    ends = joints_at(np.arange(n + 1) / n)
+    ends[0, rotary], ends[-1, rotary] = before, after  # as programmed (an endless axis not wrapped)
+    limited = np.isfinite(low[rotary]) | np.isfinite(high[rotary])
+    margin = RANGE_MARGIN_CHORDS * tolerance
+    room = np.minimum(np.minimum(before, after) - low[rotary], high[rotary] - np.maximum(before, after))
+    if (limited & (room < margin)).any():  # an axis at the end of its range: keep the chords inside it
+        ends = _chords_inside_range(machine, ends, rotary, tolerance)
+    return list(ends[1:])
+
+
+RANGE_MARGIN_CHORDS = 10  # a limited axis within this many chord tolerances of a range end is checked along the chords
+RANGE_SAMPLES = 16  # points checked on each chord's great circle
+
+
+def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The rotary joints (n, RANGE_SAMPLES - 1, len(rotary); rad) along the great circle of each
+    of the n chords between the joints ``ends`` (n + 1, n_joints), on the solution nearest the
+    joint-space line between the chord's ends, and those lines' joints at the same points."""
+    axes = forward_kinematics(machine, ends)[1]
+    u = (np.arange(1, RANGE_SAMPLES) / RANGE_SAMPLES)[None, :, None]
+    chord = (1.0 - u) * axes[:-1, None, :] + u * axes[1:, None, :]  # normalised below: the planner's
+    line = (1.0 - u) * ends[:-1, None, rotary] + u * ends[1:, None, rotary]  # interpolation of P and Q
+    flat = chord.reshape(-1, 3)
+    angles = rotary_solutions(machine, flat / row_norm(flat)[:, None])[0]  # (m, 2 branches, 2 joints)
+    near = line.reshape(-1, 1, len(rotary))
+    along = near + np.angle(np.exp(1j * (angles - near)))  # each branch unwrapped about the line
+    best = np.argmin(np.abs(along - near).sum(axis=2), axis=1)
+    return along[np.arange(len(best)), best].reshape(line.shape), line
+
+
+def _chords_inside_range(machine: Machine, ends: np.ndarray, rotary: list[int], tolerance: float) -> np.ndarray:
+    """Chord ends ``ends`` (n + 1, n_joints; rad) moved so that no chord's great circle takes a
+    limited rotary axis past its range: the great circle between two tool axes on a cone wider
+    than 90 deg (A120 with C turning) bulges outwards by its sagitta s, and with the inner ends
+    moved in by 4 s the chords from the programmed ends (at the range end) stay inside too
+    (the joint along such a chord is about L - 4 s u + 4 s u (1 - u) <= L). Where that would
+    leave the joint path by over ``tolerance`` (rad), the chords are halved first; a move of one
+    chord becomes two. Returns ``ends`` unchanged where nothing passes the range."""
+    low, high = machine.ranges()
+    lo, hi = low[rotary], high[rotary]
+    first, last = ends[0].copy(), ends[-1].copy()
+    base, pull = ends, np.zeros((len(ends) - 2, len(rotary)))
+    for _ in range(8):
+        ends = base.copy()
+        ends[1:-1, rotary] = np.clip(base[1:-1, rotary], lo + pull, hi - pull)
+        along, _ = _chord_joints(machine, ends, rotary)
+        excess = np.maximum(along - hi, lo - along).max(axis=1)  # (n, len(rotary)), > 0: outside
+        if (excess <= 0.0).all():
+            return ends
+        if 5.0 * float(excess.max()) + float(pull.max(initial=0.0)) > tolerance or len(ends) == 2:
+            count = 2 * (len(ends) - 1)
+            base = first + (np.arange(count + 1) / count)[:, None] * (last - first)
+            base[0], base[-1] = first, last
+            pull = np.zeros((count - 1, len(rotary)))
+            continue
+        # the chords on both sides of each inner end: pulled in by 4 times their excess
+        pull += 4.0 * np.maximum(np.maximum(excess[:-1], excess[1:]), 0.0)
+    return ends

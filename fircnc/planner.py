@@ -1293,8 +1293,9 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
             repair_order = np.where(learn, observed_order(slowed[0], over, slowed[1], 0.5, repair_order),
                                     repair_order)
         alpha = np.maximum(feed_scale_step(over, repair_order, min_step=1.003), checked.tolerance_step)
-        if checked.within:
-            break
+        if checked.within or (checked.range_stuck and checked.tolerance_excess <= 1.0
+                              and ratios.max() <= 1.0 - LIMIT_MARGIN):
+            break  # (past a range end where no blend is left to shorten: named by _check_ranges)
         if fixed is not None and shrink[frozen - 1] == 0.0:
             _raise_at_a_stuck_seam(ratios, stop <= frozen, program, machine, int(program.move_lines[frozen]))
         if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all() and (limit_shrink >= 1.0).all():
@@ -1382,11 +1383,15 @@ class _Checked:
     tolerance_step: np.ndarray
     tolerance_excess: float
     over: np.ndarray
+    range_excess: float = 0.0
+    range_stuck: bool = False
 
     @property
     def within(self) -> bool:
-        """Every sample within the tolerances and (by the margin) within the joint limits."""
-        return self.tolerance_excess <= 1.0 and self.ratios.max() <= 1.0 - LIMIT_MARGIN
+        """Every sample within the tolerances, (by the margin) within the joint limits and within
+        the joint ranges."""
+        return self.tolerance_excess <= 1.0 and self.ratios.max() <= 1.0 - LIMIT_MARGIN \
+            and self.range_excess <= RANGE_SLACK
 
 
 @dataclass(frozen=True)
@@ -1450,8 +1455,10 @@ class _Blending:
             moves, self.path_pos, self.path_ori, np.where(self.win.free_move, plan.pulse, np.inf),
             np.where(self.free_corner, plan.overlap, 0.0), self.corner_turn,
             plan.overlap / plan.total_delay[:-1], sharpest_only, feed_allowed)
-        return _Checked(measured, ratios, shrink, np.where(self.win.free_move, feed_step, 1.0), excess,
-                        move_limit_ratios(ratios, measured.first, measured.stop, moves))
+        range_excess, range_shrink = _range_shrink(self.win.machine, measured, np.where(self.free_corner, plan.overlap, 0.0))
+        return _Checked(measured, ratios, np.minimum(shrink, range_shrink), np.where(self.win.free_move, feed_step, 1.0),
+                        excess, move_limit_ratios(ratios, measured.first, measured.stop, moves), range_excess,
+                        range_excess > RANGE_SLACK and (range_shrink >= 1.0).all())
 
 
 def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.ndarray, timed_pulse: np.ndarray,
@@ -1625,6 +1632,32 @@ def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Progr
     bound = (low[j] if traj.joints[i, j] < low[j] else high[j]) * joint.user_scale
     raise FircncError(f"joint {joint.name} leaves its range at t = {traj.t[i]:.3f} s: {value:.4f} {joint.unit} "
                       f"beyond {bound:g} {joint.unit}", program.source, int(plan.lines[move]))
+
+
+RANGE_SLACK = 1e-9  # rad or mm: a joint this far past its range end is in it (rounding)
+RANGE_SHRINK = 0.5  # the overlap factor of a blended corner near a sample past a joint's range end
+
+
+def _range_shrink(machine: Machine, measured: _Measured, overlap: np.ndarray) -> tuple[float, np.ndarray]:
+    """The farthest any joint of ``measured`` passes its range end (rad or mm; <= 0: none), and
+    the factor (K-1, ``RANGE_SHRINK`` or 1) for the overlap of every corner with an overlap in
+    ``overlap`` (s, K-1; 0 where stopped or committed) blended at a sample past a range end: a
+    blend cuts the corner of the tool axis's path, which on a cone wider than 90 deg (a limited
+    axis programmed at its range end while the other turns) takes the axis outwards."""
+    low, high = machine.ranges()
+    joints = measured.trajectory.joints
+    beyond = np.maximum(joints - high, low - joints).max(axis=1)
+    factor = np.ones(len(overlap))
+    out = beyond > RANGE_SLACK
+    if not out.any() or not len(overlap):
+        return float(beyond.max(initial=-np.inf)), factor
+    c_lo, c_hi = _near_corners(measured.first[out], measured.stop[out], len(overlap) + 1)
+    blended = c_hi > c_lo
+    if blended.any():
+        _, corner, _ = _ranges_to_pairs(c_lo[blended], c_hi[blended])
+        corner = corner[overlap[corner] > 0.0]
+        factor[corner] = RANGE_SHRINK
+    return float(beyond.max()), factor
 
 
 def _ranges_to_pairs(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -110,6 +110,8 @@ def assert_within_bounds(traj, program, machine, options) -> None:
     tol_p = np.nanmax(np.append(program.position_tolerance, options.position_tolerance))
     tol_o = np.nanmax(np.append(program.orientation_tolerance, options.orientation_tolerance))
     assert fd_ratios(traj.joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+    low, high = machine.ranges()
+    assert ((traj.joints >= low - 1e-9) & (traj.joints <= high + 1e-9)).all()
     assert brute_force_tip_deviation(traj.tip, program.tip).max() <= tol_p + 1e-9
     # the moves a sample may be matched to for its axis: within twice the tolerance (at its edge
     # the nearest move of a tight zigzag of short moves can step back one while the path stays in)

@@ -333,11 +333,19 @@ def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
 
 def test_a_joint_out_of_range_is_named_at_its_farthest(tmp_path):
     """The range error gives the joint's farthest value beyond its range (not the first sample
-    out, a hair over: "110.0000 deg beyond 110 deg"): here B, programmed at its 100 deg limit on
-    head-bc while C turns, which the blended tool axis passes."""
+    out, a hair over: "110.0000 deg beyond 110 deg"): here B on head-bc, whose tool vectors
+    (I J K) are those of B100 (its limit) at C0, C40, C80, C120: the great circle between two of
+    them, the program's own path, passes B100 even at an exact stop."""
+    from fircnc.kinematics import forward_kinematics
     from fircnc.pipeline import interpolate
 
-    text = "G21 G90 G94\nG0 X0 Y0 Z5 B100 C0\nG1 X5 C40 F1500\nX10 C80\nX15 C120\n"
+    machine = load_machine("head-bc")
+    q = np.zeros((4, len(machine.joints)))
+    q[:, machine.index("B")] = np.radians(100.0)
+    q[:, machine.index("C")] = np.radians([0.0, 40.0, 80.0, 120.0])
+    axes = forward_kinematics(machine, q)[1]
+    text = "G21 G90 G94\n" + "\n".join(f"G1 X{5 * k} Y0 Z5 I{a[0]:.9f} J{a[1]:.9f} K{a[2]:.9f} F1500"
+                                        for k, a in enumerate(axes)) + "\n"
     with pytest.raises(FircncError) as raised:
         interpolate(write_program(tmp_path, text), "head-bc")
     value = float(str(raised.value).split(": ")[-1].split(" deg")[0])

@@ -1,0 +1,104 @@
+"""A limited rotary axis programmed at the end of its range while the other turns: the chords
+of its joint path and the blends between them stay inside the range."""
+
+import numpy as np
+import pytest
+
+from conftest import MACHINE_FILES, assert_within_bounds, write_program
+from fircnc.engine import plan_program
+from fircnc.gcode import ROTARY_CHORD_TOLERANCE, parse_program
+from fircnc.kinematics import forward_kinematics, inverse_kinematics
+from fircnc.machine import load_machine
+from fircnc.planner import PlanOptions
+
+MACHINES = {p.stem: load_machine(p) for p in MACHINE_FILES}
+
+
+def _range_end_cases():
+    """(machine, limited axis, range end in deg, other axis) for every limited rotary axis of
+    every bundled machine, at each finite end of its range."""
+    out = []
+    for name, machine in MACHINES.items():
+        rot = [j for j in machine.joints if j.is_rotary]
+        low, high = machine.ranges()
+        for joint in rot:
+            other = next(j for j in rot if j is not joint)
+            col = machine.index(joint.name)
+            for end in (low[col], high[col]):
+                if np.isfinite(end):
+                    out.append((name, joint.name, round(float(np.degrees(end)), 6), other.name))
+    return out
+
+
+CASES = _range_end_cases()
+
+
+def _program_at(limited: str, end: float, other: str, steps: int = 6, step: float = 10.0) -> str:
+    """The limited axis held at ``end`` while the other turns by ``step`` deg a move, the tip
+    moving 1 mm a move, between two moves that leave the range end."""
+    inside = end - np.sign(end) * 30.0
+    lines = ["G21 G90 G94", f"G0 X0 Y0 Z20 {limited}{inside:g} {other}0", f"G1 X1 {limited}{end:g} F1200"]
+    lines += [f"X{2 + k} Y{k % 2} {other}{step * (k + 1):g}" for k in range(steps)]
+    lines += [f"X{3 + steps} {limited}{inside:g}"]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.mark.parametrize("name,limited,end,other", CASES)
+def test_chords_at_a_range_end_stay_inside_it_and_near_the_joint_path(tmp_path, name, limited, end, other):
+    """Brute force along every chord's great circle (the planner's interpolation of P and Q,
+    inverse kinematics continued from the chord's start): the limited axis within its range; and
+    the chords' tool axes within the chord tolerance (x 1.01) of the joint path's at the same
+    parameter. On a cone wider than 90 deg the chords between the programmed angles bulged past
+    the end (A: 120.0105 deg at A120 on trunnion-ac, exact stop)."""
+    machine = MACHINES[name]
+    program = parse_program(write_program(tmp_path, _program_at(limited, end, other)), machine)
+    low, high = machine.ranges()
+    lines = program.lines
+    col, oth = machine.index(limited), machine.index(other)
+    held = np.flatnonzero((lines[1:] >= 4) & (lines[1:] <= 9))  # the moves of the blocks at the range end
+    u = np.linspace(0.0, 1.0, 201)[:, None]
+    start = np.zeros(len(machine.joints))
+    start[col], start[oth] = np.radians(end), 0.0
+    for k in held:
+        a, b = program.axis[k], program.axis[k + 1]
+        axes = (1.0 - u) * a + u * b
+        tips = (1.0 - u) * program.tip[k] + u * program.tip[k + 1]
+        q = inverse_kinematics(machine, tips, axes / np.linalg.norm(axes, axis=1)[:, None], start=start)
+        assert (q[:, col] >= low[col] - 1e-9).all() and (q[:, col] <= high[col] + 1e-9).all()
+        start = q[-1]
+    # the joint path: the programmed angles turning together linearly, block by block
+    for step in range(6):  # line 4 + step turns the other axis from 10 step to 10 step + 10 deg
+        moves = np.flatnonzero(lines[1:] == 4 + step)
+        before = np.zeros(len(machine.joints))
+        before[col] = np.radians(end)
+        before[oth] = np.radians(10.0 * step)
+        after = before.copy()
+        after[oth] += np.radians(10.0)
+        s = np.linspace(0.0, 1.0, len(moves) * 40 + 1)
+        path = forward_kinematics(machine, before + s[:, None] * (after - before))[1]
+        chord_s = (np.arange(len(s)) / 40.0)
+        k = np.minimum(chord_s.astype(int), len(moves) - 1)
+        f = (chord_s - k)[:, None]
+        chord = (1.0 - f) * program.axis[moves[k]] + f * program.axis[moves[k] + 1]
+        chord /= np.linalg.norm(chord, axis=1)[:, None]
+        angle = np.arccos(np.clip((chord * path).sum(axis=1), -1.0, 1.0))
+        assert angle.max() <= 1.01 * ROTARY_CHORD_TOLERANCE
+
+
+@pytest.mark.parametrize("mode", ["contour", "corner"])
+def test_a_cut_at_the_range_end_is_blended_inside_the_range(tmp_path, mode):
+    """A120 (trunnion-ac's end) held over 12 moves while C turns 120 deg: the blends cut the
+    tool axis's corners outwards, 0.08 deg past the end (a one-line range error before); the
+    corners near it are now shortened until every sample is inside; nearly all stay blended, and
+    the cycle is at least 15 % shorter than the exact stop's (own filters)."""
+    machine = MACHINES["trunnion-ac"]
+    path = write_program(tmp_path, _program_at("A", 120.0, "C", steps=12))
+    program = parse_program(path, machine)
+    options = PlanOptions.for_machine(machine, tolerance_mode=mode)
+    result = plan_program(program, machine, options)
+    assert np.degrees(result.trajectory.joints[:, machine.index("A")]).max() <= 120.0 + 1e-7
+    stopped = plan_program(program, machine, PlanOptions.for_machine(machine, position_tolerance=0.0,
+                                                                      orientation_tolerance=0.0))
+    assert result.plan.duration < 0.85 * stopped.plan.duration
+    assert (result.plan.overlap > 0.0).mean() > 0.9  # blended, not stopped, at nearly every corner
+    assert_within_bounds(result.trajectory, program, machine, options)
