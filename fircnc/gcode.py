@@ -684,7 +684,9 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
     unwind on an axis with cables, which keeps the tool vector but sweeps it round); an endless
     one the short way (as a modulo axis: C1 after C359 is +2 deg). Where the tool axis stays
     near the great circle between its ends (CAM moves of a degree or two; a turn of the free
-    axis on a singularity, which keeps the tool vector) one chord: the move as given."""
+    axis on a singularity, which keeps the tool vector) one chord: the move as given. Where a
+    limited axis runs near a range end, the chords are kept inside the range
+    (:func:`_chords_inside_range`)."""
     low, high = machine.ranges()
     endless = ~np.isfinite(low[rotary])
     turn = np.where(endless, np.angle(np.exp(1j * (after - before))), after - before)
@@ -698,10 +700,7 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
     # the tool axis turns at most sum|turn| per unit of the move's parameter and bends by at most
     # its square: it stays within sum|turn|^2 / 8 of its chord, as the great circle does, so
     # within a quarter of that square of the great circle (CAM steps: no kinematics to evaluate)
-    if float(np.abs(turn).sum()) ** 2 / 4.0 <= tolerance:
-        out = joints_at(np.ones(1))
-        out[0, rotary] = after
-        return list(out)
+    near_great_circle = float(np.abs(turn).sum()) ** 2 / 4.0 <= tolerance
 
     def deviation(n: int) -> float:
         ends = forward_kinematics(machine, joints_at(np.arange(n + 1) / n))[1]
@@ -712,7 +711,7 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
         return float(angle_between(chord, middle).max())
 
     n = 1
-    while deviation(n) > tolerance and n < ROTARY_CHORDS_MAX:
+    while not near_great_circle and deviation(n) > tolerance and n < ROTARY_CHORDS_MAX:
         n *= 2
     if n > 1:  # the fewest between n / 2 (too few) and n
         lo, hi = n // 2, n

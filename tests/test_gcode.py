@@ -372,16 +372,18 @@ def test_small_rotary_turns_stay_one_move_within_the_tolerance(name):
     kinematics being evaluated, and any turn kept as one move (up to 5x that sum, where the
     kinematics decide) stays within the chord tolerance by brute force (the joint path's tool
     axis sampled finely, its angle to the plane of the great circle through its ends), on every
-    machine, from random angles: a bound too loose keeps turns that stray."""
+    machine, from random angles inside the ranges (clear of their ends, where the chords are
+    kept inside: test_range_ends): a bound too loose keeps turns that stray."""
     from fircnc.gcode import ROTARY_CHORD_TOLERANCE, rotary_path
     from fircnc.kinematics import forward_kinematics
 
     machine = load_machine(name)
     rot = [i for i, j in enumerate(machine.joints) if j.is_rotary]
+    low, high = machine.ranges()
     rng = np.random.default_rng(3)
     limit = 2.0 * np.sqrt(ROTARY_CHORD_TOLERANCE)
     for _ in range(300):
-        before = rng.uniform(-1.5, 1.5, 2)
+        before = rng.uniform(np.maximum(low[rot] + 0.2, -1.5), np.minimum(high[rot] - 0.2, 1.5))
         turn = rng.normal(size=2)
         share = rng.uniform(0.5, 5.0)
         turn *= share * limit / np.abs(turn).sum()

@@ -43,15 +43,16 @@ def _program_at(limited: str, end: float, other: str, steps: int = 6, step: floa
     return "\n".join(lines) + "\n"
 
 
+@pytest.mark.parametrize("step", [10.0, 1.0])  # 1 deg: one chord without the kinematics, as CAM steps are
 @pytest.mark.parametrize("name,limited,end,other", CASES)
-def test_chords_at_a_range_end_stay_inside_it_and_near_the_joint_path(tmp_path, name, limited, end, other):
+def test_chords_at_a_range_end_stay_inside_it_and_near_the_joint_path(tmp_path, name, limited, end, other, step):
     """Brute force along every chord's great circle (the planner's interpolation of P and Q,
     inverse kinematics continued from the chord's start): the limited axis within its range; and
     the chords' tool axes within the chord tolerance (x 1.01) of the joint path's at the same
     parameter. On a cone wider than 90 deg the chords between the programmed angles bulged past
     the end (A: 120.0105 deg at A120 on trunnion-ac, exact stop)."""
     machine = MACHINES[name]
-    program = parse_program(write_program(tmp_path, _program_at(limited, end, other)), machine)
+    program = parse_program(write_program(tmp_path, _program_at(limited, end, other, step=step)), machine)
     low, high = machine.ranges()
     lines = program.lines
     col, oth = machine.index(limited), machine.index(other)
@@ -67,13 +68,13 @@ def test_chords_at_a_range_end_stay_inside_it_and_near_the_joint_path(tmp_path, 
         assert (q[:, col] >= low[col] - 1e-9).all() and (q[:, col] <= high[col] + 1e-9).all()
         start = q[-1]
     # the joint path: the programmed angles turning together linearly, block by block
-    for step in range(6):  # line 4 + step turns the other axis from 10 step to 10 step + 10 deg
-        moves = np.flatnonzero(lines[1:] == 4 + step)
+    for block in range(6):  # line 4 + block turns the other axis from block to block + 1 steps
+        moves = np.flatnonzero(lines[1:] == 4 + block)
         before = np.zeros(len(machine.joints))
         before[col] = np.radians(end)
-        before[oth] = np.radians(10.0 * step)
+        before[oth] = np.radians(step * block)
         after = before.copy()
-        after[oth] += np.radians(10.0)
+        after[oth] += np.radians(step)
         s = np.linspace(0.0, 1.0, len(moves) * 40 + 1)
         path = forward_kinematics(machine, before + s[:, None] * (after - before))[1]
         chord_s = (np.arange(len(s)) / 40.0)
