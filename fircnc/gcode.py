@@ -12,7 +12,7 @@ import re
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator
+from typing import Callable, Iterable, Iterator
 
 import numpy as np
 
@@ -725,7 +725,7 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
     margin = RANGE_MARGIN_CHORDS * tolerance
     room = np.minimum(np.minimum(before, after) - low[rotary], high[rotary] - np.maximum(before, after))
     if (limited & (room < margin)).any():  # an axis at the end of its range: keep the chords inside it
-        ends = _chords_inside_range(machine, ends, rotary, tolerance)
+        ends = _chords_inside_range(machine, joints_at, ends, rotary, tolerance)
     return list(ends[1:])
 
 
@@ -740,7 +740,11 @@ def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> tupl
     axes = forward_kinematics(machine, ends)[1]
     u = (np.arange(1, RANGE_SAMPLES) / RANGE_SAMPLES)[None, :, None]
     chord = (1.0 - u) * axes[:-1, None, :] + u * axes[1:, None, :]  # normalised below: the planner's
-    line = (1.0 - u) * ends[:-1, None, rotary] + u * ends[1:, None, rotary]  # interpolation of P and Q
+    # interpolation of P and Q; the line between chord ends (under half a turn apart: an endless
+    # axis's last end is as programmed, a whole turn off the path's)
+    turns = np.angle(np.exp(1j * np.diff(ends[:, rotary], axis=0)))
+    rot = ends[0, rotary] + np.concatenate([np.zeros((1, len(rotary))), np.cumsum(turns, axis=0)])
+    line = (1.0 - u) * rot[:-1, None, :] + u * rot[1:, None, :]
     flat = chord.reshape(-1, 3)
     angles = rotary_solutions(machine, flat / row_norm(flat)[:, None])[0]  # (m, 2 branches, 2 joints)
     near = line.reshape(-1, 1, len(rotary))
@@ -749,8 +753,10 @@ def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> tupl
     return along[np.arange(len(best)), best].reshape(line.shape), line
 
 
-def _chords_inside_range(machine: Machine, ends: np.ndarray, rotary: list[int], tolerance: float) -> np.ndarray:
-    """Chord ends ``ends`` (n + 1, n_joints; rad) moved so that no chord's great circle takes a
+def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.ndarray], ends: np.ndarray,
+                         rotary: list[int], tolerance: float) -> np.ndarray:
+    """Chord ends ``ends`` (n + 1, n_joints; rad; ``joints_at`` gives the joint path at
+    parameters in [0, 1], an endless axis the short way) moved so that no chord's great circle takes a
     limited rotary axis past its range: the great circle between two tool axes on a cone wider
     than 90 deg (A120 with C turning) bulges outwards by its sagitta s, and with the inner ends
     moved in by 4 s the chords from the programmed ends (at the range end) stay inside too
@@ -770,7 +776,7 @@ def _chords_inside_range(machine: Machine, ends: np.ndarray, rotary: list[int], 
             return ends
         if 5.0 * float(excess.max()) + float(pull.max(initial=0.0)) > tolerance or len(ends) == 2:
             count = 2 * (len(ends) - 1)
-            base = first + (np.arange(count + 1) / count)[:, None] * (last - first)
+            base = joints_at(np.arange(count + 1) / count)
             base[0], base[-1] = first, last
             pull = np.zeros((count - 1, len(rotary)))
             continue

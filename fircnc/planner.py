@@ -28,6 +28,8 @@ from fircnc.trajectory import (Plan, Trajectory, active_range, dilate, evaluate,
 _TINY = 1e-9
 SINGULAR_CONE_SHARE = 0.5  # of the orientation tolerance: the cone where a free axis is bridged
 LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
+RANGE_SLACK = 1e-9  # rad or mm: a joint this far past its range end is in it (rounding)
+RANGE_SHRINK = 0.5  # the overlap factor of a blended corner near a sample past a joint's range end
 LIMIT_SHRINK = 0.7  # overlap factor per pass at a corner well over a joint limit
 FEED_STEPS, BISECT_STEPS = 80, 30  # exact-stop feed scaling: steps in all, and those that may speed up
 CLOSE_ENOUGH = 0.97  # a move measured feasible at this share of its limits is not sped up further
@@ -1455,10 +1457,11 @@ class _Blending:
             moves, self.path_pos, self.path_ori, np.where(self.win.free_move, plan.pulse, np.inf),
             np.where(self.free_corner, plan.overlap, 0.0), self.corner_turn,
             plan.overlap / plan.total_delay[:-1], sharpest_only, feed_allowed)
-        range_excess, range_shrink = _range_shrink(self.win.machine, measured, np.where(self.free_corner, plan.overlap, 0.0))
-        return _Checked(measured, ratios, np.minimum(shrink, range_shrink), np.where(self.win.free_move, feed_step, 1.0),
-                        excess, move_limit_ratios(ratios, measured.first, measured.stop, moves), range_excess,
-                        range_excess > RANGE_SLACK and (range_shrink >= 1.0).all())
+        beyond, range_shrink = _range_shrink(self.win.machine, measured, np.where(self.free_corner, plan.overlap, 0.0))
+        return _Checked(measured, ratios, np.minimum(shrink, range_shrink),
+                        np.where(self.win.free_move, feed_step, 1.0), excess,
+                        move_limit_ratios(ratios, measured.first, measured.stop, moves), beyond,
+                        beyond > RANGE_SLACK and (range_shrink >= 1.0).all())
 
 
 def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.ndarray, timed_pulse: np.ndarray,
@@ -1477,8 +1480,9 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
     (:func:`_ramped`). A sped-up move over a limit in a trial is cut as a neighbour over one is
     (Eq. 15), but at least half-way back (log scale) and never below the accepted feed; one out of
     tolerance goes back; both narrow their bracket (going back whole, the unwind's end chords
-    failed trial after trial, one chord further in each time). Where the ratios allow too little to be worth a trial (``REFINE_GAIN``;
-    a move's worst ratio may be its neighbour's), half-way as before. ``shrink`` (K-1) is
+    failed trial after trial, one chord further in each time). Where the ratios allow too little
+    to be worth a trial (``REFINE_GAIN``; a move's worst ratio may be its neighbour's), half-way
+    as before. ``shrink`` (K-1) is
     the repair's overlap factor, ``repair_order`` (K, 3) the answer each move showed."""
     free_move = run.win.free_move
     trial_scale, tries = None, 0
@@ -1620,7 +1624,7 @@ def _moves_of(corners: np.ndarray) -> np.ndarray:
 def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Program) -> None:
     """Refuse a trajectory on which a joint leaves its range, naming the move's program line."""
     low, high = machine.ranges()
-    out = (traj.joints < low - 1e-9) | (traj.joints > high + 1e-9)
+    out = (traj.joints < low - RANGE_SLACK) | (traj.joints > high + RANGE_SLACK)
     if not out.any():
         return
     j = int(np.argwhere(out)[0][1])  # the first joint out, named at its farthest sample (not the first)
@@ -1632,10 +1636,6 @@ def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Progr
     bound = (low[j] if traj.joints[i, j] < low[j] else high[j]) * joint.user_scale
     raise FircncError(f"joint {joint.name} leaves its range at t = {traj.t[i]:.3f} s: {value:.4f} {joint.unit} "
                       f"beyond {bound:g} {joint.unit}", program.source, int(plan.lines[move]))
-
-
-RANGE_SLACK = 1e-9  # rad or mm: a joint this far past its range end is in it (rounding)
-RANGE_SHRINK = 0.5  # the overlap factor of a blended corner near a sample past a joint's range end
 
 
 def _range_shrink(machine: Machine, measured: _Measured, overlap: np.ndarray) -> tuple[float, np.ndarray]:

@@ -103,3 +103,20 @@ def test_a_cut_at_the_range_end_is_blended_inside_the_range(tmp_path, mode):
     assert result.plan.duration < 0.85 * stopped.plan.duration
     assert (result.plan.overlap > 0.0).mean() > 0.9  # blended, not stopped, at nearly every corner
     assert_within_bounds(result.trajectory, program, machine, options)
+
+
+def test_an_endless_axis_at_a_range_end_of_the_other_takes_the_short_way(tmp_path):
+    """A120 (its end) on trunnion-ac while the endless C goes 345 -> 355 -> 5 (+10 deg the short
+    way, as a modulo axis): the move across 360 gets as many chords as the one before, and its
+    chords' tool axes turn by 10 deg in all. The chords kept inside the range were laid out
+    between the programmed C355 and C5, the long way: 192 chords round 350 deg."""
+    machine = MACHINES["trunnion-ac"]
+    text = "G21 G90 G94\nG0 X0 Y0 Z20 A90 C345\nG1 X1 A120 F1200\nX2 C355\nX3 C5\nX4 A90\n"
+    program = parse_program(write_program(tmp_path, text), machine)
+    lines = program.lines[1:]
+    assert (lines == 5).sum() == (lines == 4).sum() > 1
+    moves = np.flatnonzero(lines == 5)
+    axes = program.axis[np.concatenate([moves, moves[-1:] + 1])]
+    azimuth = np.unwrap(np.arctan2(axes[:, 0], -axes[:, 1]))
+    assert abs(abs(azimuth[-1] - azimuth[0]) - np.radians(10.0)) < 1e-6
+    assert (np.abs(np.diff(azimuth)) < np.radians(10.0)).all()
