@@ -733,10 +733,10 @@ RANGE_MARGIN_CHORDS = 10  # a limited axis within this many chord tolerances of 
 RANGE_SAMPLES = 16  # points checked on each chord's great circle
 
 
-def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> tuple[np.ndarray, np.ndarray]:
+def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> np.ndarray:
     """The rotary joints (n, RANGE_SAMPLES - 1, len(rotary); rad) along the great circle of each
     of the n chords between the joints ``ends`` (n + 1, n_joints), on the solution nearest the
-    joint-space line between the chord's ends, and those lines' joints at the same points."""
+    joint-space line between the chord's ends."""
     axes = forward_kinematics(machine, ends)[1]
     u = (np.arange(1, RANGE_SAMPLES) / RANGE_SAMPLES)[None, :, None]
     chord = (1.0 - u) * axes[:-1, None, :] + u * axes[1:, None, :]  # normalised below: the planner's
@@ -750,7 +750,7 @@ def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> tupl
     near = line.reshape(-1, 1, len(rotary))
     along = near + np.angle(np.exp(1j * (angles - near)))  # each branch unwrapped about the line
     best = np.argmin(np.abs(along - near).sum(axis=2), axis=1)
-    return along[np.arange(len(best)), best].reshape(line.shape), line
+    return along[np.arange(len(best)), best].reshape(line.shape)
 
 
 def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.ndarray], ends: np.ndarray,
@@ -770,7 +770,7 @@ def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.
     for _ in range(8):
         ends = base.copy()
         ends[1:-1, rotary] = np.clip(base[1:-1, rotary], lo + pull, hi - pull)
-        along, _ = _chord_joints(machine, ends, rotary)
+        along = _chord_joints(machine, ends, rotary)
         excess = np.maximum(along - hi, lo - along).max(axis=1)  # (n, len(rotary)), > 0: outside
         if (excess <= 0.0).all():
             return ends
