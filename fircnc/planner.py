@@ -1621,14 +1621,22 @@ def _moves_of(corners: np.ndarray) -> np.ndarray:
     return out
 
 
+def _past_range(machine: Machine, joints: np.ndarray) -> np.ndarray:
+    """How far (N, n_joints; mm, rad) each sample of ``joints`` lies past its joint's range
+    (<= 0 inside; -inf on an endless axis)."""
+    low, high = machine.ranges()
+    return np.maximum(joints - high, low - joints)
+
+
 def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Program) -> None:
     """Refuse a trajectory on which a joint leaves its range, naming the move's program line."""
     low, high = machine.ranges()
-    out = (traj.joints < low - RANGE_SLACK) | (traj.joints > high + RANGE_SLACK)
+    past = _past_range(machine, traj.joints)
+    out = past > RANGE_SLACK
     if not out.any():
         return
     j = int(np.argwhere(out)[0][1])  # the first joint out, named at its farthest sample (not the first)
-    i = int(np.argmax(np.maximum(traj.joints[:, j] - high[j], low[j] - traj.joints[:, j])))
+    i = int(np.argmax(past[:, j]))
     first, stop = active_range(plan, traj.t[i:i + 1])
     move = int(min(max(stop[0] - 1, 0), len(plan.lines) - 1))
     joint = machine.joints[j]
@@ -1644,9 +1652,7 @@ def _range_shrink(machine: Machine, measured: _Measured, overlap: np.ndarray) ->
     ``overlap`` (s, K-1; 0 where stopped or committed) blended at a sample past a range end: a
     blend cuts the corner of the tool axis's path, which on a cone wider than 90 deg (a limited
     axis programmed at its range end while the other turns) takes the axis outwards."""
-    low, high = machine.ranges()
-    joints = measured.trajectory.joints
-    beyond = np.maximum(joints - high, low - joints).max(axis=1)
+    beyond = _past_range(machine, measured.trajectory.joints).max(axis=1)
     factor = np.ones(len(overlap))
     out = beyond > RANGE_SLACK
     if not out.any() or not len(overlap):
