@@ -771,7 +771,7 @@ def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.
         ends = base.copy()
         ends[1:-1, rotary] = np.clip(base[1:-1, rotary], lo + pull, hi - pull)
         along = _chord_joints(machine, ends, rotary)
-        excess = np.maximum(along - hi, lo - along).max(axis=1)  # (n, len(rotary)), > 0: outside
+        excess = machine.past_range(along, rotary).max(axis=1)  # (n, len(rotary)), > 0: outside
         if (excess <= 0.0).all():
             return ends
         if 5.0 * float(excess.max()) + float(pull.max(initial=0.0)) > tolerance or len(ends) == 2:

@@ -534,6 +534,14 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
     return out, depends
 
 
+def _range_excess(machine: Machine, q: np.ndarray, columns: list[int] | None = None) -> float:
+    """The farthest any joint of ``q`` (N, the joints ``columns``) lies past its range (rad, mm),
+    0 within the 1e-9 of rounding: an axis programmed at the end of its range is not pushed onto
+    the other solution, far from the programmed start, by 1e-14 rad."""
+    excess = float(machine.past_range(q, columns).max())
+    return excess if excess > 1e-9 else 0.0
+
+
 def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
                        start: np.ndarray | None = None, singular_cone: float = 0.0,
                        history: np.ndarray | None = None, return_bridged: bool = False):
@@ -581,12 +589,9 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
             q, bridged = _bridge_singular_runs(machine, q, axis, free_order, singular_cone, h, labelled[1 - b])
         if h:
             q[:h, rot] = history[:, rot]
-        rot_excess = (np.maximum(low[rot] - q[:, rot], 0) + np.maximum(q[:, rot] - high[rot], 0)).max()
+        rot_excess = _range_excess(machine, q[:, rot], rot)
         # after a history both labels share it: the branch that continues it has no jump
         jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
-        # (an excess within the 1e-9 of rounding is none: an axis programmed at the end of its range
-        # is not pushed onto the other solution, far from the programmed start, by 1e-14 rad)
-        rot_excess = rot_excess if rot_excess > 1e-9 else 0.0
         candidates.append(((rot_excess > 0.0, jump > 0.5, rot_excess, float(np.abs(q[0, rot] - home[rot]).sum())), q))
     candidates.sort(key=lambda c: c[0])
     best, best_key = None, None
@@ -594,8 +599,7 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         q = linear_solve(machine, q, tip)
         if h:
             q[:h] = history
-        excess = (np.maximum(low - q, 0) + np.maximum(q - high, 0)).max()
-        excess = excess if excess > 1e-9 else 0.0
+        excess = _range_excess(machine, q)
         key = (excess > 0.0, rotary_key[1], excess, rotary_key[3])
         if best_key is None or key < best_key:
             best, best_key = q, key

@@ -120,6 +120,14 @@ class Machine:
         high = np.array([np.inf if lim.maximum is None else lim.maximum for lim in self.limits])
         return low, high
 
+    def past_range(self, joints: np.ndarray, columns: list[int] | None = None) -> np.ndarray:
+        """How far (internal units) each joint value in ``joints`` (..., n; the joints ``columns``,
+        all by default) lies past its range: <= 0 inside, -inf on an endless axis."""
+        low, high = self.ranges()
+        if columns is not None:
+            low, high = low[columns], high[columns]
+        return np.maximum(joints - high, low - joints)
+
     def index(self, joint_name: str) -> int:
         return self.joint_names.index(joint_name)
 

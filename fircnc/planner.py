@@ -1295,9 +1295,8 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
             repair_order = np.where(learn, observed_order(slowed[0], over, slowed[1], 0.5, repair_order),
                                     repair_order)
         alpha = np.maximum(feed_scale_step(over, repair_order, min_step=1.003), checked.tolerance_step)
-        if checked.within or (checked.range_stuck and checked.tolerance_excess <= 1.0
-                              and ratios.max() <= 1.0 - LIMIT_MARGIN):
-            break  # (past a range end where no blend is left to shorten: named by _check_ranges)
+        if checked.settled:
+            break
         if fixed is not None and shrink[frozen - 1] == 0.0:
             _raise_at_a_stuck_seam(ratios, stop <= frozen, program, machine, int(program.move_lines[frozen]))
         if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all() and (limit_shrink >= 1.0).all():
@@ -1392,8 +1391,17 @@ class _Checked:
     def within(self) -> bool:
         """Every sample within the tolerances, (by the margin) within the joint limits and within
         the joint ranges."""
-        return self.tolerance_excess <= 1.0 and self.ratios.max() <= 1.0 - LIMIT_MARGIN \
-            and self.range_excess <= RANGE_SLACK
+        return self._within_tolerances_and_limits and self.range_excess <= RANGE_SLACK
+
+    @property
+    def settled(self) -> bool:
+        """Nothing left for the repair: within every bound, or past a range end only where no
+        blend is left to shorten (named by :func:`_check_ranges`)."""
+        return self._within_tolerances_and_limits and (self.range_excess <= RANGE_SLACK or self.range_stuck)
+
+    @property
+    def _within_tolerances_and_limits(self) -> bool:
+        return self.tolerance_excess <= 1.0 and self.ratios.max() <= 1.0 - LIMIT_MARGIN
 
 
 @dataclass(frozen=True)
@@ -1485,6 +1493,7 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
     as before. ``shrink`` (K-1) is
     the repair's overlap factor, ``repair_order`` (K, 3) the answer each move showed."""
     free_move = run.win.free_move
+    blended = run.free_corner & (run.corner_pos > 0) & (run.corner_ori > 0)
     trial_scale, tries = None, 0
     for _ in range(REFINE_TRIES):
         plan = accepted.measured.plan
@@ -1500,7 +1509,7 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
         if _gain(plan, scale, trial_scale) < enough:
             break
         tries += 1
-        trial_scale = _ramped(scale, trial_scale, run.free_corner & (run.corner_pos > 0) & (run.corner_ori > 0))
+        trial_scale = _ramped(scale, trial_scale, blended)
         trial_pulse = run.win.pulses(trial_scale)
         trial_timed = run.retime(trial_pulse, timed, timed_pulse)
         sped = trial_scale < scale
@@ -1621,17 +1630,10 @@ def _moves_of(corners: np.ndarray) -> np.ndarray:
     return out
 
 
-def _past_range(machine: Machine, joints: np.ndarray) -> np.ndarray:
-    """How far (N, n_joints; mm, rad) each sample of ``joints`` lies past its joint's range
-    (<= 0 inside; -inf on an endless axis)."""
-    low, high = machine.ranges()
-    return np.maximum(joints - high, low - joints)
-
-
 def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Program) -> None:
     """Refuse a trajectory on which a joint leaves its range, naming the move's program line."""
     low, high = machine.ranges()
-    past = _past_range(machine, traj.joints)
+    past = machine.past_range(traj.joints)
     out = past > RANGE_SLACK
     if not out.any():
         return
@@ -1652,7 +1654,7 @@ def _range_shrink(machine: Machine, measured: _Measured, overlap: np.ndarray) ->
     ``overlap`` (s, K-1; 0 where stopped or committed) blended at a sample past a range end: a
     blend cuts the corner of the tool axis's path, which on a cone wider than 90 deg (a limited
     axis programmed at its range end while the other turns) takes the axis outwards."""
-    beyond = _past_range(machine, measured.trajectory.joints).max(axis=1)
+    beyond = machine.past_range(measured.trajectory.joints).max(axis=1)
     factor = np.ones(len(overlap))
     out = beyond > RANGE_SLACK
     if not out.any() or not len(overlap):
