@@ -592,7 +592,8 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         rot_excess = _range_excess(machine, q[:, rot], rot)
         # after a history both labels share it: the branch that continues it has no jump
         jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
-        candidates.append(((rot_excess > 0.0, jump > 0.5, rot_excess, float(np.abs(q[0, rot] - home[rot]).sum())), q))
+        candidates.append(((rot_excess > 0.0, jump > 0.5, rot_excess, float(np.abs(q[0, rot] - home[rot]).sum()),
+                            jump), q))
     candidates.sort(key=lambda c: c[0])
     best, best_key = None, None
     for rotary_key, q in candidates:
@@ -600,7 +601,7 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         if h:
             q[:h] = history
         excess = _range_excess(machine, q)
-        key = (excess > 0.0, rotary_key[1], excess, rotary_key[3])
+        key = (excess > 0.0, rotary_key[1], excess, rotary_key[3], rotary_key[4])
         if best_key is None or key < best_key:
             best, best_key = q, key
         if excess == 0.0:  # in range and first by the rotary key: the other cannot beat it

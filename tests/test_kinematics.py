@@ -214,3 +214,20 @@ def test_quintic_hermite_meets_its_end_conditions():
             assert abs(f(s) - y) < 1e-12
             assert abs((f(s + h) - f(s - h)) / (2 * h) - d) < 1e-6
             assert abs((f(s + h) - 2 * f(s) + f(s - h)) / h**2 - c) < 1e-4
+
+
+@pytest.mark.parametrize("side", [-1.0, 1.0])
+def test_a_history_near_a_fold_is_continued_on_its_own_solution(side):
+    """Near nutating-45's fold (B180, the tool at its widest tilt) the two solutions lie 10 deg
+    apart in B, well within the jump the IK tolerates after a history. The solution that
+    continues the history must win over the other, whichever label it has; before, the first
+    label won the tie, and a window seam jumped B by 10 deg in a tick ("cannot continue")."""
+    m = load_machine("nutating-45")
+    b, c = m.index("B"), m.index("C")
+    s = np.linspace(0.0, 1.0, 50)[:, None]
+    q = np.zeros((50, len(m.joints)))
+    q[:, b] = np.radians(180.0 + side * (5.0 + 2.0 * s[:, 0]))  # B 185 -> 187 or 175 -> 173
+    q[:, c] = np.radians(40.0 + 10.0 * s[:, 0])
+    tip, axis = forward_kinematics(m, q)
+    sol = inverse_kinematics(m, tip, axis, history=q[:3])
+    np.testing.assert_allclose(sol[:, [b, c]], q[:, [b, c]], atol=1e-7)  # the programmed path, no jump
