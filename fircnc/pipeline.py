@@ -135,9 +135,10 @@ class StreamSummary:
             f"{self.samples} samples at {o.servo_rate:g} Hz"
             + (f", the first {self.start_turn:.3f} s turning the free rotary axis at rest from the programmed "
                f"start angles" if self.start_turn else ""),
-            f"feed      {self.scaled} of {self.fed} moves at a programmed feed (G94 F)"
-            + (f" and {self.timed_scaled} of {self.timed} in inverse time (G93)" if self.timed else "")
-            + f" slowed for the joint limits or the tolerances (lowest {100.0 / self.max_scale:.1f} % of programmed)",
+            (f"feed      {self.scaled} of {self.fed} moves at a programmed feed (G94 F)"
+             + (f" and {self.timed_scaled} of {self.timed} in inverse time (G93)" if self.timed else "")
+             + f" slowed for the joint limits or the tolerances (lowest {100.0 / self.max_scale:.1f} % of programmed)")
+            if self.fed or self.timed else "feed      no moves at a programmed feed: rapids (G0) only",
             f"errors    tool tip {self.tip_error:.4f} mm, tool axis {self.axis_error:.5f} rad (measured)",
             f"limits    worst {joint.name} {quantity} {value * joint.user_scale:.6g} {joint.unit}{unit} "
             f"= {100 * ratio:.2f} % of limit",

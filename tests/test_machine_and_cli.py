@@ -216,3 +216,12 @@ def test_fir_options_one_filter_refused_three_filters_planned(tmp_path):
     assert three.result.plan.move_delays.shape[1] == 3
     assert_within_bounds(three.trajectory, parse_program(program, machine), machine,
                          PlanOptions.for_machine(machine, fir_delays=(0.08, 0.05, 0.03)))
+
+
+def test_summary_feed_line_of_a_program_of_rapids_only(tmp_path):
+    # no feed move: no share of a programmed feed to state (it said "0 of 0 ... lowest 100.0 %")
+    program = write_program(tmp_path, "G21 G90\nG0 X10 Y10 Z10\nG0 X20\nG0 Y0\nM30\n", "rapids.nc")
+    result = CliRunner().invoke(main, ["interpolate", str(program), "-o", str(tmp_path / "r.csv")])
+    assert result.exit_code == 0, result.output
+    line = next(l for l in result.output.splitlines() if l.startswith("feed"))
+    assert "no moves at a programmed feed" in line and "%" not in line
