@@ -39,6 +39,8 @@ from fircnc.pole_turns import start_turn
 from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 
 LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start
+START_STEPS = 16  # points per move where the start's branch is chosen for the motion in sight
+LOOKAHEAD_MOVES = 2000  # and at least this many: a small window's 50 may miss where a branch leaves its range
 SEAM_REACH = 4  # a window may grow to this many times its size to put its seam clear of a singularity
 SEAM_REACH_MOVES = 200  # a small one further, to this many moves, where a clear seam lies there
 MAX_BACKTRACKS = 4  # a window planned again after stuck seams at most this often, each time a window longer
@@ -201,6 +203,21 @@ def prepare_program(program: Program, machine: Machine, options: PlanOptions) ->
     return split_long_moves(program, machine, options)
 
 
+def _along_moves(tip: np.ndarray, axis: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
+    """The waypoints' tips (M+1, 3, mm) and tool axes with ``steps`` points along each move, as
+    the planner runs it (P and Q = P + H O on their lines, so the axis is the normalised blend
+    (1 - s) O_k + s O_k+1): a tool axis that passes near a singularity between two waypoints
+    keeps its solution there, as the samples will, where the waypoints alone may change it."""
+    s = (np.arange(steps) / steps)[None, :, None]
+    def along(rows: np.ndarray) -> np.ndarray:
+        inner = rows[:-1, None, :] + s * (rows[1:] - rows[:-1])[:, None, :]
+        return np.concatenate([inner.reshape(-1, 3), rows[-1:]])
+    blend = along(axis)
+    length = np.linalg.norm(blend, axis=1)
+    keep = length > 1e-6  # an axis reversed within a move has no direction at its middle
+    return along(tip)[keep], blend[keep] / length[keep, None]
+
+
 def _moves_within(program: Program, machine: Machine, options: PlanOptions, frozen: int) -> int:
     """How many moves after the first ``frozen`` of ``program`` (at least one) last, at their programmed
     feeds from rest to rest, within ``options.window_samples`` servo ticks: a window's samples
@@ -307,7 +324,7 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
         before = dict(fixed=fixed, history=history, first_move=first_move, committed_moves=committed_moves)
         frozen = 0 if fixed is None else len(fixed.pulse)
         far = frozen + max(SEAM_REACH * window, SEAM_REACH_MOVES)
-        fill(far + 1 if fixed is not None else max(LOOKAHEAD_WINDOWS * window, far + 1))
+        fill(far + 1 if fixed is not None else max(LOOKAHEAD_WINDOWS * window, LOOKAHEAD_MOVES, far + 1))
         if buffer is None:
             return
         reach = frozen + SEAM_REACH * window
@@ -328,7 +345,9 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
             end, beyond = min(end, buffer.move_count), None
         # a window's samples are held while it is planned: fewer moves where they would last long,
         # at a seam clear of singularities (else the window as chosen, which the hard limit guards)
-        retry, cap = lasting is not None, frozen + (lasting or _moves_within(buffer, machine, options, frozen))
+        # (the moves in reach only: a buffer read far ahead must not cost every window)
+        retry, cap = lasting is not None, frozen + (lasting or _moves_within(
+            program_slice(buffer, 0, min(far + 1, buffer.move_count)), machine, options, frozen))
         lasting = None
         shorter = _seam(machine, buffer, frozen + 1, cap, cap, seam_margin, for_budget=True) if end > cap else None
         end = end if shorter is None else shorter
@@ -337,7 +356,8 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
         start_joints = None
         if fixed is None:  # branch and turns of the rotary axes chosen for all the motion in sight
             try:  # (from the rotary angles programmed on the first point, where it gives them)
-                start_joints = inverse_kinematics(machine, buffer.tip, buffer.axis, start=buffer.start_joints)[0]
+                tip, axis = _along_moves(buffer.tip, buffer.axis, START_STEPS)
+                start_joints = inverse_kinematics(machine, tip, axis, start=buffer.start_joints)[0]
             except UnreachableError:
                 pass  # plan_window names the line
         try:

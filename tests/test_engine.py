@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import assert_within_bounds, fd_ratios, write_program
-from fircnc.engine import LOOKAHEAD_WINDOWS, SEAM_REACH, stream_plan
+from fircnc.engine import LOOKAHEAD_MOVES, LOOKAHEAD_WINDOWS, SEAM_REACH, stream_plan
 from fircnc.gcode import iter_program, parse_program
 from fircnc.machine import load_machine
 from fircnc.planner import PlanOptions
@@ -37,7 +37,7 @@ def test_reads_lazily_and_boundedly(tmp_path):
         committed += len(block.pulse)
         ahead = sum(read) - committed
         # the start looks ahead for the rotary turns; later windows need only a window and its seam reach
-        assert ahead <= max(LOOKAHEAD_WINDOWS, SEAM_REACH + 1) * window + 2 * piece
+        assert ahead <= max(LOOKAHEAD_WINDOWS * window, LOOKAHEAD_MOVES, (SEAM_REACH + 1) * window) + 2 * piece
         if n == 4:
             break
     assert sum(read) < 3000  # not the whole program
@@ -581,3 +581,26 @@ def test_a_plan_too_long_to_sample_is_refused_when_resampled_too(tmp_path):
     with pytest.raises(FircncError) as raised:
         win.measure(long_plan, slow, 0, None, None, first)
     assert raised.value.line == 4 and "feed cut" in str(raised.value)  # the slowed move, X10 Y10
+
+
+@pytest.mark.parametrize("window", [3, 10])
+def test_the_start_branch_is_chosen_along_the_moves_not_at_the_waypoints_alone(tmp_path, window):
+    """trunnion-ac: 200 moves with the tool tilted 7 deg on A's negative side, then a move whose
+    axis passes 2-3 deg beside the pole to 10 deg on the other side, then 31 deg there, past A's
+    -30 deg end on the negative solution. The waypoints alone change solution at that move (the
+    nearest step), so the first window started on A-, but the samples keep their solution beside
+    the pole: a later window could not continue ("joint X cannot continue", old code, windows of
+    3 and 10). The start is now chosen along the moves; every window plans, within bounds, as
+    long as one window of the whole program."""
+    machine = load_machine("trunnion-ac")
+    lines = ["G21 G90 G94", "G1 X0 Y0 Z0 I-0.041088 J-0.120037 K0.991919 F1500"]
+    lines += [f"X{0.5 * i:.3f} Y{0.3 * (i % 2):.3f}" for i in range(1, 201)]
+    lines += ["X105 Y5 I0.184263 J-0.014128 K0.982775", "X110 Y5 I0.499296 J0.131726 K0.856359"]
+    program = parse_program(write_program(tmp_path, "\n".join(lines) + "\n"), machine)
+    options = PlanOptions.for_machine(machine, window=window)
+    from fircnc.engine import plan_program
+    whole = plan_program(program, machine, PlanOptions.for_machine(machine, window=400))
+    result = plan_program(program, machine, options)
+    assert_within_bounds(result.trajectory, program, machine, options)
+    assert result.trajectory.joints[:, machine.index("A")].min() > -1e-9  # on A's positive solution all along
+    assert result.plan.duration == pytest.approx(whole.plan.duration, rel=0.01)
