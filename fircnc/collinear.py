@@ -73,10 +73,10 @@ def merge_collinear(program: Program, position_tolerance: float, orientation_tol
                 & (row_dot(step[before], step[after]) > 0)
                 & (turn[before] <= allow_o[before]) & (turn[after] <= allow_o[before]))
     # necessary: each inner waypoint on the chord of its two neighbours
-    if joinable.any():
-        offset_p, offset_o, _ = _offsets(tip, axis, np.arange(moves - 1), np.arange(2, moves + 1),
-                                         np.arange(1, moves))
-        joinable &= (offset_p <= allow_p[before]) & (offset_o <= allow_o[before])
+    if joinable.any():  # (only there: a reversal's neighbours may coincide, a chord of zero length)
+        inner = np.where(joinable)[0]
+        offset_p, offset_o, _ = _offsets(tip, axis, inner, inner + 2, inner + 1)
+        joinable[inner] = (offset_p <= allow_p[before][inner]) & (offset_o <= allow_o[before][inner])
     if not joinable.any():
         return program
     keep = np.ones(moves + 1, dtype=bool)

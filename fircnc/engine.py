@@ -29,7 +29,7 @@ from fircnc.collinear import merge_collinear
 from fircnc.fir import FirChain
 from fircnc.gcode import Program, join_programs, program_slice
 from fircnc.kinematics import (BRIDGE_STENCIL, UnreachableError, bridge_reach, forward_kinematics, inverse_kinematics,
-                               linear_solve, rotary_solutions)
+                               linear_solve, rotary_solutions, singular_distance)
 from fircnc.machine import Machine
 from fircnc.planner import (FixedPrefix, PlanOptions, StuckSeam, WindowPlan, WindowTooLong, plan_window,
                              programmed_pulses, waypoints_pq, window_cone)
@@ -39,7 +39,10 @@ from fircnc.pole_turns import start_turn
 from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 
 LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start
-START_STEPS = 16  # points per move where the start's branch is chosen for the motion in sight
+START_STEPS = 16  # points per move where the start's branch is chosen for the motion in sight,
+START_FINEST = 1e-3  # rad: more near a singularity (see _along_moves), down to this distance from it,
+START_MOST = 4096  # and at most this many, and START_POINTS in all (past 16 a move)
+START_POINTS = 500_000
 LOOKAHEAD_MOVES = 2000  # and at least this many: a small window's 50 may miss where a branch leaves its range
 SEAM_REACH = 4  # a window may grow to this many times its size to put its seam clear of a singularity
 SEAM_REACH_MOVES = 200  # a small one further, to this many moves, where a clear seam lies there
@@ -203,19 +206,35 @@ def prepare_program(program: Program, machine: Machine, options: PlanOptions) ->
     return split_long_moves(program, machine, options)
 
 
-def _along_moves(tip: np.ndarray, axis: np.ndarray, steps: int) -> tuple[np.ndarray, np.ndarray]:
-    """The waypoints' tips (M+1, 3, mm) and tool axes with ``steps`` points along each move, as
-    the planner runs it (P and Q = P + H O on their lines, so the axis is the normalised blend
+def _along_moves(tip: np.ndarray, axis: np.ndarray, distance: Callable[[np.ndarray], np.ndarray],
+                 steps: int = START_STEPS) -> tuple[np.ndarray, np.ndarray]:
+    """The waypoints' tips (M+1, 3, mm) and tool axes with points along each move, as the planner
+    runs it (P and Q = P + H O on their lines, so the axis is the normalised blend
     (1 - s) O_k + s O_k+1): a tool axis that passes near a singularity between two waypoints
-    keeps its solution there, as the samples will, where the waypoints alone may change it."""
-    s = (np.arange(steps) / steps)[None, :, None]
-    def along(rows: np.ndarray) -> np.ndarray:
-        inner = rows[:-1, None, :] + s * (rows[1:] - rows[:-1])[:, None, :]
-        return np.concatenate([inner.reshape(-1, 3), rows[-1:]])
-    blend = along(axis)
+    keeps its solution there, as the samples will, where the waypoints alone may step to the
+    other. ``steps`` points per move, more where ``distance`` (rad, of axes to the singularity)
+    is small: steps of at most half the distance (down to :data:`START_FINEST` rad of it; at
+    most :data:`START_MOST` points a move, about :data:`START_POINTS` in all), so that the
+    free axis turns between two points by well under the gap to the other solution."""
+    def along(rows: np.ndarray, move: np.ndarray, share: np.ndarray) -> np.ndarray:
+        inner = rows[move] + share[:, None] * (rows[move + 1] - rows[move])
+        return np.concatenate([inner, rows[-1:]])
+
+    moves = len(tip) - 1
+    unit = unit_rows(axis)
+    turn = angle_between(unit[:-1], unit[1:])
+    move = np.repeat(np.arange(moves), steps)
+    coarse = distance(along(axis, move, np.tile(np.arange(steps) / steps, moves)))
+    near = np.minimum(coarse[:-1].reshape(moves, steps).min(axis=1), coarse[steps::steps]) - turn / (2 * steps)
+    count = np.clip(np.ceil(2.0 * turn / np.maximum(near, START_FINEST)), steps, START_MOST).astype(int)
+    if count.sum() > START_POINTS:  # a program near the pole throughout: its finest share of the budget
+        count = np.maximum(count * START_POINTS // count.sum(), steps)
+    move = np.repeat(np.arange(moves), count)
+    share = (np.arange(len(move)) - np.repeat(np.cumsum(count) - count, count)) / count[move]
+    blend = along(axis, move, share)
     length = np.linalg.norm(blend, axis=1)
     keep = length > 1e-6  # an axis reversed within a move has no direction at its middle
-    return along(tip)[keep], blend[keep] / length[keep, None]
+    return along(tip, move, share)[keep], blend[keep] / length[keep, None]
 
 
 def _moves_within(program: Program, machine: Machine, options: PlanOptions, frozen: int) -> int:
@@ -356,7 +375,7 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
         start_joints = None
         if fixed is None:  # branch and turns of the rotary axes chosen for all the motion in sight
             try:  # (from the rotary angles programmed on the first point, where it gives them)
-                tip, axis = _along_moves(buffer.tip, buffer.axis, START_STEPS)
+                tip, axis = _along_moves(buffer.tip, buffer.axis, lambda a: singular_distance(machine, a))
                 start_joints = inverse_kinematics(machine, tip, axis, start=buffer.start_joints)[0]
             except UnreachableError:
                 pass  # plan_window names the line

@@ -134,6 +134,12 @@ def rotary_solutions(machine: Machine, axis: np.ndarray,
     return angles, free, unreachable
 
 
+def singular_distance(machine: Machine, axis: np.ndarray) -> np.ndarray:
+    """Angle (N, rad) of each tool axis (N, 3, workpiece frame) to the nearest singular one: the
+    first rotary factor's axis either way (where :func:`rotary_solutions` leaves its angle free)."""
+    return np.arccos(np.minimum(np.abs(unit_rows(axis) @ _rotary_factor(machine).u1), 1.0))
+
+
 def _free_in_factor_order(machine: Machine, free: np.ndarray) -> np.ndarray:
     """Free mask (N, 2) of one branch reordered from joint order to (phi1, phi2) order."""
     f = _rotary_factor(machine)

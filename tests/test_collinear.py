@@ -123,3 +123,18 @@ def test_keep_collinear_on_the_command_line(tmp_path):
         assert result.exit_code == 0, result.output
         assert f"part.nc: {planned} moves" in result.output, result.output
         assert (MERGED in result.output) == (flag == "--merge-collinear")
+
+
+def test_a_reversal_back_onto_its_start_merges_quietly(tmp_path):
+    # X0 -> X1 -> X0: the waypoint between two coinciding neighbours has a chord of zero length;
+    # its offset was computed anyway and numpy printed "invalid value encountered in divide"
+    # on the user's terminal. The collinear run after the reversal still merges.
+    import warnings
+
+    machine = load_machine("trunnion-ac")
+    path = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 F1200\nX1\nX0\nX-1\nX-2\nM30\n")
+    program = parse_program(path, machine)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        merged = merge_collinear(program, 0.3, 0.03)
+    assert merged.tip[:, 0].tolist() == [0.0, 1.0, -2.0] and merged.counts[MERGED] == 2

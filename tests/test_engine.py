@@ -604,3 +604,19 @@ def test_the_start_branch_is_chosen_along_the_moves_not_at_the_waypoints_alone(t
     assert_within_bounds(result.trajectory, program, machine, options)
     assert result.trajectory.joints[:, machine.index("A")].min() > -1e-9  # on A's positive solution all along
     assert result.plan.duration == pytest.approx(whole.plan.duration, rel=0.01)
+
+
+def test_the_start_branch_is_chosen_finely_where_the_moves_pass_near_the_pole():
+    """A random program (fuzz): the tool axis at 13 deg turns sharply 3.6 deg beside the pole and
+    later tilts 49 deg, where only A's positive solution reaches. At 16 points a move the start's
+    choice stepped to the other solution beside the pole (the free axis turned over 90 deg between
+    two points) and started the first of its 10-move windows on A-, which a later one could not
+    continue ("joint C cannot continue"); the points are now spaced by half the distance to the
+    pole. It plans within bounds, on A+ from the start."""
+    machine = load_machine("trunnion-ac")
+    program = parse_program(Path(__file__).parent / "data" / "trunnion-ac-pole-pass-branch.nc", machine)
+    options = PlanOptions.for_machine(machine, window=10, position_tolerance=0.3, orientation_tolerance=0.002)
+    from fircnc.engine import plan_program
+    result = plan_program(program, machine, options)
+    assert_within_bounds(result.trajectory, program, machine, options)
+    assert result.trajectory.joints[:, machine.index("A")].min() > -1e-9
