@@ -38,12 +38,12 @@ from fircnc.rows import unit_rows
 from fircnc.pole_turns import start_turn
 from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 
-LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start
-START_STEPS = 16  # points per move where the start's branch is chosen for the motion in sight,
-START_FINEST = 1e-3  # rad: more near a singularity (see _along_moves), down to this distance from it,
-START_MOST = 4096  # and at most this many, and START_POINTS in all (past 16 a move)
-START_POINTS = 500_000
+LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start,
 LOOKAHEAD_MOVES = 2000  # and at least this many: a small window's 50 may miss where a branch leaves its range
+START_STEPS = 16  # points per move along which the start's solution is chosen for the motion in sight,
+START_FINEST = 1e-3  # rad: more near a singularity (see _along_moves), down to this distance from it,
+START_MOST = 4096  # at most this many a move,
+START_POINTS = 500_000  # and about this many in all (where that leaves over START_STEPS a move)
 SEAM_REACH = 4  # a window may grow to this many times its size to put its seam clear of a singularity
 SEAM_REACH_MOVES = 200  # a small one further, to this many moves, where a clear seam lies there
 MAX_BACKTRACKS = 4  # a window planned again after stuck seams at most this often, each time a window longer
