@@ -224,9 +224,10 @@ def _along_moves(tip: np.ndarray, axis: np.ndarray, distance: Callable[[np.ndarr
     unit = unit_rows(axis)
     turn = angle_between(unit[:-1], unit[1:])
     move = np.repeat(np.arange(moves), steps)
-    coarse = distance(along(axis, move, np.tile(np.arange(steps) / steps, moves)))
+    with np.errstate(invalid="ignore", divide="ignore"):  # an axis reversed within a move: nan, finest
+        coarse = distance(along(axis, move, np.tile(np.arange(steps) / steps, moves)))
     near = np.minimum(coarse[:-1].reshape(moves, steps).min(axis=1), coarse[steps::steps]) - turn / (2 * steps)
-    count = np.clip(np.ceil(2.0 * turn / np.maximum(near, START_FINEST)), steps, START_MOST).astype(int)
+    count = np.clip(np.ceil(2.0 * turn / np.fmax(near, START_FINEST)), steps, START_MOST).astype(int)
     if count.sum() > START_POINTS:  # a program near the pole throughout: its finest share of the budget
         count = np.maximum(count * START_POINTS // count.sum(), steps)
     move = np.repeat(np.arange(moves), count)
@@ -375,7 +376,11 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
         start_joints = None
         if fixed is None:  # branch and turns of the rotary axes chosen for all the motion in sight
             try:  # (from the rotary angles programmed on the first point, where it gives them)
-                tip, axis = _along_moves(buffer.tip, buffer.axis, lambda a: singular_distance(machine, a))
+                # a program in rotary angles gives its joint path (its chords follow it, through a
+                # pole where it crosses one); tool vectors only their path, whose samples keep
+                # their solution beside a pole where the waypoints alone may step to the other
+                tip, axis = (buffer.tip, buffer.axis) if buffer.start_joints is not None else \
+                    _along_moves(buffer.tip, buffer.axis, lambda a: singular_distance(machine, a))
                 start_joints = inverse_kinematics(machine, tip, axis, start=buffer.start_joints)[0]
             except UnreachableError:
                 pass  # plan_window names the line

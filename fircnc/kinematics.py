@@ -172,14 +172,18 @@ def _fill_free(angles: np.ndarray, free: np.ndarray) -> np.ndarray:
     return out
 
 
-def _continuous_branches(angles: np.ndarray, free: np.ndarray) -> np.ndarray:
-    """Relabel branches so each of the two stays continuous; then unwrap. Shape (N, 2, 2)."""
+def _continuous_branches(angles: np.ndarray, free: np.ndarray, flip: int | None = None) -> np.ndarray:
+    """Relabel branches so each of the two stays continuous; then unwrap. Shape (N, 2, 2).
+    ``flip``: the step (from sample ``flip`` to the next) whose choice is taken the other way."""
     filled = np.stack([_fill_free(angles[:, b], free[:, b]) for b in range(2)], axis=1)
     if len(filled) > 1:
         prev, cur = filled[:-1], filled[1:]
         same = np.abs(_wrap(cur - prev)).sum(axis=(1, 2))
         swap = np.abs(_wrap(cur[:, ::-1] - prev)).sum(axis=(1, 2))
-        parity = np.concatenate([[0], np.cumsum(swap < same) % 2])
+        swapped = swap < same
+        if flip is not None:
+            swapped[flip] = ~swapped[flip]
+        parity = np.concatenate([[0], np.cumsum(swapped) % 2])
         take = np.stack([parity, 1 - parity], axis=1)
         filled = np.take_along_axis(filled, take[:, :, None], axis=1)
     steps = _wrap(np.diff(filled, axis=0))
@@ -548,6 +552,9 @@ def _range_excess(machine: Machine, q: np.ndarray, columns: list[int] | None = N
     return excess if excess > 1e-9 else 0.0
 
 
+FLIP_TRIES = 8  # singularities passed whose other way round is tried where no labelling keeps in range
+
+
 def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
                        start: np.ndarray | None = None, singular_cone: float = 0.0,
                        history: np.ndarray | None = None, return_bridged: bool = False):
@@ -579,37 +586,57 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
     if unreachable.any():
         i = int(np.argmax(unreachable))
         raise UnreachableError(f"tool axis {np.round(axis[i], 6).tolist()} is outside the reach of the rotary axes", i)
-    branches = _continuous_branches(angles, free)
     low, high = machine.ranges()
     home = np.zeros(len(machine.joints)) if start is None else np.asarray(start)
     ref = None if start is None else np.asarray(start)[rot]
-    bridged = np.zeros(len(tip), dtype=bool)
-    candidates = []
-    labelled = [np.zeros((len(tip), len(machine.joints))) for _ in range(2)]  # each solution, in range
-    for b, q in enumerate(labelled):
-        q[:, rot] = _shift_into_range(branches[:, b], low[rot], high[rot], ref)
     free_order = _free_in_factor_order(machine, free[:, 0])
-    for b in range(2):
-        q = labelled[b]
-        if singular_cone > 0:
-            q, bridged = _bridge_singular_runs(machine, q, axis, free_order, singular_cone, h, labelled[1 - b])
-        if h:
-            q[:h, rot] = history[:, rot]
-        rot_excess = _range_excess(machine, q[:, rot], rot)
-        # after a history both labels share it: the branch that continues it has no jump
-        jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
-        candidates.append(((rot_excess > 0.0, jump > 0.5, rot_excess, float(np.abs(q[0, rot] - home[rot]).sum()),
-                            jump), q))
-    candidates.sort(key=lambda c: c[0])
-    best, best_key = None, None
-    for rotary_key, q in candidates:
-        q = linear_solve(machine, q, tip)
-        if h:
-            q[:h] = history
-        excess = _range_excess(machine, q)
-        key = (excess > 0.0, rotary_key[1], excess, rotary_key[3], rotary_key[4])
-        if best_key is None or key < best_key:
-            best, best_key = q, key
-        if excess == 0.0:  # in range and first by the rotary key: the other cannot beat it
-            break
+
+    def solve(branches: np.ndarray, cross: bool = True) -> tuple[np.ndarray, np.ndarray, tuple]:
+        """The better labelling of ``branches`` (N, 2, 2), its bridged mask and its key; ``cross``:
+        a bridge may end on the other solution (see :func:`_bridge_singular_runs`)."""
+        bridged = np.zeros(len(tip), dtype=bool)
+        candidates = []
+        labelled = [np.zeros((len(tip), len(machine.joints))) for _ in range(2)]  # each solution, in range
+        for b, q in enumerate(labelled):
+            q[:, rot] = _shift_into_range(branches[:, b], low[rot], high[rot], ref)
+        for b in range(2):
+            q = labelled[b]
+            if singular_cone > 0:
+                q, bridged = _bridge_singular_runs(machine, q, axis, free_order, singular_cone, h,
+                                                   labelled[1 - b] if cross else None)
+            if h:
+                q[:h, rot] = history[:, rot]
+            rot_excess = _range_excess(machine, q[:, rot], rot)
+            # after a history both labels share it: the branch that continues it has no jump
+            jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
+            candidates.append(((rot_excess > 0.0, jump > 0.5, rot_excess,
+                                float(np.abs(q[0, rot] - home[rot]).sum()), jump), q, bridged))
+        candidates.sort(key=lambda c: c[0])
+        best = None
+        for rotary_key, q, bridged in candidates:
+            q = linear_solve(machine, q, tip)
+            if h:
+                q[:h] = history
+            excess = _range_excess(machine, q)
+            key = (excess > 0.0, rotary_key[1], excess, rotary_key[3], rotary_key[4])
+            if best is None or key < best[2]:
+                best = (q, bridged, key)
+            if excess == 0.0:  # in range and first by the rotary key: the other cannot beat it
+                break
+        return best
+
+    best, bridged, key = solve(_continuous_branches(angles, free))
+    if key[0]:
+        # out of range on both labellings: where the motion passed a singularity (the free axis
+        # held, then the nearer solution taken on, or a bridge ending on the other solution),
+        # the other way round there may keep in range (the free axis swinging round instead of
+        # crossing over, with a range on one side only: trunnion-ac's A, -30..120 deg)
+        held = free.any(axis=(1, 2))
+        steps = [None] + [int(i) for i in np.flatnonzero(held[:-1] & ~held[1:])[:FLIP_TRIES]]
+        for cross, step in [(c, i) for c in (True, False) for i in steps][1:]:
+            q, b, k = solve(_continuous_branches(angles, free, step), cross)
+            if k < key:
+                best, bridged, key = q, b, k
+            if not key[0]:
+                break
     return (best, bridged) if return_bridged else best

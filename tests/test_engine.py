@@ -620,3 +620,21 @@ def test_the_start_branch_is_chosen_finely_where_the_moves_pass_near_the_pole():
     result = plan_program(program, machine, options)
     assert_within_bounds(result.trajectory, program, machine, options)
     assert result.trajectory.joints[:, machine.index("A")].min() > -1e-9
+
+
+def test_a_program_in_angles_starts_on_its_programmed_solution_through_the_pole():
+    """A random posted program in angles (fuzz): its chords follow the joint path from A -20.5
+    through A 0 (the pole) to A 101 deg. The start's solution is chosen on its waypoints, which
+    follow that path; along the tool path sampled finely (as for tool vectors), the pass 0.15 deg
+    beside the pole kept its solution, and the start was put on A +14.4, C +180 deg (nearest in
+    range for that path), which the programmed crossing then took past A's -30 deg end at a seam
+    of its 3-move windows ("joint C cannot continue"). It plans within bounds from the
+    programmed A -14.4 deg."""
+    from fircnc.engine import plan_program
+
+    machine = load_machine("trunnion-ac")
+    program = parse_program(Path(__file__).parent / "data" / "trunnion-ac-angles-through-pole.nc", machine)
+    options = PlanOptions.for_machine(machine, window=3)
+    result = plan_program(program, machine, options)
+    assert_within_bounds(result.trajectory, program, machine, options)
+    assert np.degrees(result.trajectory.joints[0, machine.index("A")]) == pytest.approx(-14.392, abs=1e-6)

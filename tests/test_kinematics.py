@@ -1,9 +1,11 @@
 """Forward/inverse kinematics on every bundled machine: round trips, continuity, singularity."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from conftest import MACHINE_FILES
+from conftest import MACHINE_FILES, fd_ratios
 from fircnc.kinematics import UnreachableError, _rotate, forward_kinematics, inverse_kinematics
 from fircnc.machine import load_machine
 
@@ -231,3 +233,41 @@ def test_a_history_near_a_fold_is_continued_on_its_own_solution(side):
     tip, axis = forward_kinematics(m, q)
     sol = inverse_kinematics(m, tip, axis, history=q[:3])
     np.testing.assert_allclose(sol[:, [b, c]], q[:, [b, c]], atol=1e-7)  # the programmed path, no jump
+
+
+def test_a_pass_through_the_pole_swings_the_free_axis_round_where_crossing_would_leave_a_range():
+    """trunnion-ac (A -30..120 deg): the tool axis tilts from 35 deg on one side through the
+    vertical to 35 deg on the other. Crossing over (A through 0, C held) starts or ends at A -35;
+    only the free axis C swinging round by 180 deg at the pole keeps A in range. Before, both
+    labellings crossed over (A from -35 deg). The swing is bridged within twice the cone of the
+    programmed axis, smoothly (no step of C over 2 deg between samples)."""
+    m = load_machine("trunnion-ac")
+    tilt = np.radians(np.linspace(-35.0, 35.0, 3000))
+    axis = np.column_stack([np.sin(tilt), np.zeros_like(tilt), np.cos(tilt)])
+    cone = 0.015
+    q = inverse_kinematics(m, np.zeros_like(axis), axis, singular_cone=cone)
+    low, high = m.ranges()
+    assert ((q >= low - 1e-9) & (q <= high + 1e-9)).all()
+    _, reached = forward_kinematics(m, q)
+    assert np.arccos(np.clip((reached * axis).sum(axis=1), -1.0, 1.0)).max() <= 2.0 * cone
+    assert np.degrees(np.abs(np.diff(q[:, m.index("C")]))).max() < 2.0
+    assert np.degrees(np.ptp(q[:, m.index("C")])) == pytest.approx(180.0, abs=1.0)
+
+
+def test_a_program_passing_the_pole_keeps_the_solution_its_later_tilt_needs():
+    """A random CAM-like program (fuzz, 665 moves on trunnion-ac, corner mode): the tool passes
+    0.8 deg beside the vertical (the blend takes it over the pole) and later tilts 39 deg on A's
+    positive side. The bridge crossed to the other solution at the pass, and A went to -38.75 deg,
+    past its -30 deg end, on every labelling: a range error. It now swings C round there."""
+    from fircnc.engine import plan_program
+    from fircnc.gcode import parse_program
+    from fircnc.planner import PlanOptions
+
+    machine = load_machine("trunnion-ac")
+    program = parse_program(Path(__file__).parent / "data" / "trunnion-ac-pole-pass-swing.nc", machine)
+    options = PlanOptions.for_machine(machine, tolerance_mode="corner")
+    result = plan_program(program, machine, options)
+    low, high = machine.ranges()
+    joints = result.trajectory.joints
+    assert ((joints >= low - 1e-9) & (joints <= high + 1e-9)).all()
+    assert fd_ratios(joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
