@@ -31,7 +31,7 @@ from fircnc.gcode import Program, join_programs, program_slice
 from fircnc.kinematics import (BRIDGE_STENCIL, UnreachableError, bridge_reach, forward_kinematics, inverse_kinematics,
                                linear_solve, rotary_solutions, singular_distance)
 from fircnc.machine import Machine
-from fircnc.planner import (FixedPrefix, PlanOptions, StuckSeam, WindowPlan, WindowTooLong, plan_window,
+from fircnc.planner import (FixedPrefix, PlanOptions, RepairExhausted, StuckSeam, WindowPlan, WindowTooLong, plan_window,
                              programmed_pulses, waypoints_pq, window_cone)
 from fircnc.measure import angle_between
 from fircnc.rows import unit_rows
@@ -390,7 +390,7 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
         except WindowTooLong as too_long:  # slowed by the limits beyond the sample budget: fewer moves
             lasting = min(too_long.moves, end - frozen - 1)
             continue
-        except StuckSeam:
+        except (StuckSeam, RepairExhausted):  # (a repair may fail where a bridge continues the seam)
             if held is None or backtracks.get(held.committed_moves, 0) >= MAX_BACKTRACKS:
                 raise
             backtracks[held.committed_moves] = backtracks.get(held.committed_moves, 0) + 1

@@ -638,3 +638,18 @@ def test_a_program_in_angles_starts_on_its_programmed_solution_through_the_pole(
     result = plan_program(program, machine, options)
     assert_within_bounds(result.trajectory, program, machine, options)
     assert np.degrees(result.trajectory.joints[0, machine.index("A")]) == pytest.approx(-14.392, abs=1e-6)
+
+
+def test_a_window_whose_repair_fails_after_a_seam_is_planned_again_from_the_window_before():
+    """A random program (fuzz) on head-bc with the tool 1-3 deg from vertical, dwells and stops:
+    in 10-move windows the bridge continuing a seam turned C at a stop 1.4 cones from the pole,
+    the tool axis 1.39x its tolerance off, which no shorter blend or lower feed repairs ("did not
+    meet the tolerances and limits in 60 passes"). A repair that fails after a seam now plans the
+    window before again, longer, as a stuck seam does; the program plans within bounds."""
+    from fircnc.engine import plan_program
+
+    machine = load_machine("head-bc")
+    program = parse_program(Path(__file__).parent / "data" / "head-bc-near-pole-dwells.nc", machine)
+    options = PlanOptions.for_machine(machine, window=10, position_tolerance=0.3, orientation_tolerance=0.03)
+    result = plan_program(program, machine, options)
+    assert_within_bounds(result.trajectory, program, machine, options)
