@@ -16,7 +16,7 @@ import numpy as np
 from fircnc.errors import FircncError
 from fircnc.fir import ONE_FILTER, FirChain, rest_to_rest_widths
 from fircnc.gcode import Program
-from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
+from fircnc.kinematics import TWO_PI, UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
 from fircnc.pole_turns import TURN_GAIN, pole_turn_costs
 from fircnc.rows import max_last, row_norm, true_runs, unit_rows
@@ -1644,8 +1644,15 @@ def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Progr
     joint = machine.joints[j]
     value = traj.joints[i, j] * joint.user_scale
     bound = (low[j] if traj.joints[i, j] < low[j] else high[j]) * joint.user_scale
+    # a rotary joint a whole turn away from its range: wound round, not at the end of its reach
+    turns = np.round((traj.joints[i, j] - 0.5 * (low[j] + high[j])) / TWO_PI)
+    wound = joint.is_rotary and low[j] <= traj.joints[i, j] - turns * TWO_PI <= high[j] and turns != 0
     raise FircncError(f"joint {joint.name} leaves its range at t = {traj.t[i]:.3f} s: {value:.4f} {joint.unit} "
-                      f"beyond {bound:g} {joint.unit}", program.source, int(plan.lines[move]))
+                      f"beyond {bound:g} {joint.unit}" + (
+                          ": the tool vectors wind it round further than its range, each move the short way "
+                          "(fircnc does not unwind it; a program in rotary angles follows its own, unwinds "
+                          "included)" if wound else ""),
+                      program.source, int(plan.lines[move]))
 
 
 def _range_shrink(machine: Machine, measured: _Measured, overlap: np.ndarray) -> tuple[float, np.ndarray]:

@@ -1,5 +1,7 @@
 """G-code dialect and bad input: every case exits 2 with one line FILE:LINE: message and no output."""
 
+import re
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -350,6 +352,28 @@ def test_a_joint_out_of_range_is_named_at_its_farthest(tmp_path):
         interpolate(write_program(tmp_path, text), "head-bc")
     value = float(str(raised.value).split(": ")[-1].split(" deg")[0])
     assert "joint B leaves its range" in str(raised.value) and value > 100.0005
+
+
+def test_a_tool_vector_program_winding_past_a_range_says_so(tmp_path):
+    """Tool vectors whose azimuth turns 0.2 rad a move, 119 moves (3.8 turns), on head-bc (C
+    +-360 deg): each move takes the short way, so C winds past its range. The error names the
+    line and says why: a whole turn less would be in range (unlike a joint at the end of its
+    reach, as B above)."""
+    from fircnc.errors import FircncError
+    from fircnc.pipeline import interpolate
+
+    tilt = 0.2
+    rows = [f"X{0.3 * k:.3f} I{np.sin(tilt) * np.cos(0.2 * k):.6f} J{np.sin(tilt) * np.sin(0.2 * k):.6f} "
+            f"K{np.cos(tilt):.6f}" for k in range(1, 120)]
+    text = "G21 G90 G94\nG1 X0 Y0 Z0 I0.198669 J0 K0.980067 F1500\n" + "\n".join(rows) + "\n"
+    with pytest.raises(FircncError) as raised:
+        interpolate(write_program(tmp_path, text), "head-bc")
+    message = str(raised.value)
+    assert "joint C leaves its range" in message and "wind it round further than its range" in message
+    line = int(re.search(r":(\d+): joint", message).group(1))
+    value = float(message.split("s: ")[1].split(" deg")[0])
+    assert value > 360.0 and abs(value - 360.0 * round(value / 360.0)) < 360.0  # a turn less is inside
+    assert 3 <= line <= 121  # a line of the program's moves
 
 
 def test_a_posted_unwind_plans_from_the_programmed_angles(tmp_path):
