@@ -753,6 +753,9 @@ def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> np.n
     return along[np.arange(len(best)), best].reshape(line.shape)
 
 
+RANGE_END_MARGIN = 1e-6  # rad: how far inside its range end a chord's checked points keep
+
+
 def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.ndarray], ends: np.ndarray,
                          rotary: list[int], tolerance: float) -> np.ndarray:
     """Chord ends ``ends`` (n + 1, n_joints; rad; ``joints_at`` gives the joint path at
@@ -767,19 +770,27 @@ def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.
     lo, hi = low[rotary], high[rotary]
     first, last = ends[0].copy(), ends[-1].copy()
     base, pull = ends, np.zeros((len(ends) - 2, len(rotary)))
+    before = None  # the worst excess before the last pull
     for _ in range(8):
         ends = base.copy()
         ends[1:-1, rotary] = np.clip(base[1:-1, rotary], lo + pull, hi - pull)
         along = _chord_joints(machine, ends, rotary)
-        excess = machine.past_range(along, rotary).max(axis=1)  # (n, len(rotary)), > 0: outside
+        # (n, len(rotary)), > 0: outside; by a margin, since the points checked miss the very top
+        # of a chord's bulge (by 1.7e-7 rad where they gave 6.7e-10)
+        excess = machine.past_range(along, rotary).max(axis=1) + RANGE_END_MARGIN
         if (excess <= 0.0).all():
             return ends
         if 5.0 * float(excess.max()) + float(pull.max(initial=0.0)) > tolerance or len(ends) == 2:
             count = 2 * (len(ends) - 1)
             base = joints_at(np.arange(count + 1) / count)
             base[0], base[-1] = first, last
-            pull = np.zeros((count - 1, len(rotary)))
+            pull, before = np.zeros((count - 1, len(rotary))), None
             continue
-        # the chords on both sides of each inner end: pulled in by 4 times their excess
-        pull += 4.0 * np.maximum(np.maximum(excess[:-1], excess[1:]), 0.0)
+        # the chords on both sides of each inner end: pulled in by 4 times their excess, or by
+        # as much more as the last pull's answer says it takes (from a programmed end at the
+        # range end a pull took away only a quarter of the excess: 8 pulls left 5.8e-7 rad)
+        worst = float(excess.max())
+        gain = 1.0 if before is None or worst >= before else min(1.2 * before / (before - worst), 100.0)
+        pull += 4.0 * gain * np.maximum(np.maximum(excess[:-1], excess[1:]), 0.0)
+        before = worst
     return ends

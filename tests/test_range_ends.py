@@ -1,6 +1,8 @@
 """A limited rotary axis programmed at the end of its range while the other turns: the chords
 of its joint path and the blends between them stay inside the range."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -120,3 +122,17 @@ def test_an_endless_axis_at_a_range_end_of_the_other_takes_the_short_way(tmp_pat
     azimuth = np.unwrap(np.arctan2(axes[:, 0], -axes[:, 1]))
     assert abs(abs(azimuth[-1] - azimuth[0]) - np.radians(10.0)) < 1e-6
     assert (np.abs(np.diff(azimuth)) < np.radians(10.0)).all()
+
+
+def test_an_unwind_at_the_range_end_and_a_move_beside_it_keep_inside():
+    """A random posted program (fuzz, default window): B at its 95 deg end on mixed-bc, a rapid
+    unwinding C 360 deg there, then a move to B94.995 with C turning 7 deg. The chords' inner
+    ends were pulled in by 4x their excess, which from a programmed end at the range end took
+    away only a quarter of it each time: after 8 pulls B still passed 95 deg by 5.8e-7 rad (a
+    range error). The pulls now follow their answer, and the checked points keep 1e-6 rad
+    inside, since they miss the very top of a chord's bulge."""
+    machine = load_machine("mixed-bc")
+    program = parse_program(Path(__file__).parent / "data" / "mixed-bc-unwind-at-range-end.nc", machine)
+    options = PlanOptions.for_machine(machine)
+    result = plan_program(program, machine, options)
+    assert_within_bounds(result.trajectory, program, machine, options)
