@@ -34,7 +34,7 @@ from fircnc.machine import Machine
 from fircnc.planner import (FixedPrefix, PlanOptions, RepairExhausted, StuckSeam, WindowPlan, WindowTooLong, plan_window,
                              programmed_pulses, waypoints_pq, window_cone)
 from fircnc.measure import angle_between
-from fircnc.rows import unit_rows
+from fircnc.rows import row_norm, unit_rows
 from fircnc.pole_turns import start_turn
 from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
 
@@ -206,14 +206,14 @@ def prepare_program(program: Program, machine: Machine, options: PlanOptions) ->
     return split_long_moves(program, machine, options)
 
 
-def _along_moves(tip: np.ndarray, axis: np.ndarray, distance: Callable[[np.ndarray], np.ndarray],
+def _along_moves(machine: Machine, tip: np.ndarray, axis: np.ndarray,
                  steps: int = START_STEPS) -> tuple[np.ndarray, np.ndarray]:
     """The waypoints' tips (M+1, 3, mm) and tool axes with points along each move, as the planner
     runs it (P and Q = P + H O on their lines, so the axis is the normalised blend
     (1 - s) O_k + s O_k+1): a tool axis that passes near a singularity between two waypoints
     keeps its solution there, as the samples will, where the waypoints alone may step to the
-    other. ``steps`` points per move, more where ``distance`` (rad, of axes to the singularity)
-    is small: steps of at most half the distance (down to :data:`START_FINEST` rad of it; at
+    other. ``steps`` points per move, more where the axis comes near a singularity of
+    ``machine`` (:func:`~fircnc.kinematics.singular_distance`): steps of at most half the distance (down to :data:`START_FINEST` rad of it; at
     most :data:`START_MOST` points a move, about :data:`START_POINTS` in all), so that the
     free axis turns between two points by well under the gap to the other solution."""
     def along(rows: np.ndarray, move: np.ndarray, share: np.ndarray) -> np.ndarray:
@@ -221,11 +221,10 @@ def _along_moves(tip: np.ndarray, axis: np.ndarray, distance: Callable[[np.ndarr
         return np.concatenate([inner, rows[-1:]])
 
     moves = len(tip) - 1
-    unit = unit_rows(axis)
-    turn = angle_between(unit[:-1], unit[1:])
+    turn = angle_between(axis[:-1], axis[1:])
     move = np.repeat(np.arange(moves), steps)
     with np.errstate(invalid="ignore", divide="ignore"):  # an axis reversed within a move: nan, finest
-        coarse = distance(along(axis, move, np.tile(np.arange(steps) / steps, moves)))
+        coarse = singular_distance(machine, along(axis, move, np.tile(np.arange(steps) / steps, moves)))
     near = np.minimum(coarse[:-1].reshape(moves, steps).min(axis=1), coarse[steps::steps]) - turn / (2 * steps)
     count = np.clip(np.ceil(2.0 * turn / np.fmax(near, START_FINEST)), steps, START_MOST).astype(int)
     if count.sum() > START_POINTS:  # a program near the pole throughout: its finest share of the budget
@@ -233,7 +232,7 @@ def _along_moves(tip: np.ndarray, axis: np.ndarray, distance: Callable[[np.ndarr
     move = np.repeat(np.arange(moves), count)
     share = (np.arange(len(move)) - np.repeat(np.cumsum(count) - count, count)) / count[move]
     blend = along(axis, move, share)
-    length = np.linalg.norm(blend, axis=1)
+    length = row_norm(blend)
     keep = length > 1e-6  # an axis reversed within a move has no direction at its middle
     return along(tip, move, share)[keep], blend[keep] / length[keep, None]
 
@@ -380,7 +379,7 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
                 # pole where it crosses one); tool vectors only their path, whose samples keep
                 # their solution beside a pole where the waypoints alone may step to the other
                 tip, axis = (buffer.tip, buffer.axis) if buffer.start_joints is not None else \
-                    _along_moves(buffer.tip, buffer.axis, lambda a: singular_distance(machine, a))
+                    _along_moves(machine, buffer.tip, buffer.axis)
                 start_joints = inverse_kinematics(machine, tip, axis, start=buffer.start_joints)[0]
             except UnreachableError:
                 pass  # plan_window names the line
