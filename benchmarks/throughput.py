@@ -43,7 +43,7 @@ def one(size: int, machine_name: str, reference_limit: int = 10000) -> dict:
 def _measure(size: int, machine_name: str, reference_limit: int, folder: Path) -> dict:
     import fircnc
     from fircnc.fir import FirChain
-    from fircnc.engine import prepare_program
+    from fircnc.engine import prepare_pieces
     from fircnc.gcode import iter_program, join_programs
     from fircnc.kinematics import inverse_kinematics
     from fircnc.machine import load_machine
@@ -88,8 +88,7 @@ def _measure(size: int, machine_name: str, reference_limit: int, folder: Path) -
     # the final plan evaluated once more in closed form with inverse kinematics, and the naive scheme
     opts = planned.options
     program = None  # as planned: each piece read prepared (collinear runs merged), as the stream does
-    for piece in iter_program(program_path, machine):
-        piece = prepare_program(piece, machine, opts)
+    for piece in prepare_pieces(iter_program(program_path, machine), machine, opts):
         program = piece if program is None else join_programs(program, piece)
     plan = Plan(np.hstack([program.tip, program.tip + opts.tool_offset * program.axis]),
                 *(np.concatenate(parts[name]) for name in ("start", "pulse", "overlap")),

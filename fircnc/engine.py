@@ -28,22 +28,19 @@ import numpy as np
 from fircnc.collinear import merge_collinear
 from fircnc.fir import FirChain
 from fircnc.gcode import Program, join_programs, program_slice
-from fircnc.kinematics import (BRIDGE_STENCIL, UnreachableError, bridge_reach, forward_kinematics, inverse_kinematics,
-                               linear_solve, rotary_solutions, singular_distance)
+from fircnc.kinematics import (BRIDGE_STENCIL, UnreachableError, along_moves, bridge_reach, forward_kinematics,
+                               inverse_kinematics, linear_solve, rotary_solutions)
 from fircnc.machine import Machine
 from fircnc.planner import (FixedPrefix, PlanOptions, RepairExhausted, StuckSeam, WindowPlan, WindowTooLong, plan_window,
                              programmed_pulses, waypoints_pq, window_cone)
 from fircnc.measure import angle_between
-from fircnc.rows import row_norm, unit_rows
+from fircnc.rows import unit_rows
 from fircnc.pole_turns import start_turn
 from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
+from fircnc.unwind import hold_from, unwind_at_rapids, windable_axes
 
 LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start,
 LOOKAHEAD_MOVES = 2000  # and at least this many: a small window's 50 may miss where a branch leaves its range
-START_STEPS = 16  # points per move along which the start's solution is chosen for the motion in sight,
-START_FINEST = 1e-3  # rad: more near a singularity (see _along_moves), down to this distance from it,
-START_MOST = 4096  # at most this many a move,
-START_POINTS = 500_000  # and about this many in all (where that leaves over START_STEPS a move)
 SEAM_REACH = 4  # a window may grow to this many times its size to put its seam clear of a singularity
 SEAM_REACH_MOVES = 200  # a small one further, to this many moves, where a clear seam lies there
 MAX_BACKTRACKS = 4  # a window planned again after stuck seams at most this often, each time a window longer
@@ -197,44 +194,44 @@ def split_long_moves(program: Program, machine: Machine, options: PlanOptions) -
                    counts=counts)
 
 
-def prepare_program(program: Program, machine: Machine, options: PlanOptions) -> Program:
-    """A program (or piece of one) as the planner runs it: collinear runs merged into one move
+def prepare_pieces(pieces: Iterable[Program], machine: Machine, options: PlanOptions) -> Iterator[Program]:
+    """Consecutive pieces of a program as the planner runs them: in a program of tool vectors,
+    limited rotary axes unwound at rapids where the motion would wind them past their ranges
+    (:func:`~fircnc.unwind.unwind_at_rapids`, each piece from where the one before left them; a
+    program in rotary angles follows its own unwinds); collinear runs merged into one move
     (:func:`~fircnc.collinear.merge_collinear`, with ``options.merge_collinear``), then long moves
     split to fit a window (:func:`split_long_moves`); each counted in ``counts``."""
-    if options.merge_collinear:
-        program = merge_collinear(program, options.position_tolerance, options.orientation_tolerance)
-    return split_long_moves(program, machine, options)
+    def prepared(program: Program) -> Program:
+        if options.merge_collinear:
+            program = merge_collinear(program, options.position_tolerance, options.orientation_tolerance)
+        return split_long_moves(program, machine, options)
+
+    in_angles, joints, held = None, None, None
+    for program in pieces:
+        if in_angles is None:
+            in_angles = program.start_joints is not None or not windable_axes(machine)
+        if in_angles:
+            yield prepared(program)
+            continue
+        # the piece up to its last run of rapids, whose turn the block after it decides
+        program = program if held is None else join_programs(held, program)
+        hold = hold_from(program)
+        head, held = (program, None) if hold is None else (program_slice(program, 0, hold),
+                                                             program_slice(program, hold, program.move_count))
+        if head.move_count:
+            head, joints = unwind_at_rapids(head, machine, joints)
+            yield prepared(head)
+    if held is not None:
+        yield prepared(unwind_at_rapids(held, machine, joints)[0])
 
 
-def _along_moves(machine: Machine, tip: np.ndarray, axis: np.ndarray,
-                 steps: int = START_STEPS) -> tuple[np.ndarray, np.ndarray]:
-    """The waypoints' tips (M+1, 3, mm) and tool axes with points along each move, as the planner
-    runs it (P and Q = P + H O on their lines, so the axis is the normalised blend
-    (1 - s) O_k + s O_k+1): a tool axis that passes near a singularity between two waypoints
-    keeps its solution there, as the samples will, where the waypoints alone may step to the
-    other. ``steps`` points per move, more where the axis comes near a singularity of
-    ``machine`` (:func:`~fircnc.kinematics.singular_distance`): steps of at most half the distance (down to :data:`START_FINEST` rad of it; at
-    most :data:`START_MOST` points a move, about :data:`START_POINTS` in all), so that the
-    free axis turns between two points by well under the gap to the other solution."""
-    def along(rows: np.ndarray, move: np.ndarray, share: np.ndarray) -> np.ndarray:
-        inner = rows[move] + share[:, None] * (rows[move + 1] - rows[move])
-        return np.concatenate([inner, rows[-1:]])
-
-    moves = len(tip) - 1
-    turn = angle_between(axis[:-1], axis[1:])
-    move = np.repeat(np.arange(moves), steps)
-    with np.errstate(invalid="ignore", divide="ignore"):  # an axis reversed within a move: nan, finest
-        coarse = singular_distance(machine, along(axis, move, np.tile(np.arange(steps) / steps, moves)))
-    near = np.minimum(coarse[:-1].reshape(moves, steps).min(axis=1), coarse[steps::steps]) - turn / (2 * steps)
-    count = np.clip(np.ceil(2.0 * turn / np.fmax(near, START_FINEST)), steps, START_MOST).astype(int)
-    if count.sum() > START_POINTS:  # a program near the pole throughout: its finest share of the budget
-        count = np.maximum(count * START_POINTS // count.sum(), steps)
-    move = np.repeat(np.arange(moves), count)
-    share = (np.arange(len(move)) - np.repeat(np.cumsum(count) - count, count)) / count[move]
-    blend = along(axis, move, share)
-    length = row_norm(blend)
-    keep = length > 1e-6  # an axis reversed within a move has no direction at its middle
-    return along(tip, move, share)[keep], blend[keep] / length[keep, None]
+def prepare_program(program: Program, machine: Machine, options: PlanOptions) -> Program:
+    """A whole program as the planner runs it (:func:`prepare_pieces`)."""
+    pieces = prepare_pieces([program], machine, options)
+    out = next(pieces)
+    for piece in pieces:
+        out = join_programs(out, piece)
+    return out
 
 
 def _moves_within(program: Program, machine: Machine, options: PlanOptions, frozen: int) -> int:
@@ -379,7 +376,7 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
                 # pole where it crosses one); tool vectors only their path, whose samples keep
                 # their solution beside a pole where the waypoints alone may step to the other
                 tip, axis = (buffer.tip, buffer.axis) if buffer.start_joints is not None else \
-                    _along_moves(machine, buffer.tip, buffer.axis)
+                    along_moves(machine, buffer.tip, buffer.axis)[:2]
                 start_joints = inverse_kinematics(machine, tip, axis, start=buffer.start_joints)[0]
             except UnreachableError:
                 pass  # plan_window names the line

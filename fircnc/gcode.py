@@ -17,7 +17,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from fircnc.errors import FircncError
-from fircnc.kinematics import forward_kinematics, rotary_solutions
+from fircnc.kinematics import forward_kinematics, rotary_solutions, wrap_angle
 from fircnc.machine import Machine
 from fircnc.measure import angle_between
 from fircnc.rows import row_norm
@@ -689,7 +689,7 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
     (:func:`_chords_inside_range`)."""
     low, high = machine.ranges()
     endless = ~np.isfinite(low[rotary])
-    turn = np.where(endless, np.angle(np.exp(1j * (after - before))), after - before)
+    turn = np.where(endless, wrap_angle(after - before), after - before)
     count = len(machine.joints)
 
     def joints_at(s: np.ndarray) -> np.ndarray:
@@ -733,27 +733,28 @@ RANGE_MARGIN_CHORDS = 10  # a limited axis within this many chord tolerances of 
 RANGE_SAMPLES = 16  # points checked on each chord's great circle
 
 
-def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> np.ndarray:
+def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> tuple[np.ndarray, np.ndarray]:
     """The rotary joints (n, RANGE_SAMPLES - 1, len(rotary); rad) along the great circle of each
     of the n chords between the joints ``ends`` (n + 1, n_joints), on the solution nearest the
-    joint-space line between the chord's ends."""
+    joint-space line between the chord's ends, and that line at the same points."""
     axes = forward_kinematics(machine, ends)[1]
     u = (np.arange(1, RANGE_SAMPLES) / RANGE_SAMPLES)[None, :, None]
     chord = (1.0 - u) * axes[:-1, None, :] + u * axes[1:, None, :]  # normalised below: the planner's
     # interpolation of P and Q; the line between chord ends (under half a turn apart: an endless
     # axis's last end is as programmed, a whole turn off the path's)
-    turns = np.angle(np.exp(1j * np.diff(ends[:, rotary], axis=0)))
+    turns = wrap_angle(np.diff(ends[:, rotary], axis=0))
     rot = ends[0, rotary] + np.concatenate([np.zeros((1, len(rotary))), np.cumsum(turns, axis=0)])
     line = (1.0 - u) * rot[:-1, None, :] + u * rot[1:, None, :]
     flat = chord.reshape(-1, 3)
     angles = rotary_solutions(machine, flat / row_norm(flat)[:, None])[0]  # (m, 2 branches, 2 joints)
     near = line.reshape(-1, 1, len(rotary))
-    along = near + np.angle(np.exp(1j * (angles - near)))  # each branch unwrapped about the line
+    along = near + wrap_angle(angles - near)  # each branch unwrapped about the line
     best = np.argmin(np.abs(along - near).sum(axis=2), axis=1)
-    return along[np.arange(len(best)), best].reshape(line.shape)
+    return along[np.arange(len(best)), best].reshape(line.shape), line
 
 
-RANGE_END_MARGIN = 1e-6  # rad: how far inside its range end a chord's checked points keep
+RANGE_END_MARGIN = 1.0 / 64.0  # of a chord's bulge: how far inside its range end its checked points keep
+RANGE_ROUNDING = 1e-9  # rad: past a range end by rounding alone (an axis held at its range end)
 
 
 def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.ndarray], ends: np.ndarray,
@@ -774,10 +775,12 @@ def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.
     for _ in range(8):
         ends = base.copy()
         ends[1:-1, rotary] = np.clip(base[1:-1, rotary], lo + pull, hi - pull)
-        along = _chord_joints(machine, ends, rotary)
-        # (n, len(rotary)), > 0: outside; by a margin, since the points checked miss the very top
-        # of a chord's bulge (by 1.7e-7 rad where they gave 6.7e-10)
-        excess = machine.past_range(along, rotary).max(axis=1) + RANGE_END_MARGIN
+        along, line = _chord_joints(machine, ends, rotary)
+        # (n, len(rotary)), > 0: outside; by a share of the chord's bulge off its joint-space line,
+        # since the points checked miss the very top of the bulge (by 1.7e-7 rad where they gave
+        # 6.7e-10; a parabola's top lies within 1/256 of its height of the nearest of 16 points)
+        bulge = np.abs(along - line).max(axis=1)
+        excess = machine.past_range(along, rotary).max(axis=1) + RANGE_END_MARGIN * bulge - RANGE_ROUNDING
         if (excess <= 0.0).all():
             return ends
         if 5.0 * float(excess.max()) + float(pull.max(initial=0.0)) > tolerance or len(ends) == 2:

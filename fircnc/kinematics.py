@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fircnc.machine import Joint, Machine
+from fircnc.measure import angle_between
 from fircnc.rows import cross_rows, row_dot, row_norm, true_runs, unit_rows
 
 _SINGULAR = 1e-9
@@ -140,6 +141,45 @@ def singular_distance(machine: Machine, axis: np.ndarray) -> np.ndarray:
     return np.arccos(np.minimum(np.abs(unit_rows(axis) @ _rotary_factor(machine).u1), 1.0))
 
 
+ALONG_STEPS = 16  # points per move along which a solution is followed for the motion in sight (along_moves),
+ALONG_FINEST = 1e-3  # rad: more near a singularity, down to this distance from it,
+ALONG_MOST = 4096  # at most this many a move,
+ALONG_POINTS = 500_000  # and about this many in all (where that leaves over ALONG_STEPS a move)
+
+
+def along_moves(machine: Machine, tip: np.ndarray, axis: np.ndarray,
+                steps: int = ALONG_STEPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The waypoints' tips (M+1, 3, mm) and tool axes with points along each move, as the planner
+    runs it (P and Q = P + H O on their lines, so the axis is the normalised blend
+    (1 - s) O_k + s O_k+1): a tool axis that passes near a singularity between two waypoints
+    keeps its solution there, as the samples will, where the waypoints alone may step to the
+    other. ``steps`` points per move, more where the axis comes near a singularity of
+    ``machine`` (:func:`singular_distance`): steps of at most half the distance (down to
+    :data:`ALONG_FINEST` rad of it; at most :data:`ALONG_MOST` points a move, about
+    :data:`ALONG_POINTS` in all), so that the free axis turns between two points by well under
+    the gap to the other solution. Also returns where each waypoint is among the points (M+1)."""
+    def along(rows: np.ndarray, move: np.ndarray, share: np.ndarray) -> np.ndarray:
+        inner = rows[move] + share[:, None] * (rows[move + 1] - rows[move])
+        return np.concatenate([inner, rows[-1:]])
+
+    moves = len(tip) - 1
+    turn = angle_between(axis[:-1], axis[1:])
+    move = np.repeat(np.arange(moves), steps)
+    with np.errstate(invalid="ignore", divide="ignore"):  # an axis reversed within a move: nan, finest
+        coarse = singular_distance(machine, along(axis, move, np.tile(np.arange(steps) / steps, moves)))
+    near = np.minimum(coarse[:-1].reshape(moves, steps).min(axis=1), coarse[steps::steps]) - turn / (2 * steps)
+    count = np.clip(np.ceil(2.0 * turn / np.fmax(near, ALONG_FINEST)), steps, ALONG_MOST).astype(int)
+    if count.sum() > ALONG_POINTS:  # a program near the pole throughout: its finest share of the budget
+        count = np.maximum(count * ALONG_POINTS // count.sum(), steps)
+    move = np.repeat(np.arange(moves), count)
+    share = (np.arange(len(move)) - np.repeat(np.cumsum(count) - count, count)) / count[move]
+    blend = along(axis, move, share)
+    length = row_norm(blend)
+    keep = length > 1e-6  # an axis reversed within a move has no direction at its middle
+    at_waypoint = (np.cumsum(keep) - 1)[np.append(np.cumsum(count) - count, len(blend) - 1)]
+    return along(tip, move, share)[keep], blend[keep] / length[keep, None], at_waypoint
+
+
 def _free_in_factor_order(machine: Machine, free: np.ndarray) -> np.ndarray:
     """Free mask (N, 2) of one branch reordered from joint order to (phi1, phi2) order."""
     f = _rotary_factor(machine)
@@ -149,7 +189,7 @@ def _free_in_factor_order(machine: Machine, free: np.ndarray) -> np.ndarray:
     return out
 
 
-def _wrap(angle: np.ndarray) -> np.ndarray:
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
     """Angles (rad) shifted by whole turns into [-pi, pi] (faster than a floating modulo)."""
     return angle - TWO_PI * np.round(angle / TWO_PI)
 
@@ -178,15 +218,15 @@ def _continuous_branches(angles: np.ndarray, free: np.ndarray, flip: int | None 
     filled = np.stack([_fill_free(angles[:, b], free[:, b]) for b in range(2)], axis=1)
     if len(filled) > 1:
         prev, cur = filled[:-1], filled[1:]
-        same = np.abs(_wrap(cur - prev)).sum(axis=(1, 2))
-        swap = np.abs(_wrap(cur[:, ::-1] - prev)).sum(axis=(1, 2))
+        same = np.abs(wrap_angle(cur - prev)).sum(axis=(1, 2))
+        swap = np.abs(wrap_angle(cur[:, ::-1] - prev)).sum(axis=(1, 2))
         swapped = swap < same
         if flip is not None:
             swapped[flip] = ~swapped[flip]
         parity = np.concatenate([[0], np.cumsum(swapped) % 2])
         take = np.stack([parity, 1 - parity], axis=1)
         filled = np.take_along_axis(filled, take[:, :, None], axis=1)
-    steps = _wrap(np.diff(filled, axis=0))
+    steps = wrap_angle(np.diff(filled, axis=0))
     return np.concatenate([filled[:1], filled[:1] + np.cumsum(steps, axis=0)], axis=0)
 
 
@@ -580,7 +620,7 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
     if h:
         history = np.asarray(history, dtype=float)
         start = history[0]
-        angles[:h] = _wrap(history[:, rot])[:, None, :]
+        angles[:h] = wrap_angle(history[:, rot])[:, None, :]
         free[:h] = False
         unreachable[:h] = False
     if unreachable.any():

@@ -10,18 +10,29 @@ import numpy as np
 
 from typing import Iterable, Iterator
 
-from fircnc.engine import Block, PlanResult, collect, prepare_program, stream_plan
+from fircnc.engine import Block, PlanResult, collect, prepare_pieces, prepare_program, stream_plan
 from fircnc.gcode import Program, iter_program, parse_program, program_slice
 from fircnc.machine import Machine, load_machine
 from fircnc.measure import QUANTITIES, LimitPeak, limit_peaks
 from fircnc.report import ProgramReport, ReportBuilder
 from fircnc.errors import FircncError
 from fircnc.planner import PlanOptions, matched_fir_delays, plan_window
+from fircnc.unwind import unwound
 
 
 def _count(n: int, one: str, many: str | None = None) -> str:
     """``n`` and the noun, plural unless one."""
     return f"{n} {one if n == 1 else many or one + 's'}"
+
+
+def _counted(n: int, key: str) -> str:
+    """``n`` and a count's key (its noun, plural, among its first two words), singular if one."""
+    words = key.split(" ")
+    if n == 1:
+        noun = next((i for i, w in enumerate(words[:2]) if w.endswith("s")), None)
+        if noun is not None:
+            words[noun] = words[noun][:-1]
+    return f"{n} {' '.join(words)}"
 
 
 def _span(low: float, high: float) -> str:
@@ -148,7 +159,7 @@ class StreamSummary:
         for key, value in sorted(self.counts.items()):
             if key != "blocks with motion":
                 kind = "ignored" if any(w in key for w in ("ignored", "dropped", "skipped")) else "read"
-                out.append(f"{kind:<9} {value} {key}")
+                out.append(f"{kind:<9} {_counted(value, key)}")
         return out
 
 
@@ -289,8 +300,7 @@ def stream(program_path: str | Path, machine: str | Path | Machine | None = None
     summary = StreamSummary(mach, opts, str(program_path))
 
     def pieces() -> Iterator[Program]:
-        for piece in itertools.chain([first], reader):
-            piece = prepare_program(piece, mach, opts)
+        for piece in prepare_pieces(itertools.chain([first], reader), mach, opts):
             summary.add_counts(piece.counts)
             yield piece
 
@@ -322,7 +332,7 @@ def report_log(program_path: str | Path, log_path: str | Path, machine: str | Pa
     from fircnc.writers.mcap import read_mcap_joints
 
     mach = machine if isinstance(machine, Machine) else load_machine(machine)
-    program = parse_program(program_path, mach)
+    program = unwound(parse_program(program_path, mach), mach)  # as the planner runs its rapids
     suffix = Path(log_path).suffix.lower()
     if suffix == ".rrd":
         raise FircncError("a Rerun recording is not read as a log: give fircnc's CSV or MCAP", str(log_path))

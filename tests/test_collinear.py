@@ -105,8 +105,8 @@ def test_the_summary_counts_merged_waypoints_and_split_moves(tmp_path):
     path = write_program(tmp_path, "G21 G90 G94\nG0 X-50 Y0 Z0\nG1 X0 F60\nX50\nG1 X51 Y1 F600\nM30\n")
     interp = interpolate(path, "trunnion-ac", window_samples=10000)
     lines = "\n".join(interp.summary_lines())
-    assert f"read      1 {MERGED}" in lines
-    assert "read      1 long moves split into pieces that fit a window" in lines
+    assert f"read      1 {MERGED.replace('waypoints', 'waypoint', 1)}" in lines  # one, singular
+    assert "read      1 long move split into pieces that fit a window" in lines
     assert interp.result.plan.pulse.size == int(np.ceil((100.0 + 0.16) / 10.0)) + 1
 
 

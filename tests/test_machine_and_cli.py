@@ -225,3 +225,13 @@ def test_summary_feed_line_of_a_program_of_rapids_only(tmp_path):
     assert result.exit_code == 0, result.output
     line = next(l for l in result.output.splitlines() if l.startswith("feed"))
     assert "no moves at a programmed feed" in line and "%" not in line
+
+
+def test_summary_counts_are_singular_for_one_and_plural_otherwise(tmp_path):
+    # "read 1 moves in rotary angles ..." read wrongly; one arc and two dwells here
+    text = "G21 G90 G94\nG0 X0 Y0 Z5\nG1 X10 F600\nG4 P0.1\nG2 X20 Y0 I5 J0\nG4 P0.1\nM30\n"
+    program = write_program(tmp_path, text, "counts.nc")
+    result = CliRunner().invoke(main, ["interpolate", str(program), "-o", str(tmp_path / "c.csv")])
+    assert result.exit_code == 0, result.output
+    read = [l.split(None, 1)[1] for l in result.output.splitlines() if l.startswith("read")]
+    assert "1 arc (G2/G3) as chords" in read and "2 dwells (G4)" in read, read

@@ -129,10 +129,27 @@ def test_an_unwind_at_the_range_end_and_a_move_beside_it_keep_inside():
     unwinding C 360 deg there, then a move to B94.995 with C turning 7 deg. The chords' inner
     ends were pulled in by 4x their excess, which from a programmed end at the range end took
     away only a quarter of it each time: after 8 pulls B still passed 95 deg by 5.8e-7 rad (a
-    range error). The pulls now follow their answer, and the checked points keep 1e-6 rad
-    inside, since they miss the very top of a chord's bulge."""
+    range error). The pulls now follow their answer, and the checked points keep inside by a
+    share of the chord's bulge, since they miss its very top."""
     machine = load_machine("mixed-bc")
     program = parse_program(Path(__file__).parent / "data" / "mixed-bc-unwind-at-range-end.nc", machine)
     options = PlanOptions.for_machine(machine)
+    result = plan_program(program, machine, options)
+    assert_within_bounds(result.trajectory, program, machine, options)
+
+
+def test_an_axis_held_at_its_range_end_through_the_pole_keeps_its_chords(tmp_path):
+    """C held at its -360 deg end on head-bc while B tilts through the pole to -100 (a random
+    posted program, shortened). At the pole C is only defined to rounding, so a fixed margin
+    inside the range end (1e-6 rad) could not be met there: the chords were halved and pulled
+    in to no end, and the pulled chords failed at the seam of 10-move windows ("joint C cannot
+    continue"). The margin is now a share of each chord's bulge off its joint-space line, which
+    is nothing where C is held."""
+    machine = load_machine("head-bc")
+    text = ("G21 G90 G94\nG0 X0 Y0 Z5 C9.548 B2.680\nG1 Z0 F600\nG1 X0 Y0 Z5 C-360 B2.680\n"
+            "G1 X0 Y0 Z5 C-360 B-100\nM30\n")
+    program = parse_program(write_program(tmp_path, text), machine)
+    assert (program.move_lines == 5).sum() == 1  # one chord: C held, B along its line
+    options = PlanOptions.for_machine(machine, window=10)
     result = plan_program(program, machine, options)
     assert_within_bounds(result.trajectory, program, machine, options)

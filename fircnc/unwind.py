@@ -1,0 +1,205 @@
+"""Unwinding a limited rotary axis at a rapid (G0) in a program of tool vectors. No I/O.
+
+The planner runs every move the short way round, as it interpolates the tool vectors, so a
+program whose tool azimuth keeps turning one way (passes round a boss, a spiral of cuts) winds
+a rotary axis on and on: head-bc's C, +-360 deg, leaves its range after two turns. While the
+tool cuts, nothing else follows the path. Between cuts, on a rapid, the tool may take the long
+way, as a post unwinds an axis with cables at a retract: there the axis turns back by whole
+turns, along the joint path (:func:`~fircnc.gcode.rotary_path`, the chords a rapid in rotary
+angles gets), and the cuts on both sides keep their own motion.
+
+So the motion is followed along the moves (:func:`~fircnc.kinematics.along_moves`, from the
+joints where the piece before ended); only where a limited axis then leaves its range, the
+program is cut into blocks of moves at its rapids (a run of rapids between two feed moves) and
+each block is shifted by the fewest whole turns from the block before that keep it in range.
+Where a shift changes at a run of rapids, the one of its moves that stays furthest from the
+machine's singularity carries the turn (beside a singularity turning the free axis hardly moves
+the tool axis, so the planner would not see it). Where a block cannot be kept in range, or no
+rapid there is clear of the singularity, the program stays as it is: the planner then names
+the line where the axis leaves its range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from fircnc.gcode import ROTARY_RAPID_CHORD_TOLERANCE, Program, rotary_path
+from fircnc.kinematics import (TWO_PI, UnreachableError, along_moves, forward_kinematics, inverse_kinematics,
+                               singular_distance)
+from fircnc.machine import Machine
+from fircnc.rows import true_runs
+
+UNWIND_CLEARANCE = 0.1  # rad: the least distance from the singularity of both ends of a rapid that carries a turn
+UNWOUND = "unwinds of a limited rotary axis turned in place at a rapid (G0)"
+_RANGE_ROUNDING = 1e-9  # rad: past a range end by rounding only
+_WIDE = 1e9  # rad: the range of an axis to unwind while the motion is followed and a turn laid out
+
+
+def unwind_at_rapids(program: Program, machine: Machine, start: np.ndarray | None = None
+                     ) -> tuple[Program, np.ndarray | None]:
+    """``program`` with its limited rotary axes unwound at rapids where the motion would wind
+    them past their ranges (module docstring), and the joints (mm, rad) where it then ends (None
+    where a tool axis is out of reach).
+
+    ``start``: the joints where the piece before ended (the motion continues from them); None
+    at a program's start, whose turns are then chosen for the fewest turns in place. Counted in
+    ``counts`` (:data:`UNWOUND`)."""
+    low, high = machine.ranges()
+    limited = windable_axes(machine)
+    if not limited:
+        return program, None
+    if program.move_count == 0:
+        return program, start
+    wide = replace(machine, limits=tuple(replace(lim, minimum=-_WIDE, maximum=_WIDE) if c in limited else lim
+                                         for c, lim in enumerate(machine.limits)))
+    try:  # (along the moves: the waypoints alone may step round the singularity the other way)
+        tip, axis, at_waypoint = along_moves(machine, program.tip, program.axis)
+        # from the joints where the piece before ended, as a history (its branch and turns go on),
+        # the axes to unwind without their ranges: a range must not pick the branch, which would
+        # change solution at the seam where a whole turn would do
+        joints = inverse_kinematics(wide, tip, axis, history=None if start is None else start[None, :])
+    except UnreachableError:
+        return program, None  # the planner names the line
+    if _inside(machine, joints, limited):
+        return program, joints[-1]
+    blocks, turn_at = _blocks(program, machine, continuing=start is not None)
+    turns = np.zeros((len(blocks), len(joints[0])), dtype=int)
+    for c in limited:
+        spans = [joints[at_waypoint[first]:at_waypoint[stop] + 1, c] for first, stop in blocks]
+        chosen = _block_turns([(v.min(), v.max()) for v in spans], low[c], high[c], start is None)
+        if chosen is None:
+            return program, joints[-1]  # a block past its range by itself, or from where the last piece left it
+        turns[:, c] = chosen
+    # the turns of each waypoint, after any turn in place there: its block's, in a run of rapids
+    # the block before's up to the waypoint that turns
+    shift = np.zeros((program.move_count + 1, len(joints[0])))
+    turning = []
+    for b, (first, stop) in enumerate(blocks):
+        shift[first:] = turns[b] * TWO_PI
+        if b and (turns[b] != turns[b - 1]).any():
+            if turn_at[b - 1] is None:
+                return program, joints[-1]  # no rapid there clear of the singularity
+            turning.append((turn_at[b - 1], turns[b] - turns[b - 1]))
+            shift[blocks[b - 1][1]:turn_at[b - 1]] = turns[b - 1] * TWO_PI
+    point_move = np.clip(np.searchsorted(at_waypoint, np.arange(len(joints)), side="right") - 1, 0,
+                         program.move_count)
+    shifted = joints + shift[point_move]
+    if not _inside(machine, shifted, limited):  # (a rapid between blocks past the range)
+        return program, joints[-1]
+    way = shifted[at_waypoint]
+    if not turning:  # in range with the first block's turns throughout
+        return program, way[-1]
+    return _turned_in_place(program, wide, way, turning), way[-1]
+
+
+def unwound(program: Program, machine: Machine) -> Program:
+    """A whole program with the unwinds the planner gives it (:func:`unwind_at_rapids`; none in a
+    program in rotary angles, which follows its own): what its output is measured against."""
+    return program if program.start_joints is not None else unwind_at_rapids(program, machine)[0]
+
+
+def _block_turns(spans: list[tuple[float, float]], low: float, high: float, free_start: bool) -> list[int] | None:
+    """Whole turns (one per block) that keep each block's span (min, max; rad) of an axis inside
+    [low, high]: each the nearest to the block before's that fits; the first 0, or with
+    ``free_start`` whichever fitting one leaves the fewest changes (then the smallest). None
+    where a block fits no turn near."""
+    def fitting(span: tuple[float, float], near: int) -> list[int]:
+        return [k for k in sorted(range(near - 3, near + 4), key=lambda k: (abs(k - near), k))
+                if span[0] + k * TWO_PI >= low - _RANGE_ROUNDING and span[1] + k * TWO_PI <= high + _RANGE_ROUNDING]
+
+    best = None
+    firsts = fitting(spans[0], 0)
+    for first in (firsts if free_start else [k for k in firsts if k == 0]):
+        turns = [first]
+        for span in spans[1:]:
+            fits = fitting(span, turns[-1])
+            if not fits:
+                break
+            turns.append(fits[0])
+        else:
+            changes = sum(a != b for a, b in zip(turns, turns[1:]))
+            if best is None or changes < best[0]:
+                best = (changes, turns)
+    return None if best is None else best[1]
+
+
+def _inside(machine: Machine, joints: np.ndarray, limited: list[int]) -> bool:
+    return bool((machine.past_range(joints[:, limited], limited) <= _RANGE_ROUNDING).all())
+
+
+def windable_axes(machine: Machine) -> list[int]:
+    """The limited rotary axes whose range spans a whole turn or more: those a program may wind
+    past their range, and that turn in place to the same pose."""
+    low, high = machine.ranges()
+    return [int(c) for c in np.flatnonzero(machine.rotary_mask)
+            if (np.isfinite(low[c]) or np.isfinite(high[c])) and high[c] - low[c] >= TWO_PI]
+
+
+def hold_from(program: Program) -> int | None:
+    """The first move of the program's last run of rapids after a feed move, if a feed move follows
+    it: a piece of a program read in pieces is unwound up to there, since the turn at that run
+    depends on the block after it, which the next piece goes on with."""
+    feed = np.flatnonzero(~program.rapid)
+    runs = [(a, b) for a, b in true_runs(program.rapid) if len(feed) and feed[0] < a and b <= feed[-1]]
+    return runs[-1][0] if runs else None
+
+
+def _blocks(program: Program, machine: Machine, continuing: bool
+            ) -> tuple[list[tuple[int, int]], list[int | None]]:
+    """The program's blocks of moves [first, stop) between its runs of rapids (moves [a, b)
+    between two feed moves, or from the start of a piece ``continuing`` the one before; a run
+    ends the block before), and for each run the waypoint where an unwind turns in place: the
+    end of its first rapid clear of the singularity by :data:`UNWIND_CLEARANCE` (in a post's
+    order, the retract), None where none is."""
+    rapid = program.rapid
+    feed = np.flatnonzero(~rapid)
+    runs = [(a, b) for a, b in true_runs(rapid)
+            if len(feed) and (feed[0] < a or (continuing and a == 0)) and b <= feed[-1]]
+    clear = singular_distance(machine, program.axis) >= UNWIND_CLEARANCE
+    turn_at = [next((w for w in range(a + 1, b + 1) if clear[w]), None) for a, b in runs]
+    stops = [a for a, _ in runs] + [program.move_count]
+    return list(zip([0] + [b for _, b in runs], stops)), turn_at
+
+
+def _turned_in_place(program: Program, machine: Machine, way: np.ndarray,
+                     turning: list[tuple[int, np.ndarray]]) -> Program:
+    """``program`` with a turn in place at each waypoint w of ``turning`` by the whole turns
+    given (n_joints each): the tool tip held at w while the rotary joints turn along their joint
+    path to ``way[w]`` (mm, rad; the joints after the turn) from the same pose those turns back,
+    as rapids of the line of the move that ends there, laid out as chords
+    (:func:`~fircnc.gcode.rotary_path`; ``machine`` with the turning axes' ranges wide, since
+    ``way`` is on the branch followed, which need not be the planner's)."""
+    rotary = list(np.flatnonzero(machine.rotary_mask))
+    inserted = {}
+    for w, turns in turning:
+        ends = np.array(rotary_path(machine, way[w, rotary] - TWO_PI * turns[rotary], way[w, rotary], rotary,
+                                    ROTARY_RAPID_CHORD_TOLERANCE))
+        axes = forward_kinematics(machine, ends)[1]
+        axes[-1] = program.axis[w]  # the same pose, exactly
+        inserted[w] = axes
+    # new moves: each move as it was, and after the move that ends at w, those turning in place
+    move, turn_axes = [], []
+    for k in range(program.move_count):
+        move.append(k)
+        turn_axes.append(None)
+        for axis in inserted.get(k + 1, []):
+            move.append(k)
+            turn_axes.append(axis)
+    move = np.array(move)
+    turned = np.array([a is not None for a in turn_axes])
+    ends = move + 1  # each new move's end waypoint, as programmed
+    tip = np.vstack([program.tip[:1], program.tip[ends]])
+    axis = np.vstack([program.axis[:1], np.array([program.axis[e] if a is None else a
+                                                   for e, a in zip(ends, turn_axes)])])
+    counts = dict(program.counts)
+    counts[UNWOUND] = counts.get(UNWOUND, 0) + len(turning)
+    return replace(program, tip=tip, axis=axis, lines=np.concatenate([program.lines[:1], program.lines[1:][move]]),
+                   feed=program.feed[move], duration=np.where(turned, np.nan, program.duration[move]),
+                   rapid=program.rapid[move] | turned,
+                   position_tolerance=program.position_tolerance[move],
+                   orientation_tolerance=program.orientation_tolerance[move],
+                   exact_stop=program.exact_stop[move] & ~turned,  # a stop or dwell before the turn
+                   dwell=np.where(turned, 0.0, program.dwell[move]),
+                   counts=counts)
