@@ -206,23 +206,25 @@ def prepare_pieces(pieces: Iterable[Program], machine: Machine, options: PlanOpt
             program = merge_collinear(program, options.position_tolerance, options.orientation_tolerance)
         return split_long_moves(program, machine, options)
 
-    in_angles, joints, held = None, None, None
-    for program in pieces:
-        if in_angles is None:
-            in_angles = program.start_joints is not None or not windable_axes(machine)
+    pieces = iter(pieces)
+    program = next(pieces, None)
+    in_angles = program is None or program.start_joints is not None or not windable_axes(machine)
+    joints, held = None, None
+    while program is not None:
+        following = next(pieces, None)
         if in_angles:
             yield prepared(program)
-            continue
-        # the piece up to its last run of rapids, whose turn the block after it decides
-        program = program if held is None else join_programs(held, program)
-        hold = hold_from(program)
-        head, held = (program, None) if hold is None else (program_slice(program, 0, hold),
-                                                             program_slice(program, hold, program.move_count))
-        if head.move_count:
-            head, joints = unwind_at_rapids(head, machine, joints)
-            yield prepared(head)
-    if held is not None:
-        yield prepared(unwind_at_rapids(held, machine, joints)[0])
+        else:
+            program = program if held is None else join_programs(held, program)
+            # a piece with more to come up to its last run of rapids, whose turn the block after
+            # it decides; the last piece whole
+            hold = None if following is None else hold_from(program)
+            head, held = (program, None) if hold is None else (program_slice(program, 0, hold),
+                                                                 program_slice(program, hold, program.move_count))
+            if head.move_count:
+                head, joints = unwind_at_rapids(head, machine, joints)
+                yield prepared(head)
+        program = following
 
 
 def prepare_program(program: Program, machine: Machine, options: PlanOptions) -> Program:

@@ -34,6 +34,7 @@ from fircnc.rows import true_runs
 UNWIND_CLEARANCE = 0.1  # rad: the least distance from the singularity of both ends of a rapid that carries a turn
 UNWOUND = "unwinds of a limited rotary axis turned in place at a rapid (G0)"
 _RANGE_ROUNDING = 1e-9  # rad: past a range end by rounding only
+SEAM_JUMP = 0.5  # rad: a step of the rotary joints from the last piece's end that the motion cannot make
 _WIDE = 1e9  # rad: the range of an axis to unwind while the motion is followed and a turn laid out
 
 
@@ -56,9 +57,16 @@ def unwind_at_rapids(program: Program, machine: Machine, start: np.ndarray | Non
                                          for c, lim in enumerate(machine.limits)))
     try:  # (along the moves: the waypoints alone may step round the singularity the other way)
         tip, axis, at_waypoint = along_moves(machine, program.tip, program.axis)
-        # from the joints where the piece before ended, as a history (its branch and turns go on),
-        # the axes to unwind without their ranges: a range must not pick the branch, which would
-        # change solution at the seam where a whole turn would do
+        # as the planner solves it (either branch, either way past a pole, in range first): in
+        # range, and going on from the last piece without a jump, nothing to unwind
+        joints = inverse_kinematics(machine, tip, axis, history=None if start is None else start[None, :])
+        rotary = machine.rotary_mask
+        if _inside(machine, joints, limited) and (start is None or len(joints) < 2 or np.abs(
+                joints[1, rotary] - joints[0, rotary]).sum() <= SEAM_JUMP):
+            return program, joints[-1]
+        # how far the motion winds the axes to unwind, without their ranges, which must not pick
+        # the branch (after a history, a change of solution where a whole turn would do); a piece
+        # goes on from the joints where the last one left it
         joints = inverse_kinematics(wide, tip, axis, history=None if start is None else start[None, :])
     except UnreachableError:
         return program, None  # the planner names the line
