@@ -221,7 +221,7 @@ def prepare_pieces(pieces: Iterable[Program], machine: Machine, options: PlanOpt
             hold = None if following is None else hold_from(program)
             head, held = (program, None) if hold is None else (program_slice(program, 0, hold),
                                                                  program_slice(program, hold, program.move_count))
-            if head.move_count:
+            if head.move_count or following is None:  # (a program of no moves stays one)
                 head, joints = unwind_at_rapids(head, machine, joints)
                 yield prepared(head)
         program = following

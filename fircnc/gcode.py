@@ -765,12 +765,15 @@ def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.
     than 90 deg (A120 with C turning) bulges outwards by its sagitta s, and with the inner ends
     moved in by 4 s the chords from the programmed ends (at the range end) stay inside too
     (the joint along such a chord is about L - 4 s u + 4 s u (1 - u) <= L). Where that would
-    leave the joint path by over ``tolerance`` (rad), the chords are halved first; a move of one
-    chord becomes two. Returns ``ends`` unchanged where nothing passes the range."""
+    leave the joint path by over ``tolerance`` (rad), the chords that pass it are halved first
+    (those alone: beside a singularity, where the axis answers a chord's bulge steeply, halving
+    every chord of a move made 9,728 of 38); a move of one chord becomes two. Returns ``ends``
+    unchanged where nothing passes the range."""
     low, high = machine.ranges()
     lo, hi = low[rotary], high[rotary]
     first, last = ends[0].copy(), ends[-1].copy()
     base, pull = ends, np.zeros((len(ends) - 2, len(rotary)))
+    share = np.arange(len(ends)) / (len(ends) - 1)  # each end's parameter along the move
     before = None  # the worst excess before the last pull
     for _ in range(8):
         ends = base.copy()
@@ -784,10 +787,11 @@ def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.
         if (excess <= 0.0).all():
             return ends
         if 5.0 * float(excess.max()) + float(pull.max(initial=0.0)) > tolerance or len(ends) == 2:
-            count = 2 * (len(ends) - 1)
-            base = joints_at(np.arange(count + 1) / count)
+            out = (excess > 0.0).any(axis=1)
+            share = np.sort(np.concatenate([share, 0.5 * (share[:-1] + share[1:])[out]]))
+            base = joints_at(share)
             base[0], base[-1] = first, last
-            pull, before = np.zeros((count - 1, len(rotary))), None
+            pull, before = np.zeros((len(share) - 2, len(rotary))), None
             continue
         # the chords on both sides of each inner end: pulled in by 4 times their excess, or by
         # as much more as the last pull's answer says it takes (from a programmed end at the

@@ -4,19 +4,21 @@ The planner runs every move the short way round, as it interpolates the tool vec
 program whose tool azimuth keeps turning one way (passes round a boss, a spiral of cuts) winds
 a rotary axis on and on: head-bc's C, +-360 deg, leaves its range after two turns. While the
 tool cuts, nothing else follows the path. Between cuts, on a rapid, the tool may take the long
-way, as a post unwinds an axis with cables at a retract: there the axis turns back by whole
-turns, along the joint path (:func:`~fircnc.gcode.rotary_path`, the chords a rapid in rotary
-angles gets), and the cuts on both sides keep their own motion.
+way, as a post unwinds an axis with cables at a retract.
 
-So the motion is followed along the moves (:func:`~fircnc.kinematics.along_moves`, from the
-joints where the piece before ended); only where a limited axis then leaves its range, the
-program is cut into blocks of moves at its rapids (a run of rapids between two feed moves) and
-each block is shifted by the fewest whole turns from the block before that keep it in range.
-Where a shift changes at a run of rapids, the one of its moves that stays furthest from the
-machine's singularity carries the turn (beside a singularity turning the free axis hardly moves
-the tool axis, so the planner would not see it). Where a block cannot be kept in range, or no
-rapid there is clear of the singularity, the program stays as it is: the planner then names
-the line where the axis leaves its range.
+So the motion is followed along the moves (:func:`~fircnc.kinematics.along_moves`) as the
+planner solves it (either branch, ranges first; a piece of a program from the joints where the
+piece before ended). Only where a limited axis whose range spans a whole turn or more then
+leaves its range, the program is cut into blocks of moves at its runs of rapids (between two
+feed moves), and each block is shifted by the fewest whole turns from the block before that
+keep it in range (the axis followed without its range, which must not pick the branch). Where
+the shift changes, the tool turns in place by those turns at the end of the run's first rapid
+whose tool axis is clear of the singularity (in a post's order, the top of the retract; beside
+a singularity, turning the free axis hardly moves the tool axis, so the planner would not see
+it): rapids with the tip held, laid out as chords along the joint path
+(:func:`~fircnc.gcode.rotary_path`, as for a rapid in rotary angles), back to the same pose.
+Where a block alone spans more than the range, or no rapid between is clear of the singularity,
+the program stays as it is, and the planner names the line where the axis leaves its range.
 """
 
 from __future__ import annotations
@@ -31,10 +33,10 @@ from fircnc.kinematics import (TWO_PI, UnreachableError, along_moves, forward_ki
 from fircnc.machine import Machine
 from fircnc.rows import true_runs
 
-UNWIND_CLEARANCE = 0.1  # rad: the least distance from the singularity of both ends of a rapid that carries a turn
+UNWIND_CLEARANCE = 0.1  # rad: the least distance from the singularity of a tool axis turned in place
 UNWOUND = "unwinds of a limited rotary axis turned in place at a rapid (G0)"
-_RANGE_ROUNDING = 1e-9  # rad: past a range end by rounding only
 SEAM_JUMP = 0.5  # rad: a step of the rotary joints from the last piece's end that the motion cannot make
+_RANGE_ROUNDING = 1e-9  # rad: past a range end by rounding only
 _WIDE = 1e9  # rad: the range of an axis to unwind while the motion is followed and a turn laid out
 
 
@@ -188,19 +190,15 @@ def _turned_in_place(program: Program, machine: Machine, way: np.ndarray,
         axes[-1] = program.axis[w]  # the same pose, exactly
         inserted[w] = axes
     # new moves: each move as it was, and after the move that ends at w, those turning in place
-    move, turn_axes = [], []
-    for k in range(program.move_count):
-        move.append(k)
-        turn_axes.append(None)
-        for axis in inserted.get(k + 1, []):
-            move.append(k)
-            turn_axes.append(axis)
-    move = np.array(move)
-    turned = np.array([a is not None for a in turn_axes])
+    count = np.ones(program.move_count, dtype=int)
+    for w, axes in inserted.items():
+        count[w - 1] += len(axes)
+    move = np.repeat(np.arange(program.move_count), count)
+    turned = np.arange(len(move)) != (np.cumsum(count) - count)[move]  # not the first of its group
     ends = move + 1  # each new move's end waypoint, as programmed
     tip = np.vstack([program.tip[:1], program.tip[ends]])
-    axis = np.vstack([program.axis[:1], np.array([program.axis[e] if a is None else a
-                                                   for e, a in zip(ends, turn_axes)])])
+    axis = np.vstack([program.axis[:1], program.axis[ends]])
+    axis[1:][turned] = np.concatenate([inserted[w] for w in sorted(inserted)])
     counts = dict(program.counts)
     counts[UNWOUND] = counts.get(UNWOUND, 0) + len(turning)
     return replace(program, tip=tip, axis=axis, lines=np.concatenate([program.lines[:1], program.lines[1:][move]]),

@@ -153,3 +153,20 @@ def test_an_axis_held_at_its_range_end_through_the_pole_keeps_its_chords(tmp_pat
     options = PlanOptions.for_machine(machine, window=10)
     result = plan_program(program, machine, options)
     assert_within_bounds(result.trajectory, program, machine, options)
+
+
+def test_only_the_chords_that_pass_a_range_end_are_halved(tmp_path):
+    """C held at nutating-45's 720 deg end while B sweeps 101.5 -> -200 deg through the pole: the
+    chords' great circles pass C's end along much of the move, steeply beside the pole. Halving
+    every chord of the move each time made 9,728 chords of 38 (a program of 10,000 moves that
+    took 20 min and 5.6 GB to plan); now only those that pass the end are halved, so chords clear
+    of it keep their length."""
+    machine = load_machine("nutating-45")
+    text = ("G21 G90 G94\nG0 X0 Y0 Z5 C700 B101.5\nG1 Z0 F3000\nG1 X0 Y0 Z5 C720 B101.5\n"
+            "G1 X0 Y0 Z5 C720 B-200\nM30\n")
+    program = parse_program(write_program(tmp_path, text), machine)
+    moves = np.flatnonzero(program.move_lines == 5)
+    b = np.degrees(inverse_kinematics(machine, program.tip, program.axis)[np.append(moves, moves[-1] + 1), 4])
+    sweep = np.abs(np.diff(b))
+    assert len(moves) < 9728 // 2
+    assert sweep.max() > 16.0 * sweep.min()  # not one length for all
