@@ -208,11 +208,11 @@ def prepare_pieces(pieces: Iterable[Program], machine: Machine, options: PlanOpt
 
     pieces = iter(pieces)
     program = next(pieces, None)
-    in_angles = program is None or program.start_joints is not None or not windable_axes(machine)
+    unwinding = program is not None and program.start_joints is None and bool(windable_axes(machine))
     joints, held = None, None
     while program is not None:
         following = next(pieces, None)
-        if in_angles:
+        if not unwinding:  # (a program in rotary angles follows its own unwinds)
             yield prepared(program)
         else:
             program = program if held is None else join_programs(held, program)

@@ -25,6 +25,7 @@ BRIDGE_REST = 10  # samples of a tool axis at rest within the cone that make a t
 STOP_SHARE = 0.01  # a run whose tool axis moves this much slower somewhere than its fastest stops there
 STOP_TURN = np.radians(10.0)  # a run with a stop is bridged along the path only if its free axis turns less
 STOP_NEAR = 0.5  # (cones) a stop this near the pole turns the free axis in time
+HISTORY_JUMP = 0.5  # rad: a step of the rotary joints from a history that the motion cannot make
 TWO_PI = 2.0 * np.pi
 
 
@@ -649,7 +650,7 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
             rot_excess = _range_excess(machine, q[:, rot], rot)
             # after a history both labels share it: the branch that continues it has no jump
             jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
-            candidates.append(((rot_excess > 0.0, jump > 0.5, rot_excess,
+            candidates.append(((rot_excess > 0.0, jump > HISTORY_JUMP, rot_excess,
                                 float(np.abs(q[0, rot] - home[rot]).sum()), jump), q, bridged))
         candidates.sort(key=lambda c: c[0])
         best = None

@@ -27,16 +27,14 @@ from dataclasses import replace
 
 import numpy as np
 
-from fircnc.gcode import ROTARY_RAPID_CHORD_TOLERANCE, Program, rotary_path
-from fircnc.kinematics import (TWO_PI, UnreachableError, along_moves, forward_kinematics, inverse_kinematics,
-                               singular_distance)
+from fircnc.gcode import RANGE_ROUNDING, ROTARY_RAPID_CHORD_TOLERANCE, Program, rotary_path
+from fircnc.kinematics import (HISTORY_JUMP, TWO_PI, UnreachableError, along_moves, forward_kinematics,
+                               inverse_kinematics, singular_distance)
 from fircnc.machine import Machine
 from fircnc.rows import true_runs
 
 UNWIND_CLEARANCE = 0.1  # rad: the least distance from the singularity of a tool axis turned in place
 UNWOUND = "unwinds of a limited rotary axis turned in place at a rapid (G0)"
-SEAM_JUMP = 0.5  # rad: a step of the rotary joints from the last piece's end that the motion cannot make
-_RANGE_ROUNDING = 1e-9  # rad: past a range end by rounding only
 _WIDE = 1e9  # rad: the range of an axis to unwind while the motion is followed and a turn laid out
 
 
@@ -64,7 +62,7 @@ def unwind_at_rapids(program: Program, machine: Machine, start: np.ndarray | Non
         joints = inverse_kinematics(machine, tip, axis, history=None if start is None else start[None, :])
         rotary = machine.rotary_mask
         if _inside(machine, joints, limited) and (start is None or len(joints) < 2 or np.abs(
-                joints[1, rotary] - joints[0, rotary]).sum() <= SEAM_JUMP):
+                joints[1, rotary] - joints[0, rotary]).sum() <= HISTORY_JUMP):
             return program, joints[-1]
         # how far the motion winds the axes to unwind, without their ranges, which must not pick
         # the branch (after a history, a change of solution where a whole turn would do); a piece
@@ -117,7 +115,7 @@ def _block_turns(spans: list[tuple[float, float]], low: float, high: float, free
     where a block fits no turn near."""
     def fitting(span: tuple[float, float], near: int) -> list[int]:
         return [k for k in sorted(range(near - 3, near + 4), key=lambda k: (abs(k - near), k))
-                if span[0] + k * TWO_PI >= low - _RANGE_ROUNDING and span[1] + k * TWO_PI <= high + _RANGE_ROUNDING]
+                if span[0] + k * TWO_PI >= low - RANGE_ROUNDING and span[1] + k * TWO_PI <= high + RANGE_ROUNDING]
 
     best = None
     firsts = fitting(spans[0], 0)
@@ -136,7 +134,7 @@ def _block_turns(spans: list[tuple[float, float]], low: float, high: float, free
 
 
 def _inside(machine: Machine, joints: np.ndarray, limited: list[int]) -> bool:
-    return bool((machine.past_range(joints[:, limited], limited) <= _RANGE_ROUNDING).all())
+    return bool((machine.past_range(joints[:, limited], limited) <= RANGE_ROUNDING).all())
 
 
 def windable_axes(machine: Machine) -> list[int]:
