@@ -27,7 +27,7 @@ import numpy as np
 
 from fircnc.collinear import merge_collinear
 from fircnc.fir import FirChain
-from fircnc.gcode import Program, join_programs, program_slice
+from fircnc.gcode import Program, join_programs, program_slice, with_moves
 from fircnc.kinematics import (BRIDGE_STENCIL, UnreachableError, along_moves, bridge_reach, forward_kinematics,
                                inverse_kinematics, linear_solve, rotary_solutions)
 from fircnc.machine import Machine
@@ -184,14 +184,8 @@ def split_long_moves(program: Program, machine: Machine, options: PlanOptions) -
     tip = np.vstack([program.tip[:1], ends[:, :3]])
     axis = np.vstack([program.axis[:1], unit_rows(ends[:, 3:] - ends[:, :3])])
     axis[1:][last] = program.axis[move[last] + 1]
-    counts, key = dict(program.counts), "long moves split into pieces that fit a window"
-    counts[key] = counts.get(key, 0) + int((pieces > 1).sum())
-    return replace(program, tip=tip, axis=axis, lines=np.concatenate([program.lines[:1], program.lines[1:][move]]),
-                   feed=program.feed[move], duration=program.duration[move] / pieces[move], rapid=program.rapid[move],
-                   position_tolerance=program.position_tolerance[move],
-                   orientation_tolerance=program.orientation_tolerance[move],
-                   exact_stop=program.exact_stop[move] & last, dwell=np.where(last, program.dwell[move], 0.0),
-                   counts=counts)
+    return with_moves(program, move, tip, axis, last, program.duration[move] / pieces[move], program.rapid[move],
+                      ("long moves split into pieces that fit a window", int((pieces > 1).sum())))
 
 
 def prepare_pieces(pieces: Iterable[Program], machine: Machine, options: PlanOptions) -> Iterator[Program]:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
@@ -125,6 +125,23 @@ def program_slice(program: Program, first: int, stop: int) -> Program:
                    **{name: getattr(program, name)[first:stop] for name in _MOVE_FIELDS},
                    counts=program.counts if first == 0 else {},
                    start_joints=program.start_joints if first == 0 else None)
+
+
+def with_moves(program: Program, move: np.ndarray, tip: np.ndarray, axis: np.ndarray, stop_on: np.ndarray,
+               duration: np.ndarray, rapid: np.ndarray, counted: tuple[str, int]) -> Program:
+    """``program`` with new moves: new move i comes from move ``move[i]`` (its feed, line and
+    tolerances) and ends at waypoint i + 1 of ``tip`` (W, mm) and ``axis`` (W, unit; the first
+    the program's own start); those in ``stop_on`` keep its exact stop and dwell; ``duration``
+    (s, G93) and ``rapid`` per new move. ``counted`` (key, n): n more in ``counts``."""
+    counts = dict(program.counts)
+    key, n = counted
+    counts[key] = counts.get(key, 0) + n
+    return replace(program, tip=tip, axis=axis, lines=np.concatenate([program.lines[:1], program.lines[1:][move]]),
+                   feed=program.feed[move], duration=duration, rapid=rapid,
+                   position_tolerance=program.position_tolerance[move],
+                   orientation_tolerance=program.orientation_tolerance[move],
+                   exact_stop=program.exact_stop[move] & stop_on, dwell=np.where(stop_on, program.dwell[move], 0.0),
+                   counts=counts)
 
 
 def join_programs(head: Program, tail: Program) -> Program:

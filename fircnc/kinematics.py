@@ -231,20 +231,22 @@ def _continuous_branches(angles: np.ndarray, free: np.ndarray, flip: int | None 
     return np.concatenate([filled[:1], filled[:1] + np.cumsum(steps, axis=0)], axis=0)
 
 
+def turns_into_range(lowest: float, highest: float, low: float, high: float, near: int) -> list[int]:
+    """The whole turns k within 3 of ``near`` that put the span [lowest, highest] + 2 pi k (rad)
+    inside [low, high] (to 1e-9 rad), nearest ``near`` first (then the lower)."""
+    return [k for k in sorted(range(near - 3, near + 4), key=lambda k: (abs(k - near), k))
+            if lowest + k * TWO_PI >= low - 1e-9 and highest + k * TWO_PI <= high + 1e-9]
+
+
 def _shift_into_range(seq: np.ndarray, low: np.ndarray, high: np.ndarray, start: np.ndarray | None) -> np.ndarray:
     """Shift each unwrapped rotary angle by whole turns: inside its range, else nearest the start."""
     out = seq.copy()
     for j in range(seq.shape[1]):
         ref = 0.0 if start is None else start[j]
-        k_near = np.round((ref - seq[0, j]) / TWO_PI)
-        best = k_near
-        if np.isfinite(low[j]):
-            candidates = [k for k in range(int(k_near) - 3, int(k_near) + 4)
-                          if seq[:, j].min() + k * TWO_PI >= low[j] - 1e-9
-                          and seq[:, j].max() + k * TWO_PI <= high[j] + 1e-9]
-            if candidates:
-                best = min(candidates, key=lambda k: abs(k - k_near))
-        out[:, j] += best * TWO_PI
+        k_near = int(np.round((ref - seq[0, j]) / TWO_PI))
+        fits = turns_into_range(seq[:, j].min(), seq[:, j].max(), low[j], high[j], k_near) \
+            if np.isfinite(low[j]) else []
+        out[:, j] += (fits[0] if fits else k_near) * TWO_PI
     return out
 
 

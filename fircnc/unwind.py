@@ -27,9 +27,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from fircnc.gcode import RANGE_ROUNDING, ROTARY_RAPID_CHORD_TOLERANCE, Program, rotary_path
+from fircnc.gcode import RANGE_ROUNDING, ROTARY_RAPID_CHORD_TOLERANCE, Program, rotary_path, with_moves
 from fircnc.kinematics import (HISTORY_JUMP, TWO_PI, UnreachableError, along_moves, forward_kinematics,
-                               inverse_kinematics, singular_distance)
+                               inverse_kinematics, singular_distance, turns_into_range)
 from fircnc.machine import Machine
 from fircnc.rows import true_runs
 
@@ -114,8 +114,7 @@ def _block_turns(spans: list[tuple[float, float]], low: float, high: float, free
     ``free_start`` whichever fitting one leaves the fewest changes (then the smallest). None
     where a block fits no turn near."""
     def fitting(span: tuple[float, float], near: int) -> list[int]:
-        return [k for k in sorted(range(near - 3, near + 4), key=lambda k: (abs(k - near), k))
-                if span[0] + k * TWO_PI >= low - RANGE_ROUNDING and span[1] + k * TWO_PI <= high + RANGE_ROUNDING]
+        return turns_into_range(span[0], span[1], low, high, near)
 
     best = None
     firsts = fitting(spans[0], 0)
@@ -197,13 +196,6 @@ def _turned_in_place(program: Program, machine: Machine, way: np.ndarray,
     tip = np.vstack([program.tip[:1], program.tip[ends]])
     axis = np.vstack([program.axis[:1], program.axis[ends]])
     axis[1:][turned] = np.concatenate([inserted[w] for w in sorted(inserted)])
-    counts = dict(program.counts)
-    counts[UNWOUND] = counts.get(UNWOUND, 0) + len(turning)
-    return replace(program, tip=tip, axis=axis, lines=np.concatenate([program.lines[:1], program.lines[1:][move]]),
-                   feed=program.feed[move], duration=np.where(turned, np.nan, program.duration[move]),
-                   rapid=program.rapid[move] | turned,
-                   position_tolerance=program.position_tolerance[move],
-                   orientation_tolerance=program.orientation_tolerance[move],
-                   exact_stop=program.exact_stop[move] & ~turned,  # a stop or dwell before the turn
-                   dwell=np.where(turned, 0.0, program.dwell[move]),
-                   counts=counts)
+    # (a stop or dwell before the turn)
+    return with_moves(program, move, tip, axis, ~turned, np.where(turned, np.nan, program.duration[move]),
+                      program.rapid[move] | turned, (UNWOUND, len(turning)))
