@@ -24,6 +24,7 @@ from fircnc.rows import row_norm
 
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)")
 _SIEMENS_VECTOR = re.compile(r"([ABC])3\s*=", re.IGNORECASE)
+_SIEMENS_TOOL = re.compile(r'([TD])\s*=\s*(?:"[^"]*"|[+-]?(?:\d+\.?\d*|\.\d+))(?=\s|$)', re.IGNORECASE)  # T="BALL6"
 # a block of plain words only (letter, number; no O, keyword, Siemens vector or parameter):
 # read by one regex, the same words the general loop of tokenize() reads
 _SIMPLE_WORD = re.compile(r"([A-NP-Za-np-z]) *([+-]?(?:\d+\.?\d*|\.\d+))")
@@ -38,8 +39,9 @@ _G_GROUPS = {
     40.0: "cutter", 49.0: "tool-length", 43.0: "tool-length", 43.4: "tool-length", 43.5: "tool-length",
     28.0: "non-modal", 53.0: "non-modal", 9.0: "exact-stop-block",
     5.1: "controller-smoothing", 187.0: "controller-smoothing",
-    # Siemens: G70/G71 inch/metric, G60 exact stop modal, G641-G645 continuous path with blending
-    70.0: "units", 71.0: "units", 60.0: "path", **{code: "path" for code in (641.0, 642.0, 643.0, 644.0, 645.0)},
+    # Siemens: G70/G71 inch/metric (lengths; feeds stay in mm/min), G700/G710 inch/metric
+    # (lengths and feeds), G60 exact stop modal, G641-G645 continuous path with blending
+    70.0: "units", 71.0: "units", 700.0: "units", 710.0: "units", 60.0: "path", **{code: "path" for code in (641.0, 642.0, 643.0, 644.0, 645.0)},
     54.0: "coordinate", 55.0: "coordinate", 56.0: "coordinate", 57.0: "coordinate",
     58.0: "coordinate", 59.0: "coordinate",
     61.0: "path", 64.0: "path",
@@ -160,7 +162,8 @@ class _State:
     motion: float | None = None
     plane: float = 17.0
     incremental: bool = False
-    scale: float = 1.0  # mm per program unit
+    scale: float = 1.0  # mm per program unit of length
+    feed_scale: float = 1.0  # mm per program unit of feed (per minute): Siemens G70 leaves feeds in mm
     inverse_time: bool = False
     feed: float | None = None  # mm/s
     exact: bool = False
@@ -210,6 +213,11 @@ def _tokenize_general(text: str, where: str, line: int) -> list[tuple[str, float
             raise FircncError(f"{text[pos:].split()[0]!r}: O-word subroutines are not supported", where, line)
         if not ch.isalpha():
             raise FircncError(f"unexpected {text[pos:].split()[0]!r}: a word is a letter and a number", where, line)
+        tool = _SIEMENS_TOOL.match(text, pos)
+        if tool:  # a tool by name or number, ignored like T and D words
+            words.append((tool.group(1).upper(), 0.0, tool.group(0)))
+            pos = tool.end()
+            continue
         siemens = _SIEMENS_VECTOR.match(text, pos)
         if siemens:
             letter = "IJK"["ABC".index(siemens.group(1).upper())]
@@ -550,8 +558,9 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             state.plane = code
         elif code == 80.0:
             state.motion = None
-        elif code in (20.0, 21.0, 70.0, 71.0):
-            state.scale = INCH if code in (20.0, 70.0) else 1.0
+        elif code in (20.0, 21.0, 70.0, 71.0, 700.0, 710.0):
+            state.scale = INCH if code in (20.0, 70.0, 700.0) else 1.0
+            state.feed_scale = state.scale if code != 70.0 else 1.0
         elif code in (90.0, 91.0):
             state.incremental = code == 91.0
         elif code in (93.0, 94.0):
@@ -589,7 +598,7 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
         f_value, f_text = values.pop("F")
         if f_value <= 0:
             raise fail(f"{f_text}: the feed must be positive")
-        state.feed = f_value if state.inverse_time else f_value * state.scale / 60.0
+        state.feed = f_value if state.inverse_time else f_value * state.feed_scale / 60.0
     if 28.0 in g_codes or 53.0 in g_codes:  # home, or machine coordinates: not part of the path
         out.stop_here()
         counts["home returns (G28) ignored: stopped there" if 28.0 in g_codes

@@ -234,7 +234,18 @@ def test_siemens_fanuc_and_haas_controller_modes(tmp_path, ac):
     assert prog.counts["machine-coordinate moves (G53) ignored: stopped there"] == 1
 
 
-_PIECES = ["X", "y", "Z", "I", "j", "K", "A", "C", "G", "M", "N", "F", "O", "o", "T", "A3=", "c3 =",
+def test_siemens_units_of_lengths_and_feeds_and_tools_by_name(tmp_path, ac):
+    """Siemens G70 turns lengths to inches and leaves feeds in mm/min; G700 turns both, G710 and
+    G71 turn back (G20 as G700); a tool by name (T="BALL6") is ignored and counted as T words are."""
+    text = ('N10 G90 G94 G71\nN20 T="BALL6" D1\nN30 G1 X0 Y0 Z0 I0 J0 K1 F600\nN40 G70 X1 F600\n'
+            "N50 G700 X2 F600\nN60 G710 X80.8 F600\nN70 G20 X4 F600\nN80 G71 X120 F600\n")
+    prog = parse_program(write_program(tmp_path, text), ac)
+    np.testing.assert_allclose(prog.tip[:, 0], [0, 25.4, 50.8, 80.8, 101.6, 120])
+    np.testing.assert_allclose(prog.feed * 60, [600, 600 * 25.4, 600, 600 * 25.4, 600])
+    assert prog.counts["T words ignored"] == 1 and prog.counts["D words ignored"] == 1
+
+
+_PIECES = ["X", "y", "Z", "I", "j", "K", "A", "C", "G", "M", "N", "F", "O", "o", "T", "A3=", "c3 =", 'T="B6"',
            "TRAORI", "#", "1", "-2", ".5", "1.", "+3.25", "..", "-", "e", "é", " ", "  ", "\t", "=", "_"]
 
 
