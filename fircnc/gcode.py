@@ -38,7 +38,13 @@ _G_GROUPS = {
     20.0: "units", 21.0: "units",
     40.0: "cutter", 49.0: "tool-length", 43.0: "tool-length", 43.4: "tool-length", 43.5: "tool-length",
     28.0: "non-modal", 53.0: "non-modal", 9.0: "exact-stop-block",
-    5.1: "controller-smoothing", 187.0: "controller-smoothing",
+    5.1: "controller-smoothing", 187.0: "controller-smoothing", 5.0: "controller-smoothing",
+    8.0: "controller-smoothing",  # Fanuc G05 P10000 (HPCC), G08 P1 (AI look-ahead), Haas G187
+    234.0: "tool-length", 254.0: "work-offset", 255.0: "work-offset",  # Haas TCPC, DWO on and off
+    # safe-start cancels of what fircnc refuses or never applies: polar coordinates (G15), tilted
+    # plane or rotation (G69), canned-cycle return level (G98/G99); G91.1 incremental arc centres
+    15.0: "polar", 69.0: "rotation", 98.0: "cycle-return", 99.0: "cycle-return", 90.1: "arc-centre",
+    91.1: "arc-centre", 61.1: "path",
     # Siemens: G70/G71 inch/metric (lengths; feeds stay in mm/min), G700/G710 inch/metric
     # (lengths and feeds), G60 exact stop modal, G641-G645 continuous path with blending
     70.0: "units", 71.0: "units", 700.0: "units", 710.0: "units", 60.0: "path", **{code: "path" for code in (641.0, 642.0, 643.0, 644.0, 645.0)},
@@ -46,6 +52,13 @@ _G_GROUPS = {
     58.0: "coordinate", 59.0: "coordinate",
     61.0: "path", 64.0: "path",
     80.0: "motion-cancel", 90.0: "distance", 91.0: "distance", 93.0: "feed", 94.0: "feed",
+}
+_SAFE_START_CODES = {
+    15.0: "polar-coordinate cancels (G15)", 69.0: "rotation and tilted-plane cancels (G69)",
+    98.0: "canned-cycle return levels (G98/G99)", 99.0: "canned-cycle return levels (G98/G99)",
+    234.0: "TCPC (G234, coordinates are the tool tip either way)",
+    254.0: "dynamic work offsets (G254/G255, coordinates in the workpiece frame either way)",
+    255.0: "dynamic work offsets (G254/G255, coordinates in the workpiece frame either way)",
 }
 _G_UNSUPPORTED = {
     92.0: "G92 (coordinate offset) is not supported",
@@ -164,6 +177,7 @@ class _State:
     incremental: bool = False
     scale: float = 1.0  # mm per program unit of length
     feed_scale: float = 1.0  # mm per program unit of feed (per minute): Siemens G70 leaves feeds in mm
+    absolute_centres: bool = False  # G90.1: arc centres I J K are absolute, not offsets from the start
     inverse_time: bool = False
     feed: float | None = None  # mm/s
     exact: bool = False
@@ -480,8 +494,10 @@ def _apply_arc(values: dict[str, tuple[float, str]], state: _State, out: _Builde
     else:
         if first not in values and second not in values:
             raise fail(f"{values[given[0]][1]}: {code} needs the centre ({first} {second}) or the radius (R)")
-        center[a] += values[first][0] * state.scale if first in values else 0.0
-        center[b] += values[second][0] * state.scale if second in values else 0.0
+        for axis_index, letter in ((a, first), (b, second)):
+            if letter in values:
+                offset = values[letter][0] * state.scale
+                center[axis_index] = offset if state.absolute_centres else center[axis_index] + offset
         r0 = float(np.hypot(*(start[[a, b]] - center[[a, b]])))
         r1 = float(np.hypot(*(end[[a, b]] - center[[a, b]])))
         if r0 < 1e-9:
@@ -566,8 +582,12 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
         elif code in (93.0, 94.0):
             state.inverse_time = code == 93.0
             state.feed = None
-        elif code in (61.0, 60.0):
+        elif code in (61.0, 61.1, 60.0):
             state.exact = True
+        elif code in (90.1, 91.1):
+            state.absolute_centres = code == 90.1
+        elif code in _SAFE_START_CODES:
+            counts[f"{_SAFE_START_CODES[code]} ignored"] += 1
         elif 641.0 <= code <= 645.0:  # Siemens blending (G641-G645): the tolerances in force
             state.exact = False
             counts[f"G{int(code)} taken as G64 (the blend within the tolerances in force)"] += 1
@@ -604,10 +624,17 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
         counts["home returns (G28) ignored: stopped there" if 28.0 in g_codes
                else "machine-coordinate moves (G53) ignored: stopped there"] += 1
         return False
-    if 5.1 in g_codes or 187.0 in g_codes:  # the controller's own smoothing: fircnc does it
+    smoothing = [code for code in (5.0, 5.1, 8.0, 187.0) if code in g_codes]
+    if smoothing:  # the controller's own smoothing (Fanuc, Haas): fircnc does it
+        coordinates = [k for k in values if k in _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS]
+        mode_word = {5.0: "P", 5.1: "Q", 8.0: "P"}.get(smoothing[0])  # G05 P10000, G05.1 Q1, G08 P1
+        if coordinates or (mode_word is not None and mode_word not in values):
+            raise fail(f"{groups['controller-smoothing']}: read as the controller's smoothing mode (Fanuc G05 P10000, "
+                       f"G05.1 Q1, G08 P1), it needs its P or Q and takes no coordinates; LinuxCNC splines (G5, G5.1) and radius mode (G8) "
+                       f"are not supported")
         for letter in ("P", "Q", "E", "R"):
             values.pop(letter, None)
-        counts["controller smoothing modes (G5.1, G187) ignored"] += 1
+        counts["controller smoothing modes (G5, G5.1, G8, G187) ignored"] += 1
     if "E" in values:
         raise fail(f"{values['E'][1]}: E belongs with G187")
     if 4.0 in g_codes:

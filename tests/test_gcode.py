@@ -51,6 +51,9 @@ BAD_PROGRAMS = [
     ("unclosed comment", GOOD_START + "X10 (oops\n", 3, "not closed"),
     ("joint leaves its range", "G21 G90\nG1 X0 Y0 Z0 F1200\nX390\nX420\n", 4, "joint X leaves its range"),
     ("word twice", GOOD_START + "X10 X20\n", 3, "X20: X appears twice"),
+    ("LinuxCNC cubic spline", GOOD_START + "G5 X10 Y5 I1 J1 P1 Q1\n", 3, "LinuxCNC splines (G5, G5.1)"),
+    ("LinuxCNC quadratic spline", GOOD_START + "G5.1 X10 Y5 I1 J1\n", 3, "takes no coordinates"),
+    ("LinuxCNC lathe radius mode", GOOD_START + "G8\n", 3, "needs its P or Q"),
 ]
 
 
@@ -230,7 +233,7 @@ def test_siemens_fanuc_and_haas_controller_modes(tmp_path, ac):
     assert prog.exact_stop.tolist() == [True, False, False, True, True, True, False]
     assert prog.counts["TRAORI (controller transformation or smoothing) ignored"] == 1
     assert prog.counts["CYCLE832 (controller transformation or smoothing) ignored"] == 1
-    assert prog.counts["controller smoothing modes (G5.1, G187) ignored"] == 2
+    assert prog.counts["controller smoothing modes (G5, G5.1, G8, G187) ignored"] == 2
     assert prog.counts["machine-coordinate moves (G53) ignored: stopped there"] == 1
 
 
@@ -243,6 +246,23 @@ def test_siemens_units_of_lengths_and_feeds_and_tools_by_name(tmp_path, ac):
     np.testing.assert_allclose(prog.tip[:, 0], [0, 25.4, 50.8, 80.8, 101.6, 120])
     np.testing.assert_allclose(prog.feed * 60, [600, 600 * 25.4, 600, 600 * 25.4, 600])
     assert prog.counts["T words ignored"] == 1 and prog.counts["D words ignored"] == 1
+
+
+def test_safe_start_cancels_haas_tcpc_and_absolute_arc_centres(tmp_path, ac):
+    """A Fanuc/Haas safe-start line (G15 G69 G98 G91.1, Haas G234 TCPC and G254/G255 DWO, Fanuc
+    G05 P10000 and G08 P1) is accepted and counted; G61.1 stops exactly like G61; after G90.1 an
+    arc's I J are its absolute centre: the same chords as the offsets from the start."""
+    head = "G21 G90 G94 G15 G69 G98 G91.1\nG234 G254\nG05 P10000\nG08 P1\nG1 X10 Y0 Z0 I0 J0 K1 F600\n"
+    offsets = parse_program(write_program(tmp_path, head + "G3 X0 Y10 I-10 J0\nG1 G61.1 X-5\nX-8\nG255\n"), ac)
+    absolute = parse_program(write_program(tmp_path, head + "G90.1\nG3 X0 Y10 I0 J0\nG1 G61.1 X-5\nX-8\n"), ac)
+    np.testing.assert_array_equal(absolute.tip, offsets.tip)
+    assert len(offsets.tip) > 10 and np.allclose(np.hypot(*offsets.tip[:-2, :2].T), 10)
+    assert offsets.exact_stop[-2:].tolist() == [True, True]
+    assert offsets.counts["controller smoothing modes (G5, G5.1, G8, G187) ignored"] == 2
+    assert offsets.counts["dynamic work offsets (G254/G255, coordinates in the workpiece frame either way) ignored"] == 2
+    for name in ("polar-coordinate cancels (G15)", "rotation and tilted-plane cancels (G69)",
+                 "canned-cycle return levels (G98/G99)", "TCPC (G234, coordinates are the tool tip either way)"):
+        assert offsets.counts[f"{name} ignored"] == 1
 
 
 _PIECES = ["X", "y", "Z", "I", "j", "K", "A", "C", "G", "M", "N", "F", "O", "o", "T", "A3=", "c3 =", 'T="B6"',
