@@ -32,6 +32,13 @@ def _subsets(n: int) -> np.ndarray:
                      for size in range(n + 1) for subset in combinations(range(n), size)]).reshape(-1, n)
 
 
+@lru_cache(maxsize=8)
+def _signed_subsets(n: int) -> tuple[tuple[tuple[int, ...], bool], ...]:
+    """Every subset S of n filters as (its filter indices, whether |S| is odd), in the order of
+    :func:`_subsets`."""
+    return tuple((tuple(int(i) for i in np.flatnonzero(row)), bool(row.sum() % 2)) for row in _subsets(n))
+
+
 def _powered(x: np.ndarray, power: int) -> np.ndarray:
     """max(x, 0)^power (power >= 1) by repeated products (faster than ``**``), or the unit step for 0."""
     if power == 0:
@@ -46,16 +53,15 @@ def _powered(x: np.ndarray, power: int) -> np.ndarray:
 def _shifted_sum(t: np.ndarray, delays: np.ndarray, power: int) -> np.ndarray:
     """sum over subsets S of (-1)^|S| max(t - sum_{i in S} T_i, 0)^power (times ``t`` (N); ``delays``
     (n,) or (N, n))."""
-    subsets = _subsets(delays.shape[-1])
-    signs = subsets.sum(axis=1) % 2
-    columns = np.ascontiguousarray(np.moveaxis(delays, -1, 0))  # (n,) or (n, N): one row per filter
+    # (n,) or (n, N): one row per filter
+    columns = delays if delays.ndim == 1 else np.ascontiguousarray(np.moveaxis(delays, -1, 0))
     out = np.zeros(np.broadcast_shapes(t.shape, delays.shape[:-1]))
-    for k, subset in enumerate(subsets):
+    for subset, odd in _signed_subsets(delays.shape[-1]):
         shifted = t
-        for i in np.flatnonzero(subset):
+        for i in subset:
             shifted = shifted - columns[i]
         term = _powered(shifted, power)
-        if signs[k]:
+        if odd:
             out -= term
         else:
             out += term
