@@ -1268,6 +1268,11 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
     repair_order, slowed = np.ones((moves, 3)), None
     over_at = np.zeros(moves)  # the largest scale at which each move was cut for a limit
     measured = checked = None
+    # corners shortened for a joint limit alone in the last pass, the worst ratio near each then,
+    # the factor; and those where that made the limits worse (stiff: repaired by feed from then on)
+    limit_shrunk, near_worst, last_factor = np.zeros(moves - 1, dtype=bool), None, np.ones(moves - 1)
+    stiff = np.zeros(moves - 1, dtype=bool)
+    joint_smooth = joint_smooth_corners(exact_stop.start_joints, machine)
     for passes in range(1, options.max_passes + 1):
         if progress:
             progress("blending", passes, options.max_passes)
@@ -1284,9 +1289,22 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         checked = run.check(measured, sharpest_only=early, feed_allowed=early)
         ratios, first, stop = checked.ratios, measured.first, measured.stop
         corner_shrink = np.where(free_corner, checked.corner_shrink, 1.0)
+        worst_near = _near_worst(ratios, first, stop, moves)
+        if near_worst is not None:
+            worse = limit_shrunk & joint_smooth & (near_worst <= STIFF_FROM) & (worst_near > STIFF_RISE * np.maximum(near_worst, 1.0))
+            if worse.any():  # undo those shorter blends: the feed repairs what they did not
+                stiff |= worse
+                shrink = np.where(worse & (last_factor > 0.0), shrink / np.where(last_factor > 0.0, last_factor, 1.0),
+                                  shrink)
+                overlap = run.overlap(timed, shrink)
+                measured = run.measure(pulse, overlap, scale, measured)
+                checked = run.check(measured, sharpest_only=early, feed_allowed=early)
+                ratios, first, stop = checked.ratios, measured.first, measured.stop
+                corner_shrink = np.where(free_corner, checked.corner_shrink, 1.0)
+                worst_near = _near_worst(ratios, first, stop, moves)
         limit_shrink, stuck = _limit_shrink(ratios, first, stop, np.where(free_move, pulse, np.inf),
                                             np.where(free_corner, overlap, 0.0),
-                                            np.where(free_corner, shrink, 0.0), repair_order.min(axis=1))
+                                            np.where(free_corner, shrink, 0.0), repair_order.min(axis=1), stiff)
         limit_shrink = np.where(free_corner, limit_shrink, 1.0)
         over = move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves)
         over[~free_move] = 0.0
@@ -1312,6 +1330,8 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         factor = np.minimum(corner_shrink, limit_shrink)
         if passes > options.max_passes // 2:
             factor = np.where(factor < 1.0, 0.0, 1.0)  # late passes: exact stop where still out of bounds
+        limit_shrunk = (limit_shrink < 1.0) & (corner_shrink >= 1.0)
+        near_worst, last_factor = worst_near, factor
         shrink *= factor
     else:
         raise RepairExhausted(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
@@ -1691,8 +1711,37 @@ def _near_corners(first: np.ndarray, stop: np.ndarray, moves: int) -> tuple[np.n
     return lo, hi
 
 
+STIFF_FROM = 2.0  # a shorter blend that took the limit ratios near it from at most this
+STIFF_RISE = 1.1  # up by over this factor marks a stiff corner (see _limit_shrink)
+JOINT_SMOOTH_TURN = np.radians(30.0)  # a corner whose joint motion turns less goes on through it
+
+
+def joint_smooth_corners(start_joints: np.ndarray, machine: Machine) -> np.ndarray:
+    """(K-1) mask of the corners where the joint motion goes on smoothly: the chords of the joints
+    (from the joints ``start_joints`` (K, n; mm, rad) where each move starts, each joint in units
+    of its velocity limit) turn by less than :data:`JOINT_SMOOTH_TURN` there (the chords of a
+    rotary sweep, a smooth curve). The last corner, whose second chord is not known, is not."""
+    chords = np.diff(start_joints, axis=0) / machine.limit_table()[:, 0]
+    smooth = np.zeros(max(len(start_joints) - 1, 0), dtype=bool)
+    if len(chords) >= 2:
+        a, b = chords[:-1], chords[1:]
+        length = np.sqrt((a * a).sum(axis=1) * (b * b).sum(axis=1))
+        smooth[:len(a)] = (length > 0) & ((a * b).sum(axis=1) > np.cos(JOINT_SMOOTH_TURN) * length)
+    return smooth
+
+
+def _near_worst(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, moves: int) -> np.ndarray:
+    """(K-1) worst joint limit ratio of the samples each corner may shape (:func:`_near_corners`)."""
+    worst = np.zeros(max(moves - 1, 0))
+    lo, hi = _near_corners(first, stop, moves)
+    sample, corner, _ = _ranges_to_pairs(lo, hi)
+    np.maximum.at(worst, corner, ratios.max(axis=(1, 2))[sample])
+    return worst
+
+
 def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse: np.ndarray,
-                  overlap: np.ndarray, shrink: np.ndarray, order: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                  overlap: np.ndarray, shrink: np.ndarray, order: np.ndarray,
+                  stiff: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Overlap factor (<= 1) for the corners near a sample over a joint limit, and the mask of
     over-limit samples that need a lower feed instead.
 
@@ -1705,6 +1754,10 @@ def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse
     a sharp corner between long moves, the shorter blend is. A committed move (``pulse`` inf)
     cannot be slowed: a sample it shapes takes the shorter blends. A sample with no free corner
     near, or with its corners already close to an exact stop (``shrink`` < 0.05), takes the feed cut.
+    A corner in the mask ``stiff`` (K-1), where a shorter blend made the joint limits worse and
+    the joints go on smoothly through it (the chords of a rotary sweep: stopping the joints there
+    raises the jerk of the moves beside), is never shortened for a limit: a sample with only
+    stiff corners near takes the feed cut.
     """
     moves = len(pulse)
     worst = ratios.max(axis=(1, 2))
@@ -1715,19 +1768,22 @@ def _limit_shrink(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, pulse
     near = np.where(over & (hi > lo))[0]
     if len(near):
         sample, corner, group = _ranges_to_pairs(lo[near], hi[near])
-        blend_cost = np.add.reduceat(overlap[corner], group)
-        closed = np.maximum.reduceat(shrink[corner], group) < 0.05
+        pliant = np.ones(len(corner), dtype=bool) if stiff is None else ~stiff[corner]
+        blend_cost = np.add.reduceat(np.where(pliant, overlap[corner], 0.0), group)
+        closed = (np.maximum.reduceat(np.where(pliant, shrink[corner], 0.0), group) < 0.05) \
+            & np.logical_or.reduceat(pliant, group)
+        all_stiff = ~np.logical_or.reduceat(pliant, group)
         begin, last = _moves_under_way(first[near], stop[near], moves)
         exponent = np.minimum.reduceat(np.append(order, np.inf), np.column_stack([begin, last]).ravel())[::2]
         free_pulses, committed = _pulse_sums(pulse, begin, last)
         feed_cost = np.where(committed > 0, np.inf, (worst[near] ** (1.0 / exponent) - 1.0) * free_pulses)
-        by_feed = closed | (feed_cost <= blend_cost)
+        by_feed = closed | all_stiff | (feed_cost <= blend_cost)
         stuck[near] = by_feed
-        shrink_corner = ~by_feed[sample]
+        shrink_corner = ~by_feed[sample] & pliant
         np.minimum.at(factor, corner[shrink_corner], LIMIT_SHRINK)
         # corners nearly stopped already stop fully (their last few % of overlap may be what
         # the feed does not answer: a window seam's committed tail)
-        np.minimum.at(factor, corner[closed[sample]], 0.0)
+        np.minimum.at(factor, corner[closed[sample] & pliant], 0.0)
     return factor, stuck
 
 

@@ -134,6 +134,63 @@ def test_an_over_limit_sample_takes_the_cheaper_repair():
     assert by_feed[0]  # 0.5 x 0.2 s = 0.1 s < 0.45 s of overlaps
 
 
+def test_a_sample_near_stiff_corners_only_takes_the_feed_cut():
+    """Between long moves a blend shorter would be cheaper than the feed cut, but where the corners
+    near are stiff (a shorter blend there made the limits worse) the feed is cut and they keep
+    their overlaps; with one corner pliant, only that one is shortened."""
+    from fircnc.planner import LIMIT_SHRINK, _limit_shrink
+
+    ratios = np.zeros((1, 3, 5))
+    ratios[0, 2, 0] = 1.5
+    first, stop = np.array([1]), np.array([3])  # corners 0..2 near
+    long, overlap, order = np.full(4, 2.0), np.full(3, 0.15), np.ones(4)
+    factor, by_feed = _limit_shrink(ratios, first, stop, long, overlap, np.ones(3), order, np.ones(3, dtype=bool))
+    assert by_feed[0] and np.all(factor == 1.0)
+    factor, by_feed = _limit_shrink(ratios, first, stop, long, overlap, np.ones(3), order,
+                                    np.array([True, False, True]))
+    assert not by_feed[0] and factor.tolist() == [1.0, LIMIT_SHRINK, 1.0]
+
+
+def test_joint_smooth_corners_are_those_where_the_joint_chords_turn_little():
+    """Chords of one joint line (a rotary sweep) are smooth; a reversal is not, nor a right angle
+    of the joints in units of their velocity limits (a second of X at its limit, then a second of
+    B), nor the last corner (its second chord unknown)."""
+    from fircnc.planner import joint_smooth_corners
+
+    machine = load_machine("head-bc")
+    v = machine.limit_table()[:, 0]
+    step = np.zeros(5)
+    step[4] = 0.2
+    sweep = np.cumsum(np.vstack([np.zeros(5)] + [step] * 5), axis=0)  # B (X Y Z C B)
+    assert joint_smooth_corners(sweep, machine).tolist() == [True, True, True, True, False]
+    back = np.vstack([sweep[:3], sweep[1:2], sweep[:1]])  # C forward twice, then back twice
+    assert joint_smooth_corners(back, machine).tolist() == [True, False, True, False]
+    turn = np.zeros((4, 5))
+    turn[1, 0] = v[0]  # one second of X, then one second of B: a right angle in limit units
+    turn[2:, 0], turn[2, 4], turn[3, 4] = v[0], v[4], 2 * v[4]
+    assert joint_smooth_corners(turn, machine).tolist() == [False, True, False]
+
+
+def test_a_rotary_sweep_in_chords_keeps_its_blends_where_a_shorter_one_raises_the_jerk(tmp_path):
+    """C turning 370 deg at B2.68 on head-bc, as chords of its joint path in one window: shortening
+    one chord corner for the C jerk put the corner beside it 1.85x over, a pass at a time, until
+    every corner stopped exactly (11.03 s, its exact stop). The corner whose shorter blend made
+    the limits worse takes its blend back and the feed is cut instead: every corner blended, far
+    faster than the exact stop, within bounds by brute force."""
+    from fircnc.engine import plan_program
+
+    machine = load_machine("head-bc")
+    path = write_program(tmp_path, "G21 G90 G94\nG0 X0 Y0 Z5 C9.548 B2.680\nG1 Z0 F600\n"
+                                   "G1 X0 Y0 Z5 C-360 B2.680\nG1 X0 Y0 Z5 C-360 B-100\nM30\n")
+    program = parse_program(path, machine)
+    options = PlanOptions.for_machine(machine)
+    result = plan_program(program, machine, options)
+    assert program.move_count > 20  # the sweep became chords
+    assert np.all(result.plan.overlap > 0)
+    assert result.plan.duration < 0.7 * result.exact_stop_duration
+    assert_within_bounds(result.trajectory, program, machine, options)
+
+
 def test_the_fir_width_model_brings_a_straight_move_to_its_limit_in_one_step(tmp_path):
     """For straight joint motion the box-chain model of rest_to_rest_step is exact: from the
     ratios measured at the programmed feed, one step lands the measured peak at the aim, both for
