@@ -72,6 +72,8 @@ _SIEMENS_KEYWORDS = {"TRAORI", "TRAFOOF", "ORIWKS", "ORIMKS", "ORIAXES", "ORIVEC
                      "SOFT", "BRISK", "FFWON", "FFWOF", "COMPCAD", "COMPCURV", "COMPSURF", "COMPOF", "CYCLE832",
                      "UPATH", "SPATH"}
 _KEYWORD = re.compile(r"([A-Za-z_]{2}[A-Za-z_0-9]*)\s*(\([^)]*\))?(?=\s|$)")
+_HEIDENHAIN = re.compile(r"\d+\s+(?:BEGIN PGM|END PGM|BLK FORM|TOOL CALL|L |LN |CC |CR |CT |C |CYCL DEF|FN )",
+                         re.IGNORECASE)  # a numbered Klartext block
 _PROGRAM_NUMBER = re.compile(r"[oO]\s*\d+")  # a program number alone on its line (not a subroutine)
 _IGNORED_LETTERS = {"S", "T", "D", "H"}
 _AXIS_LETTERS = ("X", "Y", "Z")
@@ -226,6 +228,10 @@ def _tokenize_general(text: str, where: str, line: int) -> list[tuple[str, float
         if ch in "oO":
             raise FircncError(f"{text[pos:].split()[0]!r}: O-word subroutines are not supported", where, line)
         if not ch.isalpha():
+            if _HEIDENHAIN.match(text):
+                raise FircncError(f"{text[:40]!r}: Heidenhain conversational (Klartext) is not read: fircnc reads "
+                                  f"RS274/ISO G-code (post the program for a Fanuc, Siemens or LinuxCNC control)",
+                                  where, line)
             raise FircncError(f"unexpected {text[pos:].split()[0]!r}: a word is a letter and a number", where, line)
         tool = _SIEMENS_TOOL.match(text, pos)
         if tool:  # a tool by name or number, ignored like T and D words

@@ -51,6 +51,8 @@ BAD_PROGRAMS = [
     ("unclosed comment", GOOD_START + "X10 (oops\n", 3, "not closed"),
     ("joint leaves its range", "G21 G90\nG1 X0 Y0 Z0 F1200\nX390\nX420\n", 4, "joint X leaves its range"),
     ("word twice", GOOD_START + "X10 X20\n", 3, "X20: X appears twice"),
+    ("Heidenhain conversational", "0 BEGIN PGM PART MM\n1 L X+10 Y+5 R0 FMAX\n", 1,
+     "Heidenhain conversational (Klartext) is not read"),
     ("LinuxCNC cubic spline", GOOD_START + "G5 X10 Y5 I1 J1 P1 Q1\n", 3, "LinuxCNC splines (G5, G5.1)"),
     ("LinuxCNC quadratic spline", GOOD_START + "G5.1 X10 Y5 I1 J1\n", 3, "takes no coordinates"),
     ("LinuxCNC lathe radius mode", GOOD_START + "G8\n", 3, "needs its P or Q"),
