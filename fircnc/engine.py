@@ -37,7 +37,7 @@ from fircnc.measure import angle_between
 from fircnc.rows import unit_rows
 from fircnc.pole_turns import start_turn
 from fircnc.trajectory import Plan, Trajectory, first_tick_at, poses
-from fircnc.unwind import hold_from, unwind_at_rapids, windable_axes
+from fircnc.unwind import hold_from, unwind_at_rapids, unwinds
 
 LOOKAHEAD_WINDOWS = 50  # moves read ahead (in windows) to choose the rotary turns at the start,
 LOOKAHEAD_MOVES = 2000  # and at least this many: a small window's 50 may miss where a branch leaves its range
@@ -202,11 +202,11 @@ def prepare_pieces(pieces: Iterable[Program], machine: Machine, options: PlanOpt
 
     pieces = iter(pieces)
     program = next(pieces, None)
-    unwinding = program is not None and program.start_joints is None and bool(windable_axes(machine))
+    unwinding = program is not None and unwinds(program, machine)
     joints, held = None, None
     while program is not None:
         following = next(pieces, None)
-        if not unwinding:  # (a program in rotary angles follows its own unwinds)
+        if not unwinding:
             yield prepared(program)
         else:
             program = program if held is None else join_programs(held, program)

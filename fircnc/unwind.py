@@ -102,10 +102,17 @@ def unwind_at_rapids(program: Program, machine: Machine, start: np.ndarray | Non
     return _turned_in_place(program, wide, way, turning), way[-1]
 
 
+def unwinds(program: Program, machine: Machine) -> bool:
+    """Whether the planner unwinds ``program`` at its rapids: a program of tool vectors on a
+    machine with an axis it may wind (:func:`windable_axes`); a program in rotary angles follows
+    its own unwinds."""
+    return program.start_joints is None and bool(windable_axes(machine))
+
+
 def unwound(program: Program, machine: Machine) -> Program:
-    """A whole program with the unwinds the planner gives it (:func:`unwind_at_rapids`; none in a
-    program in rotary angles, which follows its own): what its output is measured against."""
-    return program if program.start_joints is not None else unwind_at_rapids(program, machine)[0]
+    """A whole program with the unwinds the planner gives it (:func:`unwind_at_rapids`, where it
+    :func:`unwinds` it): what its output is measured against."""
+    return unwind_at_rapids(program, machine)[0] if unwinds(program, machine) else program
 
 
 def _block_turns(spans: list[tuple[float, float]], low: float, high: float, free_start: bool) -> list[int] | None:
