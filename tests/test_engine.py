@@ -67,8 +67,8 @@ def test_feed_scaling_slows_no_move_more_than_its_limits_need(tmp_path):
     a move passing close to the singularity once ended at a tenth of the feed it could have."""
     from fircnc.fir import FirChain
     from fircnc.measure import limit_ratio_series
-    from fircnc.planner import (BRACKET_WIDTH, PlanOptions, move_limit_ratios, plan_window, programmed_pulses,
-                                waypoints_pq)
+    from fircnc.feed_scaling import move_limit_ratios
+    from fircnc.planner import BRACKET_WIDTH, PlanOptions, plan_window, programmed_pulses, waypoints_pq
     from fircnc.trajectory import Plan, active_range, layout, sample
 
     machine = load_machine("mixed-bc")
@@ -198,7 +198,8 @@ def test_the_fir_width_model_brings_a_straight_move_to_its_limit_in_one_step(tmp
     servo periods long: the finite differences of a pulse of one or two periods read low)."""
     from fircnc.fir import FirChain
     from fircnc.gcode import parse_program
-    from fircnc.planner import rest_to_rest_ratios, rest_to_rest_step, waypoints_pq, programmed_pulses
+    from fircnc.feed_scaling import rest_to_rest_ratios, rest_to_rest_step
+    from fircnc.planner import programmed_pulses, waypoints_pq
     from fircnc.trajectory import Plan, layout
 
     machine = load_machine("trunnion-ac")
@@ -409,7 +410,8 @@ def test_a_move_measured_alone_is_at_rest_on_both_sides():
     holds the end points on both sides), and the program plans within every bound."""
     from fircnc.fir import FirChain
     from fircnc.kinematics import inverse_kinematics
-    from fircnc.planner import programmed_pulses, sampled_rest_to_rest_ratios, waypoints_pq
+    from fircnc.feed_scaling import sampled_rest_to_rest_ratios
+    from fircnc.planner import programmed_pulses, waypoints_pq
     from fircnc.trajectory import Plan, layout
 
     machine = load_machine("nutating-45")
@@ -460,7 +462,7 @@ def test_move_limit_ratios_equal_a_brute_force_scan():
     """Each move's worst ratios over the samples where it is under way (a sample with none under
     way counting for the next move), against a loop over every (sample, move) pair; ranges of
     moves under way non-decreasing over the samples, as active_range gives them."""
-    from fircnc.planner import move_limit_ratios
+    from fircnc.feed_scaling import move_limit_ratios
 
     rng = np.random.default_rng(7)
     for _ in range(100):

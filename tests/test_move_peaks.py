@@ -122,15 +122,15 @@ def test_near_groups_in_sequence_equal_the_whole_exact_stop_plan(tmp_path, miss,
     ratios of the whole exact-stop plan sampled in one run (the bridged free axis included)."""
     from conftest import write_program
     from fircnc.gcode import parse_program
-    from fircnc.planner import (PlanOptions, move_limit_ratios, near_groups, programmed_pulses, sequence_ratios,
-                                waypoints_pq)
+    from fircnc.feed_scaling import move_limit_ratios, near_groups, sequence_ratios
+    from fircnc.planner import PlanOptions, programmed_pulses, waypoints_pq
     from fircnc.measure import limit_ratio_series
     from fircnc.programs import moves_to_gcode
     from fircnc.trajectory import Plan, active_range, layout, sample
 
-    import fircnc.planner
+    import fircnc.feed_scaling
 
-    monkeypatch.setattr(fircnc.planner, "GROUP_SAMPLES", 10**7)  # this whole pass in one group
+    monkeypatch.setattr(fircnc.feed_scaling, "GROUP_SAMPLES", 10**7)  # this whole pass in one group
     machine = load_machine("trunnion-ac")
     n = 21
     tilt = np.linspace(0.05, -0.05, n)

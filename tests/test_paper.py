@@ -7,7 +7,7 @@ from conftest import SAMPLES, fd_ratios, unlimited, write_program
 from fircnc.fir import FirChain
 from fircnc.gcode import parse_program
 from fircnc.pipeline import interpolate
-from fircnc.planner import orientation_overlap
+from fircnc.corners import orientation_overlap
 from fircnc.writers.csv import read_csv, write_csv
 
 TABLE1_REDUCED = """G21 G90 G94
