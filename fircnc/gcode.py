@@ -47,7 +47,8 @@ _G_GROUPS = {
     91.1: "arc-centre", 61.1: "path",
     # Siemens: G70/G71 inch/metric (lengths; feeds stay in mm/min), G700/G710 inch/metric
     # (lengths and feeds), G60 exact stop modal, G641-G645 continuous path with blending
-    70.0: "units", 71.0: "units", 700.0: "units", 710.0: "units", 60.0: "path", **{code: "path" for code in (641.0, 642.0, 643.0, 644.0, 645.0)},
+    70.0: "units", 71.0: "units", 700.0: "units", 710.0: "units",
+    60.0: "path", **{code: "path" for code in (641.0, 642.0, 643.0, 644.0, 645.0)},
     54.0: "coordinate", 55.0: "coordinate", 56.0: "coordinate", 57.0: "coordinate",
     58.0: "coordinate", 59.0: "coordinate",
     61.0: "path", 64.0: "path",
@@ -635,9 +636,9 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
         coordinates = [k for k in values if k in _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS]
         mode_word = {5.0: "P", 5.1: "Q", 8.0: "P"}.get(smoothing[0])  # G05 P10000, G05.1 Q1, G08 P1
         if coordinates or (mode_word is not None and mode_word not in values):
-            raise fail(f"{groups['controller-smoothing']}: read as the controller's smoothing mode (Fanuc G05 P10000, "
-                       f"G05.1 Q1, G08 P1), it needs its P or Q and takes no coordinates; LinuxCNC splines (G5, G5.1) and radius mode (G8) "
-                       f"are not supported")
+            raise fail(f"{groups['controller-smoothing']}: read as the controller's smoothing mode (Fanuc G05 "
+                       f"P10000, G05.1 Q1, G08 P1), it needs its P or Q and takes no coordinates; LinuxCNC "
+                       f"splines (G5, G5.1) and radius mode (G8) are not supported")
         for letter in ("P", "Q", "E", "R"):
             values.pop(letter, None)
         counts["controller smoothing modes (G5, G5.1, G8, G187) ignored"] += 1

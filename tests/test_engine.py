@@ -111,7 +111,7 @@ def test_an_over_limit_sample_takes_the_cheaper_repair():
     """A sample 50 % over a limit while short moves are under way is repaired by feed (a cut of
     1.5 costs 0.5 x their 40 ms of pulses, less than their corners' overlaps); the same sample
     between long moves shortens the corner's overlap instead; a committed move cannot be slowed."""
-    from fircnc.planner import LIMIT_SHRINK, _limit_shrink
+    from fircnc.repair import LIMIT_SHRINK, limit_shrink
 
     ratios = np.zeros((1, 3, 5))
     ratios[0, 2, 0] = 1.5  # jerk of the first joint
@@ -119,18 +119,18 @@ def test_an_over_limit_sample_takes_the_cheaper_repair():
     overlap = np.full(3, 0.15)
     order = np.ones(4)
     short = np.array([0.02, 0.02, 0.02, 0.02])
-    factor, by_feed = _limit_shrink(ratios, first, stop, short, overlap, np.ones(3), order)
+    factor, by_feed = limit_shrink(ratios, first, stop, short, overlap, np.ones(3), order)
     assert by_feed[0] and np.all(factor == 1.0)
     long = np.array([2.0, 2.0, 2.0, 2.0])
-    factor, by_feed = _limit_shrink(ratios, first, stop, long, overlap, np.ones(3), order)
+    factor, by_feed = limit_shrink(ratios, first, stop, long, overlap, np.ones(3), order)
     assert not by_feed[0] and np.all(factor[:3] == LIMIT_SHRINK)
     committed = np.array([0.02, np.inf, 0.02, 0.02])
-    factor, by_feed = _limit_shrink(ratios, first, stop, committed, overlap, np.ones(3), order)
+    factor, by_feed = limit_shrink(ratios, first, stop, committed, overlap, np.ones(3), order)
     assert not by_feed[0]
     # a move whose feed cuts have hardly helped (exponent 0.25): the feed cut costs 1.5^4 - 1
-    factor, by_feed = _limit_shrink(ratios, first, stop, np.full(4, 0.1), overlap, np.ones(3), np.full(4, 0.25))
+    factor, by_feed = limit_shrink(ratios, first, stop, np.full(4, 0.1), overlap, np.ones(3), np.full(4, 0.25))
     assert not by_feed[0]
-    factor, by_feed = _limit_shrink(ratios, first, stop, np.full(4, 0.1), overlap, np.ones(3), order)
+    factor, by_feed = limit_shrink(ratios, first, stop, np.full(4, 0.1), overlap, np.ones(3), order)
     assert by_feed[0]  # 0.5 x 0.2 s = 0.1 s < 0.45 s of overlaps
 
 
@@ -138,15 +138,15 @@ def test_a_sample_near_stiff_corners_only_takes_the_feed_cut():
     """Between long moves a blend shorter would be cheaper than the feed cut, but where the corners
     near are stiff (a shorter blend there made the limits worse) the feed is cut and they keep
     their overlaps; with one corner pliant, only that one is shortened."""
-    from fircnc.planner import LIMIT_SHRINK, _limit_shrink
+    from fircnc.repair import LIMIT_SHRINK, limit_shrink
 
     ratios = np.zeros((1, 3, 5))
     ratios[0, 2, 0] = 1.5
     first, stop = np.array([1]), np.array([3])  # corners 0..2 near
     long, overlap, order = np.full(4, 2.0), np.full(3, 0.15), np.ones(4)
-    factor, by_feed = _limit_shrink(ratios, first, stop, long, overlap, np.ones(3), order, np.ones(3, dtype=bool))
+    factor, by_feed = limit_shrink(ratios, first, stop, long, overlap, np.ones(3), order, np.ones(3, dtype=bool))
     assert by_feed[0] and np.all(factor == 1.0)
-    factor, by_feed = _limit_shrink(ratios, first, stop, long, overlap, np.ones(3), order,
+    factor, by_feed = limit_shrink(ratios, first, stop, long, overlap, np.ones(3), order,
                                     np.array([True, False, True]))
     assert not by_feed[0] and factor.tolist() == [1.0, LIMIT_SHRINK, 1.0]
 
@@ -155,7 +155,7 @@ def test_joint_smooth_corners_are_those_where_the_joint_chords_turn_little():
     """Chords of one joint line (a rotary sweep) are smooth; a reversal is not, nor a right angle
     of the joints in units of their velocity limits (a second of X at its limit, then a second of
     B), nor the last corner (its second chord unknown)."""
-    from fircnc.planner import joint_smooth_corners
+    from fircnc.repair import joint_smooth_corners
 
     machine = load_machine("head-bc")
     v = machine.limit_table()[:, 0]
