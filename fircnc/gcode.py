@@ -54,7 +54,7 @@ _G_GROUPS = {
     61.0: "path", 64.0: "path",
     80.0: "motion-cancel", 90.0: "distance", 91.0: "distance", 93.0: "feed", 94.0: "feed",
 }
-_SAFE_START_CODES = {
+_COUNTED_G_CODES = {  # accepted, counted and without effect on the motion fircnc plans
     15.0: "polar-coordinate cancels (G15)", 69.0: "rotation and tilted-plane cancels (G69)",
     98.0: "canned-cycle return levels (G98/G99)", 99.0: "canned-cycle return levels (G98/G99)",
     234.0: "TCPC (G234, coordinates are the tool tip either way)",
@@ -593,8 +593,8 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
             state.exact = True
         elif code in (90.1, 91.1):
             state.absolute_centres = code == 90.1
-        elif code in _SAFE_START_CODES:
-            counts[f"{_SAFE_START_CODES[code]} ignored"] += 1
+        elif code in _COUNTED_G_CODES:
+            counts[f"{_COUNTED_G_CODES[code]} ignored"] += 1
         elif 641.0 <= code <= 645.0:  # Siemens blending (G641-G645): the tolerances in force
             state.exact = False
             counts[f"G{int(code)} taken as G64 (the blend within the tolerances in force)"] += 1

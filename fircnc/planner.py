@@ -879,8 +879,8 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
                 & (worst_near > repair.STIFF_RISE * np.maximum(near_worst, 1.0))
             if worse.any():  # undo those shorter blends: the feed repairs what they did not
                 stiff |= worse
-                shrink = np.where(worse & (last_factor > 0.0), shrink / np.where(last_factor > 0.0, last_factor, 1.0),
-                                  shrink)
+                undo = worse & (last_factor > 0.0)  # (an exact stop set in a late pass stays)
+                shrink = np.where(undo, shrink / np.where(undo, last_factor, 1.0), shrink)
                 overlap = run.overlap(timed, shrink)
                 measured = run.measure(pulse, overlap, scale, measured)
                 checked = run.check(measured, sharpest_only=early, feed_allowed=early)
@@ -888,8 +888,8 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
                 corner_shrink = np.where(free_corner, checked.corner_shrink, 1.0)
                 worst_near = repair.near_worst(ratios, first, stop, moves)
         limit_shrink, stuck = repair.limit_shrink(ratios, first, stop, np.where(free_move, pulse, np.inf),
-                                            np.where(free_corner, overlap, 0.0),
-                                            np.where(free_corner, shrink, 0.0), repair_order.min(axis=1), stiff)
+                                                  np.where(free_corner, overlap, 0.0),
+                                                  np.where(free_corner, shrink, 0.0), repair_order.min(axis=1), stiff)
         limit_shrink = np.where(free_corner, limit_shrink, 1.0)
         over = move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves)
         over[~free_move] = 0.0
