@@ -28,6 +28,7 @@ import numpy as np
 from fircnc.gcode import Program
 from fircnc.measure import angle_between
 from fircnc.rows import cross_rows, row_dot, row_norm, true_runs
+from fircnc.search import furthest
 
 MERGE_SHARE = 0.01  # of the tolerance in force: the most a dropped waypoint may lie off the merged move
 MERGE_MOST_MM = 1e-3  # and at most this (mm)
@@ -142,25 +143,11 @@ def _longest_chord(tip: np.ndarray, axis: np.ndarray, start: int, last: int, all
                    allow_o: float) -> tuple[int, float, float]:
     """The furthest waypoint ``end`` (start + 1 .. last, at most :data:`MERGE_MOVES` moves on)
     that the moves from ``start`` merge to, and the offsets (mm, rad): the chord is doubled while
-    it fits, then bisected (a chord that fits need not be the longest, but each is checked whole)."""
-    good, dp, do = start + 1, 0.0, 0.0
-    span = 2
-    bad = None
-    while True:
-        end = min(start + span, last, start + MERGE_MOVES)
-        fits, p, o = _fits(tip, axis, start, end, allow_p, allow_o)
-        if not fits:
-            bad = end
-            break
-        good, dp, do = end, p, o
-        if end == last or end == start + MERGE_MOVES:
-            return good, dp, do
-        span *= 2
-    while bad - good > 1:
-        mid = (good + bad) // 2
-        fits, p, o = _fits(tip, axis, start, mid, allow_p, allow_o)
-        if fits:
-            good, dp, do = mid, p, o
-        else:
-            bad = mid
-    return good, dp, do
+    it fits, then bisected (:func:`~fircnc.search.furthest`: a chord that fits need not be the
+    longest, but each is checked whole)."""
+    def fits(span: int) -> tuple[bool, tuple[float, float]]:
+        ok, p, o = _fits(tip, axis, start, start + span, allow_p, allow_o)
+        return ok, (p, o)
+
+    span, (dp, do) = furthest(fits, min(last, start + MERGE_MOVES) - start, (0.0, 0.0))
+    return start + span, dp, do

@@ -21,6 +21,7 @@ from fircnc.kinematics import forward_kinematics, rotary_solutions, wrap_angle
 from fircnc.machine import Machine
 from fircnc.measure import angle_between
 from fircnc.rows import row_norm
+from fircnc.search import furthest
 
 _NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)")
 _SIEMENS_VECTOR = re.compile(r"([ABC])3\s*=", re.IGNORECASE)
@@ -771,14 +772,9 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
         return float(angle_between(chord, middle).max())
 
     n = 1
-    while not near_great_circle and deviation(n) > tolerance and n < ROTARY_CHORDS_MAX:
-        n *= 2
-    if n > 1:  # the fewest between n / 2 (too few) and n
-        lo, hi = n // 2, n
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            lo, hi = (lo, mid) if deviation(mid) <= tolerance else (mid, hi)
-        n = hi
+    if not near_great_circle and deviation(1) > tolerance:  # one past the most chords that are too few
+        most = furthest(lambda k: (deviation(k) > tolerance, None), ROTARY_CHORDS_MAX, None)[0]
+        n = min(most + 1, ROTARY_CHORDS_MAX)
     ends = joints_at(np.arange(n + 1) / n)
     ends[0, rotary], ends[-1, rotary] = before, after  # as programmed (an endless axis not wrapped)
     limited = np.isfinite(low[rotary]) | np.isfinite(high[rotary])
