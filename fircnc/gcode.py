@@ -192,6 +192,11 @@ class _State:
     rotary: dict = field(default_factory=dict)
     rotary_known: bool = False  # state.rotary are the joints of the last waypoint (programmed, not after I J K)
     started: bool = False
+    # before the first waypoint: the linear axes programmed so far, and the positioning blocks held
+    # back while X Y Z were not all known (their last line; the rotary angles they gave, rad)
+    known_axes: set = field(default_factory=set)
+    held_line: int | None = None
+    held_joints: np.ndarray | None = None
 
 
 def tokenize(text: str, where: str, line: int) -> list[tuple[str, float, str]]:
@@ -405,6 +410,7 @@ def iter_program(path: str | Path, machine: Machine, lines: Iterable[tuple[int, 
             yield out.take(len(out.move["feed"]) - 1, where, counts)
             counts = Counter()
             yielded = True
+    _start_held(state, out)
     if not yielded and len(out.tip) < 2:
         raise FircncError("no motion: the program needs at least two distinct positions (its first programmed "
                           "point is where the motion starts)", where, out.lines[0] if out.lines else None)
@@ -529,6 +535,15 @@ def _end_move(state: _State, tip: np.ndarray, axis: np.ndarray) -> None:
         state.feed = None
     state.tip = tip
     state.axis = axis
+
+
+def _start_held(state: _State, out: _Builder) -> None:
+    """Where positioning blocks were held back before X Y Z were all known (a post's `G0 A0 C0`,
+    then `X30 Y0`, then `G43 Z20`), the motion starts where they left the tool: one waypoint there,
+    with the rotary angles they gave, instead of a move from an origin the program never named."""
+    if state.held_line is not None and not out.tip:
+        out.add(state.tip, state.axis, state.held_line, math.nan, math.nan, True, state, state.held_joints)
+    state.held_line = None
 
 
 def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Builder, machine: Machine,
@@ -659,6 +674,8 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
     if "R" in values and state.motion not in (2.0, 3.0):
         raise fail(f"{values['R'][1]}: R (arc radius) belongs with G2/G3")
     if state.motion in (2.0, 3.0):
+        if any(k in values for k in _AXIS_LETTERS):
+            _start_held(state, out)
         return _apply_arc(values, state, out, counts, fail, line, 4.0 in g_codes)
 
     moved = [k for k in values if k in _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS]
@@ -704,6 +721,24 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
         state.rotary_known = False
 
     rapid = state.motion == 0.0
+    known = state.known_axes | {k for k in _AXIS_LETTERS if k in values}
+    positioning = rapid or not any(k in values for k in _AXIS_LETTERS)
+    if not out.tip and positioning and (state.held_line is not None or known != set(_AXIS_LETTERS)):
+        # a positioning block before the motion starts while X Y Z are not all known: held back,
+        # and the motion starts where the one that makes them known leaves the tool
+        state.known_axes, state.held_line = known, line
+        if q is not None:
+            state.held_joints = q
+        if known != set(_AXIS_LETTERS):
+            counts["positioning blocks before X Y Z were all known (the motion starts after them)"] += 1
+        if has_rotary:
+            state.rotary_known = True
+        _end_move(state, tip, axis)
+        if known == set(_AXIS_LETTERS):
+            _start_held(state, out)
+        return False
+    state.known_axes = known
+    _start_held(state, out)
     feed, duration = (math.nan, math.nan) if rapid else _feed_of(state, values[moved[0]][1], fail)
     if before is not None and out.tip:  # (the first point has no move to it)
         rot = list(rotary_names.values())

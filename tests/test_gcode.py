@@ -215,10 +215,11 @@ def test_post_processor_preamble_program_number_home_returns_and_g43(tmp_path, a
             "G54\nG00 X10. Y5. A0. C0.\nG43 Z50. H01 M08\nG01 Z5. F600.\nX12. Y5.\n"
             "G28 G91 Z20.\nX1.\nG90 X20. Y8.\nM30\n%\n")
     prog = parse_program(write_program(tmp_path, text), ac)
-    np.testing.assert_allclose(prog.tip, [[10, 5, 0], [10, 5, 50], [10, 5, 5], [12, 5, 5], [13, 5, 5], [20, 8, 5]])
+    # the motion starts where G43 Z50 makes X Y Z known, not at X10 Y5 Z0
+    np.testing.assert_allclose(prog.tip, [[10, 5, 50], [10, 5, 5], [12, 5, 5], [13, 5, 5], [20, 8, 5]])
     assert prog.counts["program numbers (O) ignored"] == 1
     assert prog.counts["home returns (G28) ignored: stopped there"] == 2
-    assert prog.exact_stop.tolist() == [False, False, True, False, False]  # the move before the G28
+    assert prog.exact_stop.tolist() == [False, True, False, False]  # the move before the G28
 
 
 def test_siemens_fanuc_and_haas_controller_modes(tmp_path, ac):
@@ -265,6 +266,24 @@ def test_safe_start_cancels_haas_tcpc_and_absolute_arc_centres(tmp_path, ac):
     for name in ("polar-coordinate cancels (G15)", "rotation and tilted-plane cancels (G69)",
                  "canned-cycle return levels (G98/G99)", "TCPC (G234, coordinates are the tool tip either way)"):
         assert offsets.counts[f"{name} ignored"] == 1
+
+
+def test_positioning_blocks_before_x_y_z_are_known_set_the_start(tmp_path, ac):
+    """A post's start (`G0 A0. C0.`, then `X30. Y0.`, then `G43.4 H1 Z20.`) starts the motion at
+    X30 Y0 Z20 with the angles A0 C0, not at an origin the program never named (the old reading
+    made a rapid from X0 Y0 Z0 across the part); a feed move before X Y Z are known starts where
+    the held blocks left the tool, the axes not yet programmed 0, as before."""
+    post = ("%\nG90 G94 G17\nG21\nG0 A10. C20.\nX30. Y0.\nG43.4 H1 Z20.\nG1 Z5. F1000.\nX40.\nM30\n")
+    prog = parse_program(write_program(tmp_path, post), ac)
+    np.testing.assert_allclose(prog.tip, [[30, 0, 20], [30, 0, 5], [40, 0, 5]])
+    assert prog.lines[0] == 6  # the block that made X Y Z known
+    np.testing.assert_allclose(np.degrees(prog.start_joints[3:]), [10, 20])
+    assert prog.counts["positioning blocks before X Y Z were all known (the motion starts after them)"] == 2
+    partial = parse_program(write_program(tmp_path, "G21 G90 G94\nG0 X5\nG1 Y5 F600\nX10\n"), ac)
+    np.testing.assert_allclose(partial.tip, [[5, 0, 0], [5, 5, 0], [10, 5, 0]])
+    whole = parse_program(write_program(tmp_path, "G21 G90 G94\nG0 X1 Y2 Z3\nG1 X5 F600\n"), ac)
+    np.testing.assert_allclose(whole.tip, [[1, 2, 3], [5, 2, 3]])
+    assert not any(k.startswith("positioning") for k in whole.counts)
 
 
 _PIECES = ["X", "y", "Z", "I", "j", "K", "A", "C", "G", "M", "N", "F", "O", "o", "T", "A3=", "c3 =", 'T="B6"',
