@@ -674,7 +674,7 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
     if "R" in values and state.motion not in (2.0, 3.0):
         raise fail(f"{values['R'][1]}: R (arc radius) belongs with G2/G3")
     if state.motion in (2.0, 3.0):
-        if any(k in values for k in _AXIS_LETTERS):
+        if any(k in values for k in _AXIS_LETTERS + ("I", "J", "K", "R")):  # (a full circle gives no X Y Z)
             _start_held(state, out)
         return _apply_arc(values, state, out, counts, fail, line, 4.0 in g_codes)
 

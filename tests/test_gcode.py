@@ -281,6 +281,9 @@ def test_positioning_blocks_before_x_y_z_are_known_set_the_start(tmp_path, ac):
     assert prog.counts["positioning blocks before X Y Z were all known (the motion starts after them)"] == 2
     partial = parse_program(write_program(tmp_path, "G21 G90 G94\nG0 X5\nG1 Y5 F600\nX10\n"), ac)
     np.testing.assert_allclose(partial.tip, [[5, 0, 0], [5, 5, 0], [10, 5, 0]])
+    circle = parse_program(write_program(tmp_path, "G21 G90 G94\nG0 X5 Y0\nG2 I-5 J0 F600\n"), ac)
+    np.testing.assert_allclose(circle.tip[[0, -1]], [[5, 0, 0], [5, 0, 0]])  # a full circle from the held start
+    assert len(circle.tip) > 10 and np.allclose(np.hypot(*circle.tip[:, :2].T), 5)
     whole = parse_program(write_program(tmp_path, "G21 G90 G94\nG0 X1 Y2 Z3\nG1 X5 F600\n"), ac)
     np.testing.assert_allclose(whole.tip, [[1, 2, 3], [5, 2, 3]])
     assert not any(k.startswith("positioning") for k in whole.counts)
