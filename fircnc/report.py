@@ -242,7 +242,8 @@ def format_report(report: ProgramReport) -> list[str]:
            f"  cycle {report.cycle_time:.4f} s (first to last of {report.samples} samples), "
            f"{report.blended_corners} corners blended, "
            f"{report.exact_stops} exact stops; feed mean {report.feed_mean:.2f} mm/s, "
-           f"min {report.feed_min:.2f} mm/s (1st percentile), programmed {report.feed_programmed:.2f} mm/s",
+           f"min {report.feed_min:.2f} mm/s (1st percentile), "
+           f"fastest programmed (G94) {report.feed_programmed:.2f} mm/s",
            f"  tool tip  {report.tip_deviation:.4f} mm (tol {report.position_tolerance:g}) at line "
            f"{report.tip_deviation_line}; corner distance {report.corner_distance:.4f} mm",
            f"  tool axis {report.axis_deviation:.5f} rad (tol {report.orientation_tolerance:g}) at line "
