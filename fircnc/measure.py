@@ -187,8 +187,17 @@ def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis
     segments as near as the nearest (within ``PATH_TIE``) the one whose angle is smallest.
     Returns both errors and the segment.
     """
-    moves = len(way_tip) - 1
-    sample, seg, group = _candidate_pairs(first, stop, moves)
+    sample, seg, group = _candidate_pairs(first, stop, len(way_tip) - 1)
+    return pair_errors(tip, axis, way_tip, way_axis, sample, seg, group, len(first))
+
+
+def pair_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis: np.ndarray,
+                sample: np.ndarray, seg: np.ndarray, group: np.ndarray, count: int, in_order: bool = True
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`path_errors` over given (sample, segment) pairs: ``sample`` (P, sorted, each of the
+    ``count`` samples present), ``seg`` (P) the move of each pair, ``group`` (count) where each
+    sample's pairs begin; not ``in_order``: a sample's segments come in any order (of equals the
+    first segment is still taken)."""
     chord = np.diff(way_tip, axis=0)  # per move, gathered per pair below
     length2 = row_dot(chord, chord)
     inverse = np.where(length2 > 0, 1.0 / np.where(length2 > 0, length2, 1.0), 0.0)
@@ -200,13 +209,16 @@ def path_errors(tip: np.ndarray, axis: np.ndarray, way_tip: np.ndarray, way_axis
     # of the segments that near (ties within PATH_TIE mm: a retract and the turn in place at its
     # end, evaluated with rounding) the one with the smaller angle: only those pairs need the angle
     near = dist <= nearest[sample] + PATH_TIE
-    sample, seg, s = sample[near], seg[near], s[near]
+    sample, seg, s, dist = sample[near], seg[near], s[near], dist[near]
+    if not in_order:
+        order = np.lexsort((seg, sample))
+        sample, seg, s, dist = sample[order], seg[order], s[order], dist[order]
     programmed = (1.0 - s)[:, None] * way_axis[seg] + s[:, None] * way_axis[seg + 1]
     ang = angle_between(axis[sample], programmed)
     turn = length2[seg] <= 1e-18
     if turn.any():
         ang[turn] = arc_angle(axis[sample[turn]], way_axis[seg[turn]], way_axis[seg[turn] + 1])
-    _, best = nearest_pairs(sample, dist[near], ang, len(first))
+    _, best = nearest_pairs(sample, dist, ang, count)
     return nearest, ang[best], seg[best]
 
 

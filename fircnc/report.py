@@ -15,7 +15,8 @@ import numpy as np
 from fircnc.gcode import Program
 from fircnc.kinematics import forward_kinematics
 from fircnc.machine import Machine
-from fircnc.measure import PATH_TIE, QUANTITIES, JointPeaks, nearest_pairs, path_errors
+from fircnc.measure import PATH_TIE, QUANTITIES, JointPeaks, nearest_pairs, pair_errors, path_errors
+from fircnc.path_grid import COARSER, REACH, PathGrid, extent, finest_cell, path_grid
 from fircnc.rows import row_norm
 
 UNIT_SUFFIX = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}
@@ -72,11 +73,55 @@ def nearest_on_path(tip: np.ndarray, axis: np.ndarray, program: Program, chunk: 
     and the tool-axis turn at its end, say) the one whose axis is nearest, a turn in place
     against the arc its axis runs on.
 
-    The moves are taken in blocks of about sqrt(moves) / 2, each with its bounding box: a sample's
-    distance to the moves of the box nearest it bounds its distance to the path, and only the
-    blocks whose box comes that near (within ``PATH_TIE``) are searched; the result is the whole
-    search's (the distance exactly; of moves tied within the tie window, the nearest axis).
-    ``chunk`` bounds the sample-by-box table held at once."""
+    Each sample is first measured against the segments of a grid around it
+    (:mod:`fircnc.path_grid`), which is the whole search's answer where the nearest lies within
+    the grid's reach; the others on grids ever coarser, and those farther off than the path is
+    wide by :func:`_nearest_by_blocks`. ``chunk`` bounds the pairs held at once."""
+    out = (np.empty(len(tip)), np.empty(len(tip)), np.empty(len(tip), dtype=int))
+    rest = np.arange(len(tip))
+    cell, far = finest_cell(program.tip), extent(program.tip)
+    while len(rest) and cell <= far:  # grids ever coarser for the samples farther off
+        rest = _nearest_in_grid(tip, axis, program, path_grid(program.tip, cell), rest, chunk, out)
+        cell *= COARSER
+    if len(rest):
+        for part, value in zip(out, _nearest_by_blocks(tip[rest], axis[rest], program, chunk)):
+            part[rest] = value
+    return out
+
+
+def _nearest_in_grid(tip: np.ndarray, axis: np.ndarray, program: Program, grid: PathGrid, rows: np.ndarray,
+                     chunk: int, out: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    """The samples ``rows`` measured against their candidates in ``grid`` into ``out`` where
+    that is the whole search's answer (the nearest within the grid's reach); the others."""
+    per = max(1, chunk // 64)
+    todo = []
+    for lo in range(0, len(rows), per):
+        at = rows[lo:lo + per]
+        owner, seg = grid.candidates(tip[at])
+        found = np.zeros(len(at), dtype=bool)
+        found[owner] = True
+        if found.any():
+            keep = found[owner]
+            some = np.flatnonzero(found)
+            sample = (np.cumsum(found) - 1)[owner[keep]]
+            group = np.flatnonzero(np.concatenate([[True], sample[1:] != sample[:-1]]))
+            dist, ang, move = pair_errors(tip[at[some]], axis[at[some]], program.tip, program.axis, sample,
+                                          seg[keep], group, len(some), in_order=False)
+            sure = dist + PATH_TIE <= REACH * grid.cell
+            for part, value in zip(out, (dist, ang, move)):
+                part[at[some[sure]]] = value[sure]
+            found[some[~sure]] = False
+        todo.append(at[~found])
+    return np.concatenate(todo) if todo else rows[:0]
+
+
+def _nearest_by_blocks(tip: np.ndarray, axis: np.ndarray, program: Program, chunk: int
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`nearest_on_path` by blocks of about sqrt(moves) / 2 consecutive moves, each with its
+    bounding box: a sample's distance to the moves of the box nearest it bounds its distance to
+    the path, and only the blocks whose box comes that near (within ``PATH_TIE``) are searched;
+    the result is the whole search's (the distance exactly; of moves tied within the tie window,
+    the nearest axis). ``chunk`` bounds the sample-by-box table held at once."""
     moves = len(program.tip) - 1
     size = max(8, int(np.sqrt(moves) / 2))
     first_moves = np.arange(0, moves, size)

@@ -224,3 +224,59 @@ def test_the_log_search_by_blocks_is_the_whole_search():
         np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
         np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-12)
         assert np.all((got[2] == want[2]) | (np.abs(got[1] - want[1]) < 1e-12))
+
+
+def test_the_grid_holds_every_segment_within_its_reach():
+    """path_grid: every segment that comes within REACH cells of a point is among the point's
+    candidates (brute-force distances of random points to random polylines of long and short
+    segments, on grids finer and coarser than the segments)."""
+    from fircnc.measure import segment_projection
+    from fircnc.path_grid import REACH, path_grid
+
+    rng = np.random.default_rng(5)
+    for trial in range(30):
+        n = int(rng.integers(1, 200))
+        tip = np.cumsum(rng.normal(0, rng.choice([0.05, 1.0, 30.0]), size=(n + 1, 3)), axis=0)
+        cell = float(rng.choice([0.01, 0.3, 5.0]))
+        grid = path_grid(tip, cell)
+        k, share = rng.integers(0, n, 300), rng.random((300, 1))  # beside the segments, between waypoints
+        points = tip[k] + share * (tip[k + 1] - tip[k]) + rng.normal(0, 0.5 * cell, (300, 3))
+        owner, seg = grid.candidates(points)
+        listed = np.zeros((300, n), dtype=bool)
+        listed[owner, seg] = True
+        for k in range(n):
+            _, dist = segment_projection(points, np.repeat(tip[k:k + 1], 300, 0), np.repeat(tip[k + 1:k + 2], 300, 0))
+            within = dist <= REACH * grid.cell
+            assert listed[within, k].all(), (trial, k)
+
+
+def test_the_log_search_on_passes_side_by_side_is_the_whole_search():
+    """report --log on passes 0.1 mm apart round one boss (each retract's box spans every pass,
+    the search's hard case): the same distances, angles and moves as path_errors over every move,
+    for samples on the passes, beside them by up to 2 mm, and far off."""
+    from fircnc.gcode import Program
+    from fircnc.measure import path_errors
+    from fircnc.report import nearest_on_path
+
+    rng = np.random.default_rng(3)
+    rows = [[40.0, 0.0, 30.0]]
+    for p in range(30):
+        r, z = 20 + 0.1 * p, -0.25 * p
+        angle = np.linspace(0, 2 * np.pi, 41)
+        rows += [[r, 0.0, 10.0]] + [[r * np.cos(a), r * np.sin(a), z] for a in angle] + [[r, 0.0, 10.0]]
+    tip = np.array(rows)
+    n = len(tip) - 1
+    axis = np.tile([0.0, 0.0, 1.0], (n + 1, 1)) + rng.normal(0, 0.1, (n + 1, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    program = Program("boss.nc", tip, axis, np.arange(n + 1), *(np.zeros(n) for _ in range(7)))
+    k = rng.integers(0, n, 3000)
+    s = rng.random(3000)
+    samples = tip[k] + s[:, None] * (tip[k + 1] - tip[k]) + rng.normal(0, 1, (3000, 1)) * \
+        rng.choice([1e-4, 0.05, 0.5, 2.0], (3000, 1)) * rng.normal(size=(3000, 3))
+    samples[:20] += rng.normal(0, 300.0, (20, 3))  # far off: beyond the coarsest grid
+    sample_axis = rng.normal(size=(3000, 3))
+    got = nearest_on_path(samples, sample_axis, program, chunk=5000)
+    want = path_errors(samples, sample_axis, tip, axis, np.ones(3000, dtype=int), np.full(3000, n))
+    np.testing.assert_allclose(got[0], want[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(got[1], want[1], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(got[2], want[2])  # of equals the first, as the whole search

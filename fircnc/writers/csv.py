@@ -79,7 +79,20 @@ def write_csv(trajectory: Trajectory, machine: Machine, path: str | Path) -> Non
 
 
 def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
-    """Read a fircnc CSV back: header names and the (N, columns) float table."""
+    """Read a fircnc CSV back: header names and the (N, columns) float table (through pyarrow
+    where it reads the file as numbers throughout, else numpy, whose error names the row)."""
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+        table = pacsv.read_csv(path)
+        numeric = all(pa.types.is_integer(c.type) or pa.types.is_floating(c.type) for c in table.columns)
+        if numeric and table.num_rows and not any(c.null_count for c in table.columns):
+            return list(table.column_names), np.column_stack(
+                [c.to_numpy().astype(float, copy=False) for c in table.columns])
+    except ImportError:  # pragma: no cover - pyarrow comes with rerun-sdk
+        pass
+    except (OSError, ValueError, pa.ArrowException):  # not a table of numbers: numpy says where
+        pass
     with open(path, encoding="utf-8") as handle:
         header = handle.readline().strip().split(",")
         data = np.loadtxt(handle, delimiter=",", ndmin=2)
