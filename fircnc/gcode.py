@@ -17,7 +17,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from fircnc.errors import FircncError
-from fircnc.kinematics import forward_kinematics, rotary_solutions, wrap_angle
+from fircnc.kinematics import crosses_fold, forward_kinematics, rotary_solutions, wrap_angle
 from fircnc.machine import Machine
 from fircnc.measure import angle_between
 from fircnc.rows import row_norm
@@ -85,6 +85,8 @@ ARC_CHORD_TOLERANCE = 0.001  # mm: an arc becomes chords whose midpoints are thi
 ROTARY_CHORD_TOLERANCE = 3e-4  # rad: a move in rotary angles becomes chords whose tool axes are this
 # close to its joint-space path (3 um at a 10 mm tool offset; at 1e-4 an impeller post's steps of
 # 0.5 deg in A and 2.7 deg in C became chords on a third of its moves and planned 10 % slower)
+FOLD_COUNT = ("moves in rotary angles across the head's fold, where its two solutions meet (WARNING: the "
+              "joints follow the tool axis back onto the other solution, not the programmed angles)")
 ROTARY_RAPID_CHORD_TOLERANCE = 3e-3  # rad, for a rapid (G0): a positioning move, not cut, whose chords
 # need only follow the joint path's way round (a third of a typical tool-axis tolerance); fewer,
 # longer chords run faster (a 360 deg unwind on head-bc: 128 chords 8.8 s, 25 chords 7.9 s)
@@ -746,6 +748,10 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
                              ROTARY_RAPID_CHORD_TOLERANCE if rapid else ROTARY_CHORD_TOLERANCE)
         if len(joints) > 1:
             counts["moves in rotary angles as chords along the joint path"] += 1
+        start = np.zeros(len(machine.joints))
+        start[rot] = before
+        if crosses_fold(machine, start, q):
+            counts[FOLD_COUNT] += 1
     else:
         joints = [q]
     # the chords' axes from their joints; the block's own end point and axis, exactly, for the last

@@ -142,6 +142,37 @@ def singular_distance(machine: Machine, axis: np.ndarray) -> np.ndarray:
     return np.arccos(np.minimum(np.abs(unit_rows(axis) @ _rotary_factor(machine).u1), 1.0))
 
 
+FOLD_CLEAR = 0.05  # rad: a change of solution this far from a singularity is a fold's
+FOLD_POINTS = 64  # points along a move in rotary angles checked for a fold
+
+
+def crosses_fold(machine: Machine, before: np.ndarray, after: np.ndarray) -> bool:
+    """Whether the joints turning linearly from ``before`` to ``after`` (n_joints each; rad)
+    pass from one rotary solution of their tool axis to the other away from a singularity: a
+    fold, where the two solutions meet with the tool axis clear of the poles (a nutating head's
+    B at 180 deg, its widest tilt). There the inverse kinematics, which follows the tool axis,
+    turns back onto the other solution: the same tool pose on other joints than the programmed
+    ones. (At a pole the solutions change over as programmed: the free axis is bridged.)"""
+    rot = np.where(machine.rotary_mask)[0]
+
+    def labels(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        axis = forward_kinematics(machine, q)[1]
+        angles = rotary_solutions(machine, axis)[0]
+        d0, d1 = (np.abs(wrap_angle(angles[:, b] - q[:, rot])).sum(axis=1) for b in range(2))
+        return d1 < d0, np.abs(d1 - d0) > 1e-6, axis
+
+    ends, clear, _ = labels(np.stack([before, after]))
+    if not clear.all() or ends[0] == ends[1]:
+        return False
+    s = np.linspace(0.0, 1.0, FOLD_POINTS + 1)[:, None]
+    label, clear, axis = labels(before + s * (after - before))
+    at = np.flatnonzero(clear)
+    for i, j in zip(at[:-1], at[1:]):
+        if label[i] != label[j] and singular_distance(machine, axis[i:j + 1]).min() > FOLD_CLEAR:
+            return True
+    return False
+
+
 ALONG_STEPS = 16  # points per move along which a solution is followed for the motion in sight (along_moves),
 ALONG_FINEST = 1e-3  # rad: more near a singularity, down to this distance from it,
 ALONG_MOST = 4096  # at most this many a move,

@@ -480,3 +480,45 @@ def test_small_rotary_turns_stay_one_move_within_the_tolerance(name):
             continue
         normal /= np.linalg.norm(normal)
         assert np.abs(np.arcsin(np.clip(axes @ normal, -1, 1))).max() <= 1.05 * ROTARY_CHORD_TOLERANCE
+
+
+FOLD_KEY = "moves in rotary angles across the head's fold"
+
+
+@pytest.mark.parametrize("machine_name, moves, crosses", [
+    ("nutating-45", "G1 B170\nG1 B190\n", True),  # B through 180: the widest tilt, where both solutions meet
+    ("nutating-45", "G1 B-170 C10\nG1 B-190 C40\n", True),
+    ("nutating-45", "G1 B150\nG1 B178\n", False),  # up to the fold, not across it
+    ("nutating-45", "G1 B20\nG1 B-20\n", False),  # across the pole (B0): the free axis is bridged
+    ("head-bc", "G1 B-10\nG1 B10 C30\n", False),  # across the pole
+    ("trunnion-ac", "G1 A-10 C0\nG1 A20 C90\n", False),
+])
+def test_moves_in_rotary_angles_across_a_fold_are_counted(tmp_path, machine_name, moves, crosses):
+    """A move in rotary angles whose joints pass from one solution of its tool axis to the other
+    away from a pole (a nutating head's B180) is counted with a warning: the planner follows the
+    tool axis there. At a pole the solutions change over as programmed, and nothing is counted."""
+    machine = load_machine(machine_name)
+    path = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z50 F1200\n" + moves)
+    program = parse_program(path, machine)
+    counted = sum(v for k, v in program.counts.items() if k.startswith(FOLD_KEY))
+    assert counted == (1 if crosses else 0), program.counts
+
+
+def test_the_joints_past_a_fold_follow_the_tool_axis_onto_the_other_solution(tmp_path):
+    """What the warning says: across nutating-45's fold the planned joints end on the other
+    solution (B back under 180 with C turned), with the programmed tool axis, not the programmed
+    B190 C0; the start stays on the programmed solution."""
+    from fircnc.kinematics import forward_kinematics
+    from fircnc.pipeline import interpolate
+
+    machine = load_machine("nutating-45")
+    path = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z50 B170 C0 F1200\nG1 X5 B190\n")
+    run = interpolate(path, machine)
+    joints = run.trajectory.joints
+    b, c = np.degrees(joints[-1, 4]), np.degrees(joints[-1, 3])
+    assert abs(np.degrees(joints[0, 4]) - 170) < 1e-6
+    assert b < 180 and abs(b - 170) < 1e-3 and abs(c) > 1.0  # not B190 C0
+    q = np.zeros(5)
+    q[4] = np.radians(190)
+    programmed_axis = forward_kinematics(machine, q[None])[1][0]
+    assert np.degrees(np.arccos(np.clip(forward_kinematics(machine, joints[-1:])[1][0] @ programmed_axis, -1, 1))) < 1e-6
