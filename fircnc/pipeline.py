@@ -355,6 +355,13 @@ def report_log(program_path: str | Path, log_path: str | Path, machine: str | Pa
             raise FircncError(f"the log's columns {','.join(header[:len(want)])} are not {','.join(want)}",
                               str(log_path), 1)
         joints = data[:, 1:1 + len(mach.joints)] / mach.user_scale
+    bad = ~np.isfinite(np.column_stack([t, joints]))
+    if bad.any():  # named by its CSV line (after the header), or its sample in an MCAP log
+        row, column = (int(i) for i in np.argwhere(bad)[0])
+        name = (["t"] + [j.name for j in mach.joints])[column]
+        raise FircncError(f"{name} is {np.column_stack([t, joints])[row, column]}"
+                          f"{f' in sample {row + 1}' if suffix == '.mcap' else ''}: the log's times and joints "
+                          f"must be numbers", str(log_path), None if suffix == ".mcap" else row + 2)
     c = mach.controller
     pos = c.position_tolerance if position_tolerance is None else position_tolerance
     ori = c.orientation_tolerance if orientation_tolerance is None else orientation_tolerance

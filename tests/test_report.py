@@ -190,7 +190,17 @@ def test_an_mcap_log_reads_as_its_csv_and_unreadable_logs_are_one_line_errors(pa
     binary.write_bytes(mcap.read_bytes())
     rrd = tmp_path / "paper.rrd"
     rrd.write_bytes(b"RRF2")
-    for bad, words in ((cut, "cannot read the log"), (binary, "not a CSV text file"), (rrd, "Rerun recording")):
+    lines = log.read_text().splitlines()
+    nan_row = lines[7].split(",")
+    nan_row[2] = "nan"  # a joint that is not a number: named by its line, not a traceback
+    not_a_number = tmp_path / "nan.csv"
+    not_a_number.write_text("\n".join(lines[:7] + [",".join(nan_row)] + lines[8:]) + "\n")
+    word_row = lines[4].split(",")
+    word_row[1] = "abc"
+    word = tmp_path / "word.csv"
+    word.write_text("\n".join(lines[:4] + [",".join(word_row)] + lines[5:]) + "\n")
+    for bad, words in ((cut, "cannot read the log"), (binary, "not a CSV text file"), (rrd, "Rerun recording"),
+                       (not_a_number, "nan.csv:8: Y is nan"), (word, "could not convert string 'abc'")):
         result = CliRunner().invoke(main, ["report", str(SAMPLES / "paper-table1.nc"), "--log", str(bad)])
         assert result.exit_code == 2 and words in result.output and "Traceback" not in result.output, result.output
 
