@@ -322,6 +322,34 @@ def report_stream(program_path: str | Path, machine: str | Path | Machine | None
     return planned.summary.report()
 
 
+LOG_LEAST_SAMPLES = 4  # a jerk is a third difference
+
+
+def _check_log(t: np.ndarray, joints: np.ndarray, machine: Machine, where: str, mcap: bool) -> None:
+    """Refuse a log that cannot be measured: times and joints not numbers, times that do not
+    increase, fewer than :data:`LOG_LEAST_SAMPLES` samples; named by the CSV line (after the
+    header) or, in an MCAP log, by the sample."""
+    def fail(message: str, row: int | None) -> FircncError:
+        if row is None or not mcap:
+            return FircncError(message, where, None if row is None else row + 2)
+        return FircncError(f"sample {row + 1}: {message}", where)
+
+    table = np.column_stack([t, joints])
+    bad = ~np.isfinite(table)
+    if bad.any():
+        row, column = (int(i) for i in np.argwhere(bad)[0])
+        name = (["t"] + [j.name for j in machine.joints])[column]
+        raise fail(f"{name} is {table[row, column]}: the log's times and joints must be numbers", row)
+    if len(t) < LOG_LEAST_SAMPLES:
+        raise fail(f"the log has {len(t)} samples: at least {LOG_LEAST_SAMPLES} are needed to measure the jerk",
+                   None)
+    back = np.flatnonzero(np.diff(t) <= 0)
+    if len(back):
+        row = int(back[0]) + 1
+        raise fail(f"t = {t[row]:g} s is not after the sample before (t = {t[row - 1]:g} s): the log's times "
+                   f"must increase", row)
+
+
 def report_log(program_path: str | Path, log_path: str | Path, machine: str | Path | Machine | None = None,
                position_tolerance: float | None = None, orientation_tolerance: float | None = None):
     """Measure a joint log in fircnc's MCAP (``.mcap``) or CSV format (any other name; whoever
@@ -354,14 +382,10 @@ def report_log(program_path: str | Path, log_path: str | Path, machine: str | Pa
         if header[:len(want)] != want:
             raise FircncError(f"the log's columns {','.join(header[:len(want)])} are not {','.join(want)}",
                               str(log_path), 1)
+        if data.shape[1] < len(want):
+            raise FircncError(f"the log has {data.shape[1]} columns: it needs {','.join(want)}", str(log_path), 2)
         joints = data[:, 1:1 + len(mach.joints)] / mach.user_scale
-    bad = ~np.isfinite(np.column_stack([t, joints]))
-    if bad.any():  # named by its CSV line (after the header), or its sample in an MCAP log
-        row, column = (int(i) for i in np.argwhere(bad)[0])
-        name = (["t"] + [j.name for j in mach.joints])[column]
-        raise FircncError(f"{name} is {np.column_stack([t, joints])[row, column]}"
-                          f"{f' in sample {row + 1}' if suffix == '.mcap' else ''}: the log's times and joints "
-                          f"must be numbers", str(log_path), None if suffix == ".mcap" else row + 2)
+    _check_log(t, joints, mach, str(log_path), suffix == ".mcap")
     c = mach.controller
     pos = c.position_tolerance if position_tolerance is None else position_tolerance
     ori = c.orientation_tolerance if orientation_tolerance is None else orientation_tolerance

@@ -170,7 +170,9 @@ def test_log_of_a_retract_then_a_tool_axis_turn_in_place_is_within_tolerance(tmp
 def test_an_mcap_log_reads_as_its_csv_and_unreadable_logs_are_one_line_errors(paper, tmp_path):
     """interpolate writes MCAP too: `report --log x.mcap` measures it as the CSV of the same
     trajectory (its positions are metres and radians, read back to mm and deg); a Rerun
-    recording, an MCAP cut short and a binary file named .csv are one-line errors (exit 2)."""
+    recording, an MCAP cut short, a binary file named .csv, and CSV logs with a value that is not
+    a number, too few samples or columns, or times that do not increase are one-line errors
+    naming the line (exit 2)."""
     interp, log = paper
     from fircnc.writers.mcap import write_mcap
 
@@ -199,8 +201,18 @@ def test_an_mcap_log_reads_as_its_csv_and_unreadable_logs_are_one_line_errors(pa
     word_row[1] = "abc"
     word = tmp_path / "word.csv"
     word.write_text("\n".join(lines[:4] + [",".join(word_row)] + lines[5:]) + "\n")
+    header, rows = lines[:1], lines[1:]
+    logs = {"empty": header, "two": header + rows[:2], "narrow": header + [",".join(r.split(",")[:4]) for r in rows],
+            "back": header + rows[:5] + rows[3:4] + rows[5:], "again": header + rows[:5] + rows[4:]}
+    for name, text in logs.items():
+        (tmp_path / f"{name}.csv").write_text("\n".join(text) + "\n")
     for bad, words in ((cut, "cannot read the log"), (binary, "not a CSV text file"), (rrd, "Rerun recording"),
-                       (not_a_number, "nan.csv:8: Y is nan"), (word, "could not convert string 'abc'")):
+                       (not_a_number, "nan.csv:8: Y is nan"), (word, "could not convert string 'abc'"),
+                       (tmp_path / "empty.csv", "empty.csv: the log has 0 samples"),
+                       (tmp_path / "two.csv", "two.csv: the log has 2 samples"),
+                       (tmp_path / "narrow.csv", "narrow.csv:2: the log has 4 columns: it needs t,X,Y,Z,A,C"),
+                       (tmp_path / "back.csv", "back.csv:7: t = 0.003 s is not after the sample before (t = 0.004 s)"),
+                       (tmp_path / "again.csv", "again.csv:7: t = 0.004 s is not after the sample before (t = 0.004 s)")):
         result = CliRunner().invoke(main, ["report", str(SAMPLES / "paper-table1.nc"), "--log", str(bad)])
         assert result.exit_code == 2 and words in result.output and "Traceback" not in result.output, result.output
 

@@ -86,7 +86,9 @@ def read_csv(path: str | Path) -> tuple[list[str], np.ndarray]:
         import pyarrow.csv as pacsv
         table = pacsv.read_csv(path)
         numeric = all(pa.types.is_integer(c.type) or pa.types.is_floating(c.type) for c in table.columns)
-        if numeric and table.num_rows and not any(c.null_count for c in table.columns):
+        if not table.num_rows:  # a header and no samples
+            return list(table.column_names), np.empty((0, table.num_columns))
+        if numeric and not any(c.null_count for c in table.columns):
             return list(table.column_names), np.column_stack(
                 [c.to_numpy().astype(float, copy=False) for c in table.columns])
     except ImportError:  # pragma: no cover - pyarrow comes with rerun-sdk
