@@ -223,6 +223,9 @@ def load_machine(name_or_path: str | Path | None = None) -> Machine:
 def machine_from_dict(data: Any, where: str = "<machine>") -> Machine:
     """Build a :class:`Machine` from the parsed YAML mapping (user units)."""
     r = _Reader(where)
+    if not isinstance(data, dict):  # a G-code program or any text given as -m: not a machine at all
+        raise FircncError(f"not a machine file: its YAML is a {type(data).__name__}, not a mapping of name, "
+                          "chains, tool_axis, joints and controller", where=where)
     top = r.mapping(data, "", {"name", "description", "chains", "tool_axis", "joints", "controller"},
                     {"name", "chains", "tool_axis", "joints"})
     chains = r.mapping(top["chains"], "chains", {"tool", "workpiece"}, {"tool", "workpiece"})

@@ -43,6 +43,15 @@ def test_bad_machine_file(tmp_path, name, mutate, fragment):
     assert result.output.startswith(f"{path}: {fragment}"), result.output
 
 
+def test_a_program_given_as_the_machine_is_named_as_not_a_machine_file(tmp_path):
+    """-m part.nc (a slip of the order of arguments): YAML reads the G-code as one string."""
+    result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-m",
+                                       str(SAMPLES / "paper-table1.nc"), "-o", str(tmp_path / "o.csv")])
+    assert result.exit_code == 2 and not (tmp_path / "o.csv").exists()
+    assert result.output.strip() == f"{SAMPLES / 'paper-table1.nc'}: not a machine file: its YAML is a str, not a " \
+        "mapping of name, chains, tool_axis, joints and controller", result.output
+
+
 def test_unknown_machine_name():
     result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-m", "no-such-mill"])
     assert result.exit_code == 2 and "bundled: head-bc" in result.output
