@@ -51,7 +51,7 @@ SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters a
 OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its model estimate is this close
 OWN_STOP_GIVE_UP = 4.0  # the own-filter exact stop is given up where a step's plan is this many blends long
 STOP_TRIES = 6  # measurements of that exact stop in sequence, each stretching the moves over a limit
-REFINE_TRIES = 4  # measured trials of speeding up moves the repair cut deeper than needed
+REFINE_TRIES = 6  # measured trials of speeding up moves the repair cut deeper than needed
 REFINE_GAP = 1.05  # a move is sped up while its scale is this far above the programmed feed or its last cut
 REFINE_BELOW = 0.9  # and its worst joint ratio in the accepted plan below this
 REFINE_GAIN = 0.01  # a trial is measured only where it would shorten the window by this share
@@ -1128,19 +1128,35 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
             continue
         limit_bad = trial.over.max(axis=1) > 1.0 - LIMIT_MARGIN
         tolerance_bad = _moves_of(trial.corner_shrink < 1.0) | (trial.tolerance_step > 1.0)
-        if (tolerance_bad & ~sped).any() or not (limit_bad | tolerance_bad).any():
-            # out of tolerance where nothing was sped up (or slower as a whole): all go half-way back
+        # a move out of tolerance that was not sped up is pulled off by sped-up ones beside it (across
+        # a bridged free axis, several moves off): the nearest on each side go back
+        beside = _nearest_beside(tolerance_bad & ~sped, sped)
+        if ((tolerance_bad & ~sped).any() and not beside.any()) or not (limit_bad | tolerance_bad).any():
+            # out of tolerance where nothing near was sped up (or slower as a whole): all go half-way back
             over_at, trial_scale = np.where(sped, trial_scale, over_at), None
             continue
-        # a sped-up move out of tolerance goes back, one over a limit at least half-way (log scale);
-        # a neighbour just over a limit is cut a little
-        back = sped & tolerance_bad
+        # a sped-up move out of tolerance (or beside one) goes back, one over a limit at least
+        # half-way (log scale); a neighbour just over a limit is cut a little
+        back = sped & (tolerance_bad | beside)
         over_at = np.where(sped & (limit_bad | tolerance_bad), trial_scale, over_at)
         cut = limit_bad & ~back & free_move
         alpha = np.where(cut, feed_scale_step(trial.over, repair_order, min_step=1.003), 1.0)
         cut_back = np.minimum(np.maximum(trial_scale * alpha, np.sqrt(scale * trial_scale)), scale)
         trial_scale = np.where(back, scale, np.where(sped & limit_bad, cut_back, trial_scale * alpha))
     return accepted, scale, timed, tries
+
+
+def _nearest_beside(moves: np.ndarray, among: np.ndarray) -> np.ndarray:
+    """Mask (K) of the moves of the mask ``among`` nearest each move of the mask ``moves`` on
+    either side (K each)."""
+    out = np.zeros(len(among), dtype=bool)
+    candidates = np.flatnonzero(among)
+    if not len(candidates):
+        return out
+    at = np.searchsorted(candidates, np.flatnonzero(moves))
+    out[candidates[np.clip(at, 0, len(candidates) - 1)]] = True  # the nearest after (or the last)
+    out[candidates[np.clip(at - 1, 0, len(candidates) - 1)]] = True  # the nearest before (or the first)
+    return out
 
 
 def _ramped(scale: np.ndarray, trial_scale: np.ndarray, blended: np.ndarray) -> np.ndarray:

@@ -712,3 +712,43 @@ def test_a_window_whose_repair_fails_after_a_seam_is_planned_again_from_the_wind
     options = PlanOptions.for_machine(machine, window=10, position_tolerance=0.3, orientation_tolerance=0.03)
     result = plan_program(program, machine, options)
     assert_within_bounds(result.trajectory, program, machine, options)
+
+
+def test_nearest_beside_picks_the_nearest_of_the_others_on_each_side():
+    """_nearest_beside against a brute-force scan: for each marked move, the nearest move of the
+    other mask before it and after it (or on it)."""
+    from fircnc.planner import _nearest_beside
+
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        k = int(rng.integers(1, 40))
+        moves, among = rng.random(k) < 0.2, rng.random(k) < rng.choice([0.0, 0.1, 0.5])
+        want = np.zeros(k, dtype=bool)
+        candidates = np.flatnonzero(among)
+        for i in np.flatnonzero(moves):
+            if not len(candidates):
+                break
+            after, before = candidates[candidates >= i], candidates[candidates < i]
+            want[after[0] if len(after) else candidates[-1]] = True
+            want[before[-1] if len(before) else candidates[0]] = True
+        assert np.array_equal(_nearest_beside(moves, among), want)
+
+
+def test_a_speed_up_out_of_tolerance_beside_it_sends_back_only_its_nearest(monkeypatch):
+    """A speed-up trial that puts a move out of tolerance that was not sped up (the tool axis of a
+    free axis bridged across several moves beside the pole) sends back the sped-up moves nearest
+    it and tries again, where it used to send every move half-way back: wavy-raster.nc on
+    mixed-bc plans faster than with the old rule, within bounds by brute force both ways."""
+    import fircnc.planner as planner
+    from fircnc.engine import plan_program
+    from conftest import SAMPLES
+
+    machine = load_machine("mixed-bc")
+    program = parse_program(SAMPLES / "wavy-raster.nc", machine)
+    options = PlanOptions.for_machine(machine)
+    now = plan_program(program, machine, options)
+    monkeypatch.setattr(planner, "_nearest_beside", lambda moves, among: np.zeros(len(among), dtype=bool))
+    before = plan_program(program, machine, options)
+    assert now.plan.duration < 0.95 * before.plan.duration
+    for result in (now, before):
+        assert_within_bounds(result.trajectory, program, machine, options)
