@@ -734,21 +734,23 @@ def test_nearest_beside_picks_the_nearest_of_the_others_on_each_side():
         assert np.array_equal(_nearest_beside(moves, among), want)
 
 
-def test_a_speed_up_out_of_tolerance_beside_it_sends_back_only_its_nearest(monkeypatch):
+def test_a_speed_up_out_of_tolerance_beside_it_sends_back_only_its_nearest(tmp_path, monkeypatch):
     """A speed-up trial that puts a move out of tolerance that was not sped up (the tool axis of a
     free axis bridged across several moves beside the pole) sends back the sped-up moves nearest
-    it and tries again, where it used to send every move half-way back: wavy-raster.nc on
-    mixed-bc plans faster than with the old rule, within bounds by brute force both ways."""
+    it and tries again, where it used to send every move half-way back: a 300-move wavy raster
+    on nutating-45 plans over 10 % faster than with the old rule (0.83x when this was written),
+    within bounds by brute force both ways."""
     import fircnc.planner as planner
     from fircnc.engine import plan_program
-    from conftest import SAMPLES
+    from fircnc.programs import moves_to_gcode, wavy_raster
 
-    machine = load_machine("mixed-bc")
-    program = parse_program(SAMPLES / "wavy-raster.nc", machine)
+    machine = load_machine("nutating-45")
+    tip, axis = wavy_raster(300, step=0.5)
+    program = parse_program(write_program(tmp_path, "\n".join(moves_to_gcode(tip, axis, 1800)) + "\n"), machine)
     options = PlanOptions.for_machine(machine)
     now = plan_program(program, machine, options)
     monkeypatch.setattr(planner, "_nearest_beside", lambda moves, among: np.zeros(len(among), dtype=bool))
     before = plan_program(program, machine, options)
-    assert now.plan.duration < 0.95 * before.plan.duration
+    assert now.plan.duration < 0.9 * before.plan.duration
     for result in (now, before):
         assert_within_bounds(result.trajectory, program, machine, options)

@@ -120,3 +120,28 @@ def _corner_vectors(plan):
     dv = vel[1] - vel[0]
     axis = (plan.waypoints[1, 3:] - plan.waypoints[1, :3]) / plan.tool_offset
     return dv[None, :3], dv[None, 3:], axis[None]
+
+
+def test_the_contour_deviation_is_the_maximum_of_the_blend_distance():
+    """The contour mode's deviation of a two-pulse blend from the two segments (a coarse grid, then
+    finer grids across the bracket of its maximum) against a brute-force grid of 20,001 points over
+    the blend window: within 0.1 % below it and never over it (beyond rounding), for random
+    corners of lengths 0.05-5 mm turning 3-170 deg at 3-30 mm/s and overlaps up to the filters'."""
+    from fircnc.corners import _blend_deviation
+
+    fir = FirChain((0.06, 0.03))
+    rng = np.random.default_rng(8)
+    n = 300
+    turn = rng.uniform(0.05, 3.0, n)
+    l1, l2 = rng.uniform(0.05, 5, n), rng.uniform(0.05, 5, n)
+    d1 = np.stack([l1, np.zeros(n), np.zeros(n)], axis=1)
+    d2 = np.stack([l2 * np.cos(turn), l2 * np.sin(turn), np.zeros(n)], axis=1)
+    feed = rng.uniform(3, 30, n)
+    tk = rng.uniform(0.005, fir.total_delay, n)
+    found = _blend_deviation(d1, d2, l1 / feed, l2 / feed, fir, 32)(tk)
+    dense = np.concatenate([_blend_deviation(d1[i:i + 50], d2[i:i + 50], l1[i:i + 50] / feed[i:i + 50],
+                                             l2[i:i + 50] / feed[i:i + 50], fir, 20001)(tk[i:i + 50])
+                            for i in range(0, n, 50)])
+    # the dense grid's steps are 1/20000 of the window: the true maximum lies at most that far above it
+    assert np.all(found <= dense * (1 + 1e-4) + 1e-12)
+    assert np.all(found >= dense * (1 - 1e-3))
