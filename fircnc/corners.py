@@ -60,9 +60,8 @@ def orientation_overlap(dv_p: np.ndarray, dv_q: np.ndarray, corner_axis: np.ndar
     return np.where(np.isfinite(e), fir.overlap_for_deviation_factor(np.where(np.isfinite(e), e, 0)), fir.total_delay)
 
 
-REFINE_POINTS = 9  # points of each finer grid across the bracket of the maximum,
-REFINE_ROUNDS = 4  # each a quarter of the last: the position to 0.4 % of two coarse grid steps
-_REFINE = np.linspace(0.0, 1.0, REFINE_POINTS)
+_GOLDEN = (np.sqrt(5.0) - 1.0) / 2.0
+GOLDEN_STEPS = 12  # the bracketed maximum's position to 0.618^12 = 0.3 % of two grid steps
 
 
 def contour_overlap(tip_disp: np.ndarray, pulse: np.ndarray, tolerance: np.ndarray, fir: FirChain,
@@ -102,20 +101,22 @@ def _blend_deviation(d1: np.ndarray, d2: np.ndarray, tv1: np.ndarray, tv2: np.nd
 
     def deviation(tk: np.ndarray) -> np.ndarray:
         # the distance to a polyline has a cusp where the nearest segment changes: bracket the
-        # maximum on a grid, then close in on it by finer grids across the two steps beside it
-        # (a few calls of many points each: the cost is in the calls, not the points)
+        # maximum on a grid, then close in on it by golden-section search (unimodal there)
         coarse = distance(tk, np.broadcast_to(u, (len(tk), points)))
         i = np.argmax(coarse, axis=1)
-        best = coarse[np.arange(len(tk)), i]
         a = u[np.maximum(i - 1, 0)]
         b = u[np.minimum(i + 1, points - 1)]
-        for _ in range(REFINE_ROUNDS):
-            grid = a[:, None] + (b - a)[:, None] * _REFINE
-            fine = distance(tk, grid)
-            j = np.argmax(fine, axis=1)
-            best = np.maximum(best, fine[np.arange(len(tk)), j])
-            a, b = grid[np.arange(len(tk)), np.maximum(j - 1, 0)], grid[np.arange(len(tk)), np.minimum(j + 1, REFINE_POINTS - 1)]
-        return best
+        m1, m2 = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
+        both = distance(tk, np.stack([m1, m2], axis=1))
+        f1, f2 = both[:, 0], both[:, 1]
+        for _ in range(GOLDEN_STEPS):
+            left = f1 < f2  # the maximum lies in [m1, b]: m2 becomes the new m1, and vice versa
+            a = np.where(left, m1, a)
+            b = np.where(left, b, m2)
+            m1, m2 = np.where(left, m2, b - _GOLDEN * (b - a)), np.where(left, a + _GOLDEN * (b - a), m1)
+            fresh = distance(tk, np.where(left, m2, m1)[:, None])[:, 0]
+            f1, f2 = np.where(left, f2, fresh), np.where(left, fresh, f1)
+        return np.maximum(coarse.max(axis=1), np.maximum(f1, f2))
 
     return deviation
 

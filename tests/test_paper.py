@@ -124,7 +124,7 @@ def _corner_vectors(plan):
 
 def test_the_contour_deviation_is_the_maximum_of_the_blend_distance():
     """The contour mode's deviation of a two-pulse blend from the two segments (a coarse grid, then
-    finer grids across the bracket of its maximum) against a brute-force grid of 20,001 points over
+    golden-section search in the bracket of its maximum) against a brute-force grid of 20,001 points over
     the blend window: within 0.1 % below it and never over it (beyond rounding), for random
     corners of lengths 0.05-5 mm turning 3-170 deg at 3-30 mm/s and overlaps up to the filters'."""
     from fircnc.corners import _blend_deviation
