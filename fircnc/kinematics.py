@@ -146,6 +146,21 @@ FOLD_CLEAR = 0.05  # rad: a change of solution this far from a singularity is a 
 FOLD_POINTS = 64  # points along a move in rotary angles checked for a fold
 
 
+def has_fold(machine: Machine) -> bool:
+    """Whether the two rotary solutions of ``machine`` meet anywhere clear of its singularities.
+
+    The second rotary axis u2 carries the tool axis round a cone of half-angle theta2 (its angle
+    to the tool axis); the first, u1 (at alpha to u2), turns that cone. The solutions meet where a
+    cone about u1 touches it: at the angles alpha + theta2 and |alpha - theta2| from u1. At 0 or
+    pi that is a pole (every orthogonal head and table); elsewhere a fold (a nutating head)."""
+    f = _rotary_factor(machine)
+    alpha = float(np.arccos(np.clip(f.u1 @ f.u2, -1.0, 1.0)))
+    theta2 = float(np.arccos(np.clip(np.asarray(machine.tool_axis, dtype=float) @ f.u2, -1.0, 1.0)))
+    touching = np.array([alpha + theta2, abs(alpha - theta2)]) % TWO_PI
+    touching = np.minimum(touching, TWO_PI - touching)  # as an angle from u1, 0..pi
+    return bool(((touching > FOLD_CLEAR) & (touching < np.pi - FOLD_CLEAR)).any())
+
+
 def crosses_fold(machine: Machine, before: np.ndarray, after: np.ndarray) -> bool:
     """Whether the joints turning linearly from ``before`` to ``after`` (n_joints each; rad)
     pass from one rotary solution of their tool axis to the other away from a singularity: a
@@ -153,6 +168,8 @@ def crosses_fold(machine: Machine, before: np.ndarray, after: np.ndarray) -> boo
     B at 180 deg, its widest tilt). There the inverse kinematics, which follows the tool axis,
     turns back onto the other solution: the same tool pose on other joints than the programmed
     ones. (At a pole the solutions change over as programmed: the free axis is bridged.)"""
+    if not has_fold(machine):
+        return False
     rot = np.where(machine.rotary_mask)[0]
 
     def labels(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

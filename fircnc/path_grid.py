@@ -38,17 +38,11 @@ class PathGrid:
     keys: np.ndarray
     segments: np.ndarray
 
-    def key(self, index: np.ndarray) -> np.ndarray:
-        """Cell keys of integer cell indices (..., 3); -1 outside the grid."""
-        inside = ((index >= 0) & (index < self.shape)).all(axis=-1)
-        key = index[..., 0] + self.shape[0] * (index[..., 1] + self.shape[1] * index[..., 2])
-        return np.where(inside, key, -1)
-
     def candidates(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(point, segment) pairs, grouped by point in order: the segments entered in the 27 cells
         around each of ``points`` (N, 3, mm); a segment may appear more than once, in any order."""
         index = np.floor((points - self.origin) / self.cell).astype(np.int64)
-        keys = self.key(index[:, None, :] + _NEIGHBOURS[None]).ravel()
+        keys = cell_keys(index[:, None, :] + _NEIGHBOURS[None], self.shape).ravel()
         lo = np.searchsorted(self.keys, keys, side="left")
         hi = np.where(keys >= 0, np.searchsorted(self.keys, keys, side="right"), lo)
         counts = hi - lo
@@ -58,13 +52,19 @@ class PathGrid:
         return owner, self.segments[entry]
 
 
+def cell_keys(index: np.ndarray, shape: np.ndarray) -> np.ndarray:
+    """Keys of integer cell indices (..., 3) in a grid of ``shape`` (3) cells; -1 outside it."""
+    inside = ((index >= 0) & (index < shape)).all(axis=-1)
+    return np.where(inside, index[..., 0] + shape[0] * (index[..., 1] + shape[1] * index[..., 2]), -1)
+
+
 def finest_cell(tip: np.ndarray) -> float:
     """The finest grid's cell (mm) for the polyline through ``tip`` (M+1, 3, mm): about
-    :data:`CELL_LENGTHS` median segment lengths, within :data:`CELL_MIN` and :data:`CELL_MOST`."""
+    :data:`CELL_LENGTHS` median segment lengths, within :data:`CELL_MIN` and :data:`CELL_MOST`
+    (and :func:`path_grid`'s least)."""
     length = row_norm(np.diff(tip, axis=0))
     moving = length[length > 0]
-    return max(min(CELL_LENGTHS * float(np.median(moving)) if len(moving) else 0.0, CELL_MOST), CELL_MIN,
-               CELL_SHARE * extent(tip))
+    return max(min(CELL_LENGTHS * float(np.median(moving)) if len(moving) else 0.0, CELL_MOST), CELL_MIN)
 
 
 def extent(tip: np.ndarray) -> float:
@@ -73,8 +73,9 @@ def extent(tip: np.ndarray) -> float:
 
 
 def path_grid(tip: np.ndarray, cell: float) -> PathGrid:
-    """The grid of cells ``cell`` mm of the polyline through ``tip`` (M+1, 3, mm), each segment
-    entered at points spaced at most half a cell along it (both ends included)."""
+    """The grid of cells ``cell`` mm (at least :data:`CELL_SHARE` of the extent) of the polyline
+    through ``tip`` (M+1, 3, mm), each segment entered at points spaced at most half a cell
+    along it (both ends included)."""
     a, b = tip[:-1], tip[1:]
     length = row_norm(b - a)
     low, high = tip.min(axis=0), tip.max(axis=0)
@@ -85,8 +86,7 @@ def path_grid(tip: np.ndarray, cell: float) -> PathGrid:
     segment = np.repeat(np.arange(len(a)), steps)
     share = (np.arange(int(steps.sum())) - np.repeat(np.cumsum(steps) - steps, steps)) / np.maximum(steps - 1, 1)[segment]
     points = a[segment] + share[:, None] * (b - a)[segment]
-    grid = PathGrid(cell, origin, shape, np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
-    keys = grid.key(np.floor((points - origin) / cell).astype(np.int64))
+    keys = cell_keys(np.floor((points - origin) / cell).astype(np.int64), shape)
     order = np.lexsort((segment, keys))
     keys, segment = keys[order], segment[order]
     first = np.concatenate([[True], (keys[1:] != keys[:-1]) | (segment[1:] != segment[:-1])])

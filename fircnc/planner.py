@@ -1130,8 +1130,9 @@ def _speed_up(run: _Blending, accepted: _Checked, scale: np.ndarray, timed: np.n
         tolerance_bad = _moves_of(trial.corner_shrink < 1.0) | (trial.tolerance_step > 1.0)
         # a move out of tolerance that was not sped up is pulled off by sped-up ones beside it (across
         # a bridged free axis, several moves off): the nearest on each side go back
-        beside = _nearest_beside(tolerance_bad & ~sped, sped)
-        if ((tolerance_bad & ~sped).any() and not beside.any()) or not (limit_bad | tolerance_bad).any():
+        pulled_off = tolerance_bad & ~sped
+        beside = _nearest_beside(pulled_off, sped)
+        if (pulled_off.any() and not beside.any()) or not (limit_bad | tolerance_bad).any():
             # out of tolerance where nothing near was sped up (or slower as a whole): all go half-way back
             over_at, trial_scale = np.where(sped, trial_scale, over_at), None
             continue

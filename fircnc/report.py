@@ -81,8 +81,9 @@ def nearest_on_path(tip: np.ndarray, axis: np.ndarray, program: Program, chunk: 
     rest = np.arange(len(tip))
     cell, far = finest_cell(program.tip), extent(program.tip)
     while len(rest) and cell <= far:  # grids ever coarser for the samples farther off
-        rest = _nearest_in_grid(tip, axis, program, path_grid(program.tip, cell), rest, chunk, out)
-        cell *= COARSER
+        grid = path_grid(program.tip, cell)
+        rest = _nearest_in_grid(tip, axis, program, grid, rest, chunk, out)
+        cell = grid.cell * COARSER
     if len(rest):
         for part, value in zip(out, _nearest_by_blocks(tip[rest], axis[rest], program, chunk)):
             part[rest] = value
@@ -101,12 +102,11 @@ def _nearest_in_grid(tip: np.ndarray, axis: np.ndarray, program: Program, grid: 
         found = np.zeros(len(at), dtype=bool)
         found[owner] = True
         if found.any():
-            keep = found[owner]
             some = np.flatnonzero(found)
-            sample = (np.cumsum(found) - 1)[owner[keep]]
+            sample = (np.cumsum(found) - 1)[owner]  # renumbered among the samples with candidates
             group = np.flatnonzero(np.concatenate([[True], sample[1:] != sample[:-1]]))
             dist, ang, move = pair_errors(tip[at[some]], axis[at[some]], program.tip, program.axis, sample,
-                                          seg[keep], group, len(some), in_order=False)
+                                          seg, group, len(some), in_order=False)
             sure = dist + PATH_TIE <= REACH * grid.cell
             for part, value in zip(out, (dist, ang, move)):
                 part[at[some[sure]]] = value[sure]

@@ -271,3 +271,22 @@ def test_a_program_passing_the_pole_keeps_the_solution_its_later_tilt_needs():
     joints = result.trajectory.joints
     assert ((joints >= low - 1e-9) & (joints <= high + 1e-9)).all()
     assert fd_ratios(joints * machine.user_scale, options.servo_rate, machine).max() <= 1.0 + 1e-6
+
+
+def test_has_fold_agrees_with_a_search_for_meeting_solutions():
+    """has_fold (from the angles of the rotary axes and the tool axis) against brute force: on
+    200,000 random rotary settings of each bundled machine, whether its two solutions ever meet
+    (within 1e-3 rad) with the tool axis clear of a pole (over FOLD_CLEAR from it)."""
+    from fircnc.kinematics import FOLD_CLEAR, forward_kinematics, has_fold, rotary_solutions, singular_distance, wrap_angle
+
+    rng = np.random.default_rng(0)
+    for path in MACHINE_FILES:
+        machine = load_machine(path)
+        rot = np.where(machine.rotary_mask)[0]
+        q = np.zeros((200000, len(machine.joints)))
+        q[:, rot] = rng.uniform(-np.pi, np.pi, (200000, 2))
+        axis = forward_kinematics(machine, q)[1]
+        angles = rotary_solutions(machine, axis)[0]
+        gap = np.abs(wrap_angle(angles[:, 0] - angles[:, 1])).sum(axis=1)
+        clear = singular_distance(machine, axis) > FOLD_CLEAR
+        assert has_fold(machine) == bool((gap[clear] < 1e-3).any()), path.stem
