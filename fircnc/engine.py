@@ -28,8 +28,8 @@ import numpy as np
 from fircnc.collinear import merge_collinear
 from fircnc.fir import FirChain
 from fircnc.gcode import Program, join_programs, program_slice, with_moves
-from fircnc.kinematics import (BRIDGE_STENCIL, UnreachableError, along_moves, bridge_reach, forward_kinematics,
-                               inverse_kinematics, linear_solve, rotary_solutions)
+from fircnc.kinematics import (BRIDGE_STENCIL, HISTORY_JUMP, UnreachableError, along_moves, bridge_reach,
+                               forward_kinematics, inverse_kinematics, joints_along, linear_solve, rotary_solutions)
 from fircnc.machine import Machine
 from fircnc.planner import (FixedPrefix, PlanOptions, RepairExhausted, StuckSeam, WindowPlan, WindowTooLong, plan_window,
                              programmed_pulses, waypoints_pq, window_cone)
@@ -156,6 +156,44 @@ def _seam(machine: Machine, program: Program, lowest: int, highest: int, furthes
         if ok(end):
             return end
     return None
+
+
+BRANCH_LOOKAHEAD_MOVES = 2000  # moves after a window whose path may choose its samples' solution (branch_lookahead)
+
+
+def branch_lookahead(machine: Machine, buffer: Program, end: int, near: np.ndarray | None,
+                     after: np.ndarray | None, margin: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The tool path after a window of the first ``end`` moves of ``buffer`` (tips and axes along
+    the next :data:`BRANCH_LOOKAHEAD_MOVES` moves, :func:`~fircnc.kinematics.along_moves`) for its
+    samples to choose their solution with it in view; None where that changes nothing.
+
+    A window chooses its joints' solution and turns within the ranges over its own samples: at
+    the start, and where it passes a singularity (a bridge onto the other solution, or the other
+    way round). Where a rotary axis has a range, a choice in range for the window can leave no
+    way on within the ranges for the moves after it (a head's C at 190 deg on the branch that
+    climbs past 200, 'joint C cannot continue'): the next window could only jump from it. So
+    where the window comes within ``margin`` rad of a singularity, its waypoints' joints are
+    solved along its moves alone and with the moves after it (nearest the joints ``near``, or
+    going on from the joints ``after``: :func:`~fircnc.kinematics.joints_along`), and the path
+    after it is returned where the two end the window on another branch or turn and the longer
+    one keeps within the ranges throughout."""
+    low, high = machine.ranges()
+    rot = machine.rotary_mask
+    if end >= buffer.move_count or not (np.isfinite(low[rot]) | np.isfinite(high[rot])).any():
+        return None
+    if _clear_of_singularity(machine, program_slice(buffer, 0, end), margin).all():
+        return None  # no singularity passed: the solution goes on as it starts
+    stop = min(buffer.move_count, end + BRANCH_LOOKAHEAD_MOVES)
+    tail_tip, tail_axis, _ = along_moves(machine, buffer.tip[end:stop + 1], buffer.axis[end:stop + 1])
+    tail = tail_tip[1:], tail_axis[1:]
+    try:
+        own, _ = joints_along(machine, buffer.tip[:end + 1], buffer.axis[:end + 1], near, after)
+        whole, in_range = joints_along(machine, buffer.tip[:end + 1], buffer.axis[:end + 1], near, after, tail)
+    except UnreachableError:
+        return None  # the planner names the line
+    if not in_range or np.abs(own[-1, rot] - whole[-1, rot]).max() <= HISTORY_JUMP:
+        return None
+    return tail
 
 
 LONG_MOVE_SHARE = 1.0  # a move whose programmed motion lasts over this share of a window's sample budget is split
@@ -376,9 +414,12 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
                 start_joints = inverse_kinematics(machine, tip, axis, start=buffer.start_joints)[0]
             except UnreachableError:
                 pass  # plan_window names the line
+        lookahead = None if last else branch_lookahead(machine, buffer, end, start_joints,
+                                                       None if fixed is None else history[-1], seam_margin)
         try:
             result: WindowPlan = plan_window(program_slice(buffer, 0, end), machine, options, fixed, progress,
-                                             start_joints, ends_program=last, shrinkable=shrinkable)
+                                             start_joints, ends_program=last, shrinkable=shrinkable,
+                                             lookahead=lookahead)
         except WindowTooLong as too_long:  # slowed by the limits beyond the sample budget: fewer moves
             lasting = min(too_long.moves, end - frozen - 1)
             continue

@@ -234,6 +234,32 @@ def along_moves(machine: Machine, tip: np.ndarray, axis: np.ndarray,
     return along(tip, move, share)[keep], blend[keep] / length[keep, None], at_waypoint
 
 
+def joints_along(machine: Machine, tip: np.ndarray, axis: np.ndarray, start: np.ndarray | None = None,
+                 after: np.ndarray | None = None,
+                 lookahead: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, bool]:
+    """Joints (M+1, n; mm, rad) at the waypoints of the moves through ``tip`` and ``axis``
+    (M+1, 3 each), and whether their path keeps within the ranges: one solution followed along
+    the moves (:func:`along_moves`), chosen within the ranges for the tool path ``lookahead``
+    after them (tips and axes, (L, 3) each; left out where it leaves the rotary axes' reach) too,
+    nearest the joints ``start``, or going on from the joints ``after`` (its pose the first
+    point, a history). Raises :class:`UnreachableError` for a waypoint's tool axis."""
+    tips, axes, at = along_moves(machine, tip, axis)
+    history = None
+    if after is not None:
+        pose_tip, pose_axis = forward_kinematics(machine, np.asarray(after, dtype=float)[None, :])
+        tips, axes, at, history = np.vstack([pose_tip, tips]), np.vstack([pose_axis, axes]), at + 1, after[None, :]
+    if lookahead is not None:
+        try:
+            joints = inverse_kinematics(machine, np.vstack([tips, lookahead[0]]), np.vstack([axes, lookahead[1]]),
+                                        start=start, history=history)
+            return joints[at], bool(machine.past_range(joints).max() <= 1e-9)
+        except UnreachableError as exc:
+            if exc.index < len(tips):
+                raise
+    joints = inverse_kinematics(machine, tips, axes, start=start, history=history)
+    return joints[at], bool(machine.past_range(joints).max() <= 1e-9)
+
+
 def _free_in_factor_order(machine: Machine, free: np.ndarray) -> np.ndarray:
     """Free mask (N, 2) of one branch reordered from joint order to (phi1, phi2) order."""
     f = _rotary_factor(machine)
@@ -266,9 +292,12 @@ def _fill_free(angles: np.ndarray, free: np.ndarray) -> np.ndarray:
     return out
 
 
-def _continuous_branches(angles: np.ndarray, free: np.ndarray, flip: int | None = None) -> np.ndarray:
+def _continuous_branches(angles: np.ndarray, free: np.ndarray, flip: int | None = None,
+                         other_way: bool = False) -> np.ndarray:
     """Relabel branches so each of the two stays continuous; then unwrap. Shape (N, 2, 2).
-    ``flip``: the step (from sample ``flip`` to the next) whose choice is taken the other way."""
+    ``flip``: the step (from sample ``flip`` to the next) whose choice is taken the other way;
+    ``other_way``: a half turn of an axis at that step (the free axis onto the other solution)
+    turns the other way round (+pi and -pi are the same step, not the same path in a range)."""
     filled = np.stack([_fill_free(angles[:, b], free[:, b]) for b in range(2)], axis=1)
     if len(filled) > 1:
         prev, cur = filled[:-1], filled[1:]
@@ -281,6 +310,9 @@ def _continuous_branches(angles: np.ndarray, free: np.ndarray, flip: int | None 
         take = np.stack([parity, 1 - parity], axis=1)
         filled = np.take_along_axis(filled, take[:, :, None], axis=1)
     steps = wrap_angle(np.diff(filled, axis=0))
+    if flip is not None and other_way:
+        turn = steps[flip]
+        steps[flip] = np.where(np.abs(turn) > 0.5 * np.pi, turn - TWO_PI * np.sign(turn), turn)
     return np.concatenate([filled[:1], filled[:1] + np.cumsum(steps, axis=0)], axis=0)
 
 
@@ -657,6 +689,22 @@ def _range_excess(machine: Machine, q: np.ndarray, columns: list[int] | None = N
     return excess if excess > 1e-9 else 0.0
 
 
+def jump_from_history(machine: Machine, joints: np.ndarray, history: np.ndarray | None) -> tuple[int, float] | None:
+    """The rotary joint (its column) that steps over ``HISTORY_JUMP`` rad from the last row of
+    ``history`` to the first new row of ``joints`` (as :func:`inverse_kinematics` returns them
+    after that history: a change of solution or turn no motion can make in one tick), and its
+    step (rad); None where the motion goes on from the history."""
+    h = 0 if history is None else len(history)
+    if not 0 < h < len(joints):
+        return None
+    rot = np.where(machine.rotary_mask)[0]
+    step = np.abs(joints[h, rot] - joints[h - 1, rot])
+    if step.sum() <= HISTORY_JUMP:
+        return None
+    worst = int(np.argmax(step))
+    return int(rot[worst]), float(step[worst])
+
+
 FLIP_TRIES = 8  # singularities passed whose other way round is tried where no labelling keeps in range
 
 
@@ -674,7 +722,8 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
     within :func:`bridge_reach` of it, where a wider bridge is kept, by at most the cone.
     ``history`` (h, 5): joints already taken for the first h samples; they are kept exactly and
     the motion continues from them (``start`` is then ``history[0]``). ``return_bridged`` also
-    returns the (N) mask of bridged samples.
+    returns the (N) mask of bridged samples. After a history, a solution that jumps from it
+    (see :func:`jump_from_history`) is returned only where none goes on from it within the ranges.
     Raises :class:`UnreachableError` for a tool axis no rotary setting gives.
     """
     tip = np.atleast_2d(np.asarray(tip, dtype=float))
@@ -730,18 +779,25 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
                 break
         return best
 
+    def settled(key: tuple) -> bool:
+        """In range, and (after a history) going on from it without a jump no motion can make."""
+        return not key[0] and not (h and key[1])
+
     best, bridged, key = solve(_continuous_branches(angles, free))
-    if key[0]:
-        # out of range on both labellings: where the motion passed a singularity (the free axis
-        # held, then the nearer solution taken on, or a bridge ending on the other solution),
-        # the other way round there may keep in range (the free axis swinging round instead of
-        # crossing over, with a range on one side only: trunnion-ac's A, -30..120 deg)
+    if not settled(key):
+        # out of range on both labellings, or in range only on the one that jumps from the
+        # history: where the motion passed a singularity (the free axis held, then the nearer
+        # solution taken on, or a bridge ending on the other solution), the other way round
+        # there may keep in range (the free axis swinging round instead of crossing over, with
+        # a range on one side only: trunnion-ac's A, -30..120 deg)
         held = any_rows(free)
         steps = [None] + [int(i) for i in np.flatnonzero(held[:-1] & ~held[1:])[:FLIP_TRIES]]
-        for cross, step in [(c, i) for c in (True, False) for i in steps][1:]:
-            q, b, k = solve(_continuous_branches(angles, free, step), cross)
+        tries = [(c, i, False) for c in (True, False) for i in steps][1:] + \
+            [(c, i, True) for c in (True, False) for i in steps[1:]]
+        for cross, step, other_way in tries:
+            q, b, k = solve(_continuous_branches(angles, free, step, other_way), cross)
             if k < key:
                 best, bridged, key = q, b, k
-            if not key[0]:
+            if settled(key):
                 break
     return (best, bridged) if return_bridged else best

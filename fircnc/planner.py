@@ -24,7 +24,7 @@ from fircnc.corners import corner_overlaps
 from fircnc.feed_scaling import (LIMIT_MARGIN, TIME_SCALING_ORDER, box_products, feed_scale_step, move_limit_ratios,
                                  near_groups, observed_order, rest_to_rest_ratios, rest_to_rest_step,
                                  sampled_rest_to_rest_ratios, sequence_ratios)
-from fircnc.kinematics import TWO_PI, UnreachableError, rotary_solutions
+from fircnc.kinematics import TWO_PI, UnreachableError, jump_from_history, rotary_solutions
 from fircnc.machine import MAX_SERVO_RATE, Machine
 from fircnc.pole_turns import TURN_GAIN, pole_turn_costs
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
@@ -251,7 +251,9 @@ class _Window:
     budget raises :class:`WindowTooLong` (the engine plans fewer moves). Not ``patient``: a move
     whose ratio does not answer the exact-stop feed scaling raises :class:`FeedUnanswered`; a
     move of the mask ``crawl_moves`` it slows over :data:`CRAWL_SCALE` times in a long plan raises
-    :class:`FeedCrawl`.
+    :class:`FeedCrawl`. ``lookahead``: the tool path after the window (tips and axes), solved
+    with its samples where the engine found that it changes their choice of solution
+    (:func:`~fircnc.trajectory.sample`; the samples are then never reused from an earlier pass).
     """
 
     program: Program
@@ -268,6 +270,7 @@ class _Window:
     shrinkable: bool = True
     patient: bool = True
     crawl_moves: np.ndarray | None = None
+    lookahead: tuple[np.ndarray, np.ndarray] | None = None
 
     def delays(self, pulse: np.ndarray) -> np.ndarray | None:
         """(K, n) filter delays (s) of each move at pulses ``pulse`` (s); None: the chain's for all."""
@@ -332,13 +335,15 @@ class _Window:
         errors of the unchanged stretches are taken over from it. A plan too slow to sample is
         refused first (:meth:`guard`), whichever way it is sampled."""
         reused = None
-        if previous is not None:
+        if previous is not None and self.lookahead is None:
             self.guard(plan, scale)  # (a feed scaled 10^10 x: 44 trillion ticks to resample)
             try:
                 reused = resample(previous.plan, previous.trajectory, plan, self.machine, self.options.servo_rate,
                                   self.cone, tick, past, (previous.first, previous.stop))
             except UnreachableError:
                 reused = None  # the full run names the line
+        if reused is not None:
+            self.continues(reused[0], past)
         if reused is None:
             traj = self.run(plan, scale, tick, past, near)
             first, stop = active_range(plan, traj.t)
@@ -364,13 +369,33 @@ class _Window:
         program, rate = self.program, self.options.servo_rate
         self.guard(plan, scale)
         try:
-            return sample(plan, self.machine, rate, singular_cone=self.cone, first_tick=tick, history=past,
-                          start_joints=near)
+            traj = sample(plan, self.machine, rate, singular_cone=self.cone, first_tick=tick, history=past,
+                          start_joints=near, lookahead=self.lookahead)
         except UnreachableError as exc:
             when = sample_times(plan.duration, rate, tick)[exc.index:exc.index + 1]
             first, _ = active_range(plan, when)
             line = int(plan.lines[min(int(first[0]), program.move_count - 1)])
             raise _leaves_reach(exc, program, line) from None
+        self.continues(traj, past)
+        return traj
+
+    def continues(self, traj: Trajectory, past: np.ndarray | None) -> None:
+        """A :class:`StuckSeam` where the joints of ``traj`` jump from the committed ones ``past``:
+        no solution goes on from the last window's within the rotary ranges over this window
+        (:func:`~fircnc.kinematics.jump_from_history`), which no repair of its feeds can mend
+        (the engine plans the last window again, longer, to choose its solution for both)."""
+        jump = jump_from_history(self.machine, traj.joints, past)
+        if jump is None:
+            return
+        column, step = jump
+        joint = self.machine.joints[column]
+        low, high = self.machine.ranges()
+        frozen = 0 if self.fixed is None else len(self.fixed.pulse)
+        within = f"within its range {np.degrees(low[column]):g}..{np.degrees(high[column]):g} deg" \
+            if np.isfinite(low[column]) or np.isfinite(high[column]) else "on its solution"
+        raise StuckSeam(f"joint {joint.name} cannot continue the last planning window's motion {within} (it would "
+                        f"jump {np.degrees(step):.0f} deg; try a larger --window)", self.program.source,
+                        int(self.program.move_lines[min(frozen, self.program.move_count - 1)]))
 
     def ticks(self, plan: Plan) -> float:
         """Servo ticks ``plan`` lasts from its first move's start."""
@@ -725,11 +750,13 @@ def _with_own_filters(base: _ExactStop, moves: np.ndarray, start_joints: np.ndar
 def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None = None,
                 progress: Callable[[str, int, int], None] | None = None,
                 start_joints: np.ndarray | None = None, ends_program: bool = True,
-                shrinkable: bool = False) -> WindowPlan:
+                shrinkable: bool = False, lookahead: tuple[np.ndarray, np.ndarray] | None = None) -> WindowPlan:
     """Plan consecutive moves (a whole program, or one window of it after ``fixed``).
 
     The window ends at rest on its last waypoint (the program's end if ``ends_program``). Without ``fixed`` the joint solution starts
-    nearest ``start_joints`` (mm, rad). Raises FircncError for bad input; with ``shrinkable``,
+    nearest ``start_joints`` (mm, rad). ``lookahead``: the tool path after the window (tips and
+    axes, (M, 3) each), for which its samples choose their solution too (see :class:`_Window`).
+    Raises FircncError for bad input; with ``shrinkable``,
     :class:`WindowTooLong` where its plan would last over ``options.window_samples`` ticks.
     ``progress(stage, step, of)`` is called once per pass when given.
 
@@ -745,12 +772,13 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
     if bad is not None:
         raise FircncError(f"tool axis {np.round(program.axis[bad], 4).tolist()} is outside the reach "
                           f"of the rotary axes within their ranges", program.source, int(program.lines[bad]))
-    args = (machine, options, fixed, progress, start_joints, ends_program, shrinkable)
+    args = (machine, options, fixed, progress, start_joints, ends_program, shrinkable, lookahead)
     if not options.pole_turns:
         return _plan_window(program, *args)
     frozen = 0 if fixed is None else len(fixed.pulse)
     turns = pole_turn_costs(program, machine, window_cone(program, options), options.tool_offset,
-                            free_from=max(frozen - 1, 0))
+                            free_from=max(frozen - 1, 0), start=start_joints if fixed is None else None,
+                            after=None if fixed is None else fixed.history[-1], lookahead=lookahead)
     delay = FirChain(options.fir_delays).total_delay
     estimated = turns.dwells(delay, TURN_GAIN)
     every = turns.dwells(delay, 0.0)
@@ -808,8 +836,8 @@ def _with_dwells(program: Program, dwell: np.ndarray) -> Program:
 
 def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None,
                  progress: Callable[[str, int, int], None] | None, start_joints: np.ndarray | None,
-                 ends_program: bool, shrinkable: bool, patient: bool = True,
-                 crawl_moves: np.ndarray | None = None) -> WindowPlan:
+                 ends_program: bool, shrinkable: bool, lookahead: tuple[np.ndarray, np.ndarray] | None = None,
+                 patient: bool = True, crawl_moves: np.ndarray | None = None) -> WindowPlan:
     """:func:`plan_window` on a program whose pole turns are set (``patient``, ``crawl_moves``:
     see :class:`_Window`)."""
     fir = FirChain(options.fir_delays)
@@ -835,7 +863,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         scale[:frozen] = fixed.scale
     win = _Window(program, machine, options, fir, way, base_pulse, fixed, free_move, cone,
                   min_delay=max(machine.controller.fir_min_delay, 2.0 / rate), shrinkable=shrinkable,
-                  patient=patient, crawl_moves=crawl_moves)
+                  patient=patient, crawl_moves=crawl_moves, lookahead=lookahead)
     # a move with exact stops on both sides (G61, G9, zero tolerance; the program's start, and
     # its end where this window reaches it) runs on its own filters: nothing blends with it
     stop_before = np.concatenate([[fixed is None], (corner_pos <= 0) | (corner_ori <= 0)])

@@ -19,7 +19,7 @@ import numpy as np
 
 from fircnc.gcode import Program
 from fircnc.kinematics import (UnreachableError, bridge_reach, forward_kinematics, inverse_kinematics,
-                               linear_solve, rotary_solutions)
+                               joints_along, linear_solve, rotary_solutions)
 from fircnc.measure import angle_between
 from fircnc.machine import Machine
 from fircnc.rows import true_runs
@@ -96,7 +96,8 @@ def pole_turn_dwells(program: Program, machine: Machine, cone: float, tool_offse
 
 
 def pole_turn_costs(program: Program, machine: Machine, cone: float, tool_offset: float,
-                    free_from: int = 0) -> PoleTurns:
+                    free_from: int = 0, start: np.ndarray | None = None, after: np.ndarray | None = None,
+                    lookahead: tuple[np.ndarray, np.ndarray] | None = None) -> PoleTurns:
     """The turns of the free axis at rest on a pole a program could take, and what each saves.
 
     Each run of consecutive waypoints within ``cone`` rad of a singularity, with a
@@ -108,6 +109,13 @@ def pole_turn_costs(program: Program, machine: Machine, cone: float, tool_offset
     :func:`quintic_turn_time`). A candidate is one that does not fit the path inside the cone at
     the programmed feeds; its slow-down is the extra time of the moves slowed so that their path
     inside the cone lasts as long.
+
+    The joints on the waypoints follow one solution along all the moves, chosen within the
+    ranges (for the tool path ``lookahead`` after the program too), nearest the joints ``start``
+    or going on from ``after`` (:func:`~fircnc.kinematics.joints_along`): where a range forces
+    the free axis round by half a turn at a pole that the tool axis passes straight through, or
+    by a whole turn the other way, that turn is the one taken at rest (the waypoints alone would
+    see none). Where the moves leave the rotary axes' reach, each run's own waypoints are solved.
     """
     moves = program.move_count
     need_at, slow_at = np.zeros(moves), np.zeros(moves)
@@ -123,11 +131,18 @@ def pole_turn_costs(program: Program, machine: Machine, cone: float, tool_offset
     # turn at rest on its first (the end of move a - 1), from the free axis's value on waypoint
     # a - 1 to its value on waypoint b; the moves between stay inside the cone (a spherical cap
     # is convex), bridged from the turned value on
+    along: list[np.ndarray | None] = []  # the waypoints' joints along all the moves, once a run needs them
     for a, b in true_runs(singular):
         if a < 1 or b > moves or a - 1 < free_from or not np.isfinite(feed[a - 1:b]).all():
             continue
+        if not along:
+            try:
+                along.append(joints_along(machine, program.tip, program.axis, start, after, lookahead)[0])
+            except UnreachableError:
+                along.append(None)
         try:
-            q = inverse_kinematics(machine, program.tip[a - 1:b + 1], program.axis[a - 1:b + 1])
+            q = along[0][a - 1:b + 1] if along[0] is not None else \
+                inverse_kinematics(machine, program.tip[a - 1:b + 1], program.axis[a - 1:b + 1])
         except UnreachableError:
             continue
         free_col = rot[int(np.argmax(free[a, 0]))]

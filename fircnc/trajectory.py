@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fircnc.fir import FirChain, chain_pulse_fraction
-from fircnc.kinematics import BRIDGE_STENCIL, forward_kinematics, inverse_kinematics
+from fircnc.kinematics import BRIDGE_STENCIL, UnreachableError, forward_kinematics, inverse_kinematics
 from fircnc.machine import Machine
 from fircnc.rows import true_runs, unit_rows
 
@@ -171,19 +171,33 @@ def poses(plan: Plan, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def sample(plan: Plan, machine: Machine, rate: float, singular_cone: float = 0.0, first_tick: int = 0,
-           history: np.ndarray | None = None, start_joints: np.ndarray | None = None) -> Trajectory:
+           history: np.ndarray | None = None, start_joints: np.ndarray | None = None,
+           lookahead: tuple[np.ndarray, np.ndarray] | None = None) -> Trajectory:
     """Sample a plan at ``rate`` Hz from tick ``first_tick`` on and solve the inverse kinematics.
 
     ``history`` (h, n_joints): joints already emitted at the first h ticks; the motion continues
     from them (same solution branch and turns) and keeps them exactly;
-    else the solution starts nearest ``start_joints``. The tool pose recorded is
-    the machine's (forward kinematics of the joints) where the free axis near a singularity was
-    bridged (within ``singular_cone`` rad), else the planned one.
+    else the solution starts nearest ``start_joints``. ``lookahead``: tool tips and axes (M, 3
+    each) of the path after the plan's end, solved with its samples so that their solution is
+    chosen within the ranges for that path too (dropped where it leaves the rotary axes' reach).
+    The tool pose recorded is the machine's (forward kinematics of the joints) where the free
+    axis near a singularity was bridged (within ``singular_cone`` rad), else the planned one.
     """
     t = sample_times(plan.duration, rate, first_tick)
     tip, axis = poses(plan, t)
-    joints, bridged = inverse_kinematics(machine, tip, axis, singular_cone=singular_cone, history=history,
-                                         start=start_joints, return_bridged=True)
+    joints = None
+    if lookahead is not None:
+        try:
+            joints, bridged = inverse_kinematics(machine, np.concatenate([tip, lookahead[0]]),
+                                                 np.concatenate([axis, lookahead[1]]), singular_cone=singular_cone,
+                                                 history=history, start=start_joints, return_bridged=True)
+            joints, bridged = joints[:len(t)], bridged[:len(t)]
+        except UnreachableError as exc:
+            if exc.index < len(t):
+                raise
+    if joints is None:
+        joints, bridged = inverse_kinematics(machine, tip, axis, singular_cone=singular_cone, history=history,
+                                             start=start_joints, return_bridged=True)
     if bridged.any():
         tip, axis = tip.copy(), axis.copy()
         tip[bridged], axis[bridged] = forward_kinematics(machine, joints[bridged])

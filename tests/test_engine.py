@@ -754,3 +754,42 @@ def test_a_speed_up_out_of_tolerance_beside_it_sends_back_only_its_nearest(tmp_p
     assert now.plan.duration < 0.9 * before.plan.duration
     for result in (now, before):
         assert_within_bounds(result.trajectory, program, machine, options)
+
+
+@pytest.mark.parametrize("window", [3, 5, 400])
+def test_a_pole_passage_turns_the_free_axis_the_way_its_range_needs_later_on(window):
+    """head-bc with C limited to +-200 deg (B > 0: C is the tilt's azimuth): a sweep of the tilt's
+    azimuth from -60 to 190 deg (only B > 0 keeps C in range), up through the vertical and down
+    towards azimuth 10, then on to 60. Straight through the pole (C held, B changing sign) the last
+    sweep takes C to 240 deg: a window that passes the pole alone chose that (in range for its own
+    samples), and the next could only jump from it ("joint C cannot continue the last planning
+    window's motion", jerk x1.2e7, before); planned whole, it was a range error. C must turn by
+    -180 deg at the pole: the engine gives a window that passes a singularity the path after it
+    where that changes the solution it ends on (branch_lookahead), the turn is taken at rest on
+    the pole waypoint (pole_turns, on the waypoints' joints solved along all the moves), and the
+    motion ends at C 60, B 30 deg (analytic), every sample within the limits and tolerances
+    (brute force) and C within its range."""
+    import copy
+
+    from conftest import machine_dict
+    from fircnc.engine import plan_program
+    from fircnc.machine import machine_from_dict
+
+    data = copy.deepcopy(machine_dict("head-bc"))
+    data["joints"]["C"].update(min=-200, max=200)
+    machine = machine_from_dict(data, where="head-bc-c200")
+    tilts = [(30, -60 + 25 * k) for k in range(11)] + [(15, 190), (0, 190), (15, 10), (30, 10)] \
+        + [(30, 10 + 10 * k) for k in range(1, 6)]
+    lines = ["G21 G90 G94"]
+    for n, (theta, phi) in enumerate(tilts):
+        t, p = np.radians(theta), np.radians(phi)
+        lines.append(f"G1 X{5 * n} Y0 Z0 I{np.sin(t) * np.cos(p):.6f} J{np.sin(t) * np.sin(p):.6f} "
+                     f"K{np.cos(t):.6f} F1000")
+    program = parse_program("pole-sweep.nc", machine, enumerate(lines + ["M30"], start=1))
+    options = PlanOptions.for_machine(machine, tolerance_mode="corner", window=window)
+    result = plan_program(program, machine, options)
+    traj = result.trajectory
+    assert_within_bounds(traj, program, machine, options)
+    c, b = machine.joint_names.index("C"), machine.joint_names.index("B")
+    assert np.all(np.abs(np.degrees(traj.joints[:, c])) <= 200.0 + 1e-9)
+    np.testing.assert_allclose(np.degrees(traj.joints[[0, -1]][:, [c, b]]), [[-60.0, 30.0], [60.0, 30.0]], atol=1e-3)  # (I J K to 6 places)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from conftest import MACHINE_FILES, fd_ratios
-from fircnc.kinematics import UnreachableError, _rotate, forward_kinematics, inverse_kinematics
+from fircnc.kinematics import (UnreachableError, _rotate, forward_kinematics, inverse_kinematics, jump_from_history,
+                               linear_solve)
 from fircnc.machine import load_machine
 
 
@@ -306,3 +307,68 @@ def test_row_reductions_are_numpys():
     x = rng.normal(size=(500, 2, 2))
     np.testing.assert_array_equal(sum_rows(x), x.sum(axis=(1, 2)))
     np.testing.assert_array_equal(sum_rows(x[:, ::-1]), x[:, ::-1].sum(axis=(1, 2)))  # a strided view
+
+
+def _head_bc_c_range(limit_deg: float):
+    """head-bc with C limited to +-``limit_deg`` deg (its cables; +-360 bundled)."""
+    import copy
+
+    from conftest import machine_dict
+    from fircnc.machine import machine_from_dict
+
+    data = copy.deepcopy(machine_dict("head-bc"))
+    data["joints"]["C"].update(min=-limit_deg, max=limit_deg)
+    return machine_from_dict(data, where=f"head-bc-c{limit_deg:g}")
+
+
+def _tilted(theta_deg: np.ndarray, phi_deg: np.ndarray) -> np.ndarray:
+    """Unit tool axes tilted ``theta_deg`` from Z towards the azimuth ``phi_deg``."""
+    t, p = np.radians(theta_deg), np.radians(phi_deg)
+    return np.column_stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)])
+
+
+def test_a_history_goes_on_through_the_pole_the_way_round_its_range_allows():
+    """head-bc, C limited to +-200 deg: on B > 0, C is the tilt's azimuth. From a history at
+    azimuth 190 deg (C 190, B 30) the tool axis tilts up through the vertical and down towards
+    azimuth 10, then on to 60. Straight through the pole C stays at 190 while B changes sign, and
+    the azimuths 10 -> 60 then take C to 240, past its range; the other solution from the history
+    jumps 180 deg in one tick. The motion that can be made turns C at the pole: by -180 deg (the
+    way round that stays in range; +180 would take it to 370), ending at C 60, B 30 (analytic).
+    Before, the IK returned the jump (in range), which no feed repair can follow; and it never
+    tried -pi for a half turn that wrapped to +pi."""
+    machine = _head_bc_c_range(200.0)
+    c, b = machine.joint_names.index("C"), machine.joint_names.index("B")
+    down = np.linspace(30.0, 0.0, 200)
+    theta = np.concatenate([np.full(3, 30.0), down, down[::-1][1:], np.full(200, 30.0)])
+    phi = np.concatenate([np.full(3 + 200, 190.0), np.full(199, 10.0), np.linspace(10.0, 60.0, 200)])
+    axis = _tilted(theta, phi)
+    tip = np.zeros((len(axis), 3))
+    history = np.zeros((3, len(machine.joints)))
+    history[:, c], history[:, b] = np.radians(190.0), np.radians(30.0)
+    history = linear_solve(machine, history, tip[:3])
+    q = inverse_kinematics(machine, tip, axis, history=history, singular_cone=0.01)
+    assert jump_from_history(machine, q, history) is None
+    np.testing.assert_allclose(np.degrees(q[-1, [c, b]]), [60.0, 30.0], atol=1e-6)
+    assert np.all(np.abs(np.degrees(q[:, c])) <= 200.0 + 1e-9)
+    assert np.abs(np.diff(q[:, machine.rotary_mask], axis=0)).max() < 0.5  # no jump anywhere
+    tip2, axis2 = forward_kinematics(machine, q)
+    away = theta > 2.0  # outside the bridged cone the tool axis is the one asked for
+    np.testing.assert_allclose(axis2[away], axis[away], atol=1e-9)
+    # with the range wide enough, straight through the pole: C stays, B changes sign
+    wide = _head_bc_c_range(300.0)
+    q_wide = inverse_kinematics(wide, tip, axis, history=history, singular_cone=0.01)
+    np.testing.assert_allclose(np.degrees(q_wide[-1, [c, b]]), [240.0, -30.0], atol=1e-6)
+
+
+def test_jump_from_history_names_the_rotary_joint_that_steps():
+    machine = load_machine("head-bc")
+    c, b = machine.joint_names.index("C"), machine.joint_names.index("B")
+    history = np.zeros((2, 5))
+    joints = np.zeros((4, 5))
+    joints[2:, 0] = 5.0  # a linear joint's step is motion, not a change of solution
+    assert jump_from_history(machine, joints, history) is None
+    joints[2:, c] = np.pi
+    joints[2:, b] = 0.1
+    assert jump_from_history(machine, joints, history) == (c, pytest.approx(np.pi))
+    assert jump_from_history(machine, joints, None) is None
+    assert jump_from_history(machine, joints[:2], history) is None  # nothing after the history
