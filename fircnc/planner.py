@@ -774,7 +774,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                           f"of the rotary axes within their ranges", program.source, int(program.lines[bad]))
     args = (machine, options, fixed, progress, start_joints, ends_program, shrinkable, lookahead)
     if not options.pole_turns:
-        return _plan_window(program, *args)
+        return _plan_window(program, *args, stop_unconverged=True)
     frozen = 0 if fixed is None else len(fixed.pulse)
     turns = pole_turn_costs(program, machine, window_cone(program, options), options.tool_offset,
                             free_from=max(frozen - 1, 0), start=start_joints if fixed is None else None,
@@ -817,6 +817,13 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             return _plan_window(_with_dwells(program, tries[k]), *args)
         except failures as exc:
             failed[k] = exc
+    # where no try's repair converged: the estimate's try stopping at every new corner instead
+    # (after the other tries, whose turns at rest may keep the blends)
+    if any(isinstance(exc, RepairExhausted) for exc in failed.values()):
+        try:
+            return _plan_window(_with_dwells(program, tries[0]), *args, stop_unconverged=True)
+        except failures:
+            pass
     raise failed[0]
 
 
@@ -837,9 +844,11 @@ def _with_dwells(program: Program, dwell: np.ndarray) -> Program:
 def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None,
                  progress: Callable[[str, int, int], None] | None, start_joints: np.ndarray | None,
                  ends_program: bool, shrinkable: bool, lookahead: tuple[np.ndarray, np.ndarray] | None = None,
-                 patient: bool = True, crawl_moves: np.ndarray | None = None) -> WindowPlan:
+                 patient: bool = True, crawl_moves: np.ndarray | None = None,
+                 stop_unconverged: bool = False) -> WindowPlan:
     """:func:`plan_window` on a program whose pole turns are set (``patient``, ``crawl_moves``:
-    see :class:`_Window`)."""
+    see :class:`_Window`). ``stop_unconverged``: where the repair does not converge, the exact
+    stop at every new corner where it keeps every bound, else :class:`RepairExhausted`."""
     fir = FirChain(options.fir_delays)
     rate = options.servo_rate
     moves = program.move_count
@@ -961,9 +970,21 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         near_worst, last_factor = worst_near, factor
         shrink *= factor
     else:
-        raise RepairExhausted(f"the planner did not meet the tolerances and limits in {options.max_passes} passes",
-                              program.source, int(program.move_lines[frozen]))
-    if options.repair and moves > frozen:
+        # not converged (a tiny move's jerk, set by the filters whatever its feed, beside a blend
+        # that the feed repair slows in vain): stop at every new corner on the rest-to-rest feeds,
+        # measured feasible, each move over a limit there stretched, where that keeps every bound
+        stopped = None
+        try:
+            if stop_unconverged:
+                stopped = _measured_exact_stop(run, exact_stop_scale, STOP_TRIES, scale, timed, np.inf)
+        except WindowTooLong:
+            pass
+        if stopped is None:
+            raise RepairExhausted(f"the planner did not meet the tolerances and limits in {options.max_passes} "
+                                  f"passes", program.source, int(program.move_lines[frozen]))
+        measured, scale = stopped
+    converged = checked is not None and checked.measured is measured  # (else the exact stop above)
+    if options.repair and moves > frozen and converged:
         if options.refine:
             checked, scale, timed, tries = _speed_up(run, checked, scale, timed, timed_pulse, shrink, over_at,
                                                      repair_order)

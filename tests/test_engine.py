@@ -793,3 +793,41 @@ def test_a_pole_passage_turns_the_free_axis_the_way_its_range_needs_later_on(win
     c, b = machine.joint_names.index("C"), machine.joint_names.index("B")
     assert np.all(np.abs(np.degrees(traj.joints[:, c])) <= 200.0 + 1e-9)
     np.testing.assert_allclose(np.degrees(traj.joints[[0, -1]][:, [c, b]]), [[-60.0, 30.0], [60.0, 30.0]], atol=1e-3)  # (I J K to 6 places)
+
+
+def test_a_window_whose_repair_does_not_converge_stops_at_its_corners_instead():
+    """A head (C carrying A, pivot 120 mm) on a chain of three filters (50, 30, 10 ms) at 2 kHz,
+    one G83 peck cycle: the tiny clearance move before the peck has the jerk its filters give it
+    whatever its feed (its pulse, under a millisecond, is far shorter than the shortest filter), so
+    the blend beside it stayed 0.2-4 % over Z's jerk limit while the repair slowed the next move
+    in vain: "the planner did not meet the tolerances and limits in 60 passes" (a random
+    program the fuzz found, reduced). Where the repair does not converge, the window stops at
+    every new corner on its rest-to-rest feeds, which the feed scaling measured feasible: every
+    sample within the limits and tolerances (brute force), the hole reached."""
+    from fircnc.engine import plan_program
+    from fircnc.machine import machine_from_dict
+
+    linear = {"velocity": 250, "acceleration": 4000, "jerk": 80000, "min": -2000, "max": 2000}
+    machine = machine_from_dict({
+        "name": "head-ac-3-filters",
+        "chains": {"tool": [{"joint": "X", "type": "linear", "axis": [1, 0, 0]},
+                            {"joint": "Y", "type": "linear", "axis": [0, 1, 0]},
+                            {"joint": "Z", "type": "linear", "axis": [0, 0, 1]},
+                            {"joint": "C", "type": "rotary", "axis": [0, 0, 1], "origin": [0, 0, 0]},
+                            {"joint": "A", "type": "rotary", "axis": [1, 0, 0], "origin": [0, 0, 120]}],
+                   "workpiece": []},
+        "tool_axis": [0, 0, 1],
+        "joints": {"X": linear, "Y": linear,
+                   "Z": {"velocity": 150, "acceleration": 3000, "jerk": 60000, "min": -800, "max": 400},
+                   "C": {"velocity": 150, "acceleration": 1500, "jerk": 30000, "min": -270, "max": 270},
+                   "A": {"velocity": 100, "acceleration": 1000, "jerk": 20000, "min": -110, "max": 110}},
+        "controller": {"servo_rate": 2000, "fir": [0.05, 0.03, 0.01],
+                       "tolerance": {"position": 0.02, "orientation": 0.01}, "tool_offset": 20.0}},
+        where="head-ac-3-filters")
+    lines = ["G21 G90 G94 G17", "G0 X0 Y0 Z25.052 I0 J0 K1",
+             "G99 G83 X-5.014 Y7.462 Z18.108 R21.052 Q1.14 P0.02 F300", "G80", "G0 Z30", "M30"]
+    program = parse_program("peck.nc", machine, enumerate(lines, start=1))
+    options = PlanOptions.for_machine(machine, tolerance_mode="corner")
+    result = plan_program(program, machine, options)
+    assert_within_bounds(result.trajectory, program, machine, options)
+    assert result.trajectory.tip[:, 2].min() == pytest.approx(18.108, abs=1e-6)  # the hole's depth
