@@ -908,6 +908,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
     limit_shrunk, near_worst, last_factor = np.zeros(moves - 1, dtype=bool), None, np.ones(moves - 1)
     stiff = np.zeros(moves - 1, dtype=bool)
     joint_smooth = repair.joint_smooth_corners(exact_stop.start_joints, machine)
+    stopped_unconverged = False  # the repair did not converge: the exact stop at every new corner taken
     for passes in range(1, options.max_passes + 1):
         if progress:
             progress("blending", passes, options.max_passes)
@@ -982,9 +983,8 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         if stopped is None:
             raise RepairExhausted(f"the planner did not meet the tolerances and limits in {options.max_passes} "
                                   f"passes", program.source, int(program.move_lines[frozen]))
-        measured, scale = stopped
-    converged = checked is not None and checked.measured is measured  # (else the exact stop above)
-    if options.repair and moves > frozen and converged:
+        measured, scale, stopped_unconverged = *stopped, True
+    if options.repair and moves > frozen and not stopped_unconverged:
         if options.refine:
             checked, scale, timed, tries = _speed_up(run, checked, scale, timed, timed_pulse, shrink, over_at,
                                                      repair_order)
