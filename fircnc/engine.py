@@ -409,9 +409,8 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
                 # a program in rotary angles gives its joint path (its chords follow it, through a
                 # pole where it crosses one); tool vectors only their path, whose samples keep
                 # their solution beside a pole where the waypoints alone may step to the other
-                tip, axis = (buffer.tip, buffer.axis) if buffer.start_joints is not None else \
-                    along_moves(machine, buffer.tip, buffer.axis)[:2]
-                start_joints = inverse_kinematics(machine, tip, axis, start=buffer.start_joints)[0]
+                start_joints = inverse_kinematics(machine, buffer.tip, buffer.axis, start=buffer.start_joints)[0] \
+                    if buffer.start_joints is not None else joints_along(machine, buffer.tip, buffer.axis)[0][0]
             except UnreachableError:
                 pass  # plan_window names the line
         lookahead = None if last else branch_lookahead(machine, buffer, end, start_joints,

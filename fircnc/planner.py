@@ -452,7 +452,11 @@ CRAWL_TICKS = 100_000  # in a plan of over this many servo ticks
 
 
 class RepairExhausted(FircncError):
-    """The measured repair did not bring every sample within bounds in ``max_passes`` passes."""
+    """The measured repair did not bring every sample within bounds in ``max_passes`` passes.
+    ``stop_at_corners()``: the window's plan stopping at every new corner instead, where that
+    keeps every bound, else None (see :func:`_plan_window`)."""
+
+    stop_at_corners: Callable[[], "WindowPlan | None"] = staticmethod(lambda: None)
 
 
 class WindowTooLong(Exception):
@@ -774,7 +778,10 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
                           f"of the rotary axes within their ranges", program.source, int(program.lines[bad]))
     args = (machine, options, fixed, progress, start_joints, ends_program, shrinkable, lookahead)
     if not options.pole_turns:
-        return _plan_window(program, *args, stop_unconverged=True)
+        try:
+            return _plan_window(program, *args)
+        except RepairExhausted as exc:
+            return _stopped_at_corners(exc)
     frozen = 0 if fixed is None else len(fixed.pulse)
     turns = pole_turn_costs(program, machine, window_cone(program, options), options.tool_offset,
                             free_from=max(frozen - 1, 0), start=start_joints if fixed is None else None,
@@ -817,14 +824,19 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
             return _plan_window(_with_dwells(program, tries[k]), *args)
         except failures as exc:
             failed[k] = exc
-    # where no try's repair converged: the estimate's try stopping at every new corner instead
+    # where the estimate's repair did not converge: its plan stopping at every new corner instead
     # (after the other tries, whose turns at rest may keep the blends)
-    if any(isinstance(exc, RepairExhausted) for exc in failed.values()):
-        try:
-            return _plan_window(_with_dwells(program, tries[0]), *args, stop_unconverged=True)
-        except failures:
-            pass
+    if isinstance(failed[0], RepairExhausted):
+        return _stopped_at_corners(failed[0])
     raise failed[0]
+
+
+def _stopped_at_corners(exc: RepairExhausted) -> WindowPlan:
+    """The plan of ``exc``'s window stopping at every new corner, or ``exc`` raised."""
+    plan = exc.stop_at_corners()
+    if plan is None:
+        raise exc
+    return plan
 
 
 def window_cone(program: Program, options: PlanOptions) -> float:
@@ -844,11 +856,10 @@ def _with_dwells(program: Program, dwell: np.ndarray) -> Program:
 def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None,
                  progress: Callable[[str, int, int], None] | None, start_joints: np.ndarray | None,
                  ends_program: bool, shrinkable: bool, lookahead: tuple[np.ndarray, np.ndarray] | None = None,
-                 patient: bool = True, crawl_moves: np.ndarray | None = None,
-                 stop_unconverged: bool = False) -> WindowPlan:
+                 patient: bool = True, crawl_moves: np.ndarray | None = None) -> WindowPlan:
     """:func:`plan_window` on a program whose pole turns are set (``patient``, ``crawl_moves``:
-    see :class:`_Window`). ``stop_unconverged``: where the repair does not converge, the exact
-    stop at every new corner where it keeps every bound, else :class:`RepairExhausted`."""
+    see :class:`_Window`). Where the repair does not converge, :class:`RepairExhausted` carries
+    the exact stop at every new corner (``stop_at_corners``)."""
     fir = FirChain(options.fir_delays)
     rate = options.servo_rate
     moves = program.move_count
@@ -908,7 +919,13 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
     limit_shrunk, near_worst, last_factor = np.zeros(moves - 1, dtype=bool), None, np.ones(moves - 1)
     stiff = np.zeros(moves - 1, dtype=bool)
     joint_smooth = repair.joint_smooth_corners(exact_stop.start_joints, machine)
-    stopped_unconverged = False  # the repair did not converge: the exact stop at every new corner taken
+    def finish(measured: _Measured, scale: np.ndarray) -> WindowPlan:
+        """The window's plan of the measurement ``measured`` at feed scale ``scale``."""
+        _check_ranges(machine, measured.trajectory, measured.plan, program)
+        exact_stop_delay = win.total_delay(exact_stop_full)[free_move]
+        return WindowPlan(measured.plan, measured.trajectory, scale, pos_tol, ori_tol, passes, exact_stop_pulse,
+                          measured.tip_err, measured.axis_err, measured.nearest, exact_stop_delay, program.dwell)
+
     for passes in range(1, options.max_passes + 1):
         if progress:
             progress("blending", passes, options.max_passes)
@@ -972,19 +989,21 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         shrink *= factor
     else:
         # not converged (a tiny move's jerk, set by the filters whatever its feed, beside a blend
-        # that the feed repair slows in vain): stop at every new corner on the rest-to-rest feeds,
-        # measured feasible, each move over a limit there stretched, where that keeps every bound
-        stopped = None
-        try:
-            if stop_unconverged:
+        # that the feed repair slows in vain): the caller may stop at every new corner on the
+        # rest-to-rest feeds, measured feasible, each move over a limit there stretched, where
+        # that keeps every bound
+        def stop_at_corners() -> WindowPlan | None:
+            try:
                 stopped = _measured_exact_stop(run, exact_stop_scale, STOP_TRIES, scale, timed, np.inf)
-        except WindowTooLong:
-            pass
-        if stopped is None:
-            raise RepairExhausted(f"the planner did not meet the tolerances and limits in {options.max_passes} "
-                                  f"passes", program.source, int(program.move_lines[frozen]))
-        measured, scale, stopped_unconverged = *stopped, True
-    if options.repair and moves > frozen and not stopped_unconverged:
+            except WindowTooLong:
+                return None
+            return None if stopped is None else finish(*stopped)
+
+        exhausted = RepairExhausted(f"the planner did not meet the tolerances and limits in {options.max_passes} "
+                                    f"passes", program.source, int(program.move_lines[frozen]))
+        exhausted.stop_at_corners = stop_at_corners
+        raise exhausted
+    if options.repair and moves > frozen:
         if options.refine:
             checked, scale, timed, tries = _speed_up(run, checked, scale, timed, timed_pulse, shrink, over_at,
                                                      repair_order)
@@ -1015,10 +1034,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
             if accepted is not None:
                 measured, scale = accepted
                 break
-    _check_ranges(machine, measured.trajectory, measured.plan, program)
-    exact_stop_delay = win.total_delay(exact_stop_full)[free_move]
-    return WindowPlan(measured.plan, measured.trajectory, scale, pos_tol, ori_tol, passes, exact_stop_pulse,
-                      measured.tip_err, measured.axis_err, measured.nearest, exact_stop_delay, program.dwell)
+    return finish(measured, scale)
 
 
 def _raise_at_a_stuck_seam(ratios: np.ndarray, committed_only: np.ndarray, program: Program, machine: Machine,

@@ -131,17 +131,18 @@ def pole_turn_costs(program: Program, machine: Machine, cone: float, tool_offset
     # turn at rest on its first (the end of move a - 1), from the free axis's value on waypoint
     # a - 1 to its value on waypoint b; the moves between stay inside the cone (a spherical cap
     # is convex), bridged from the turned value on
-    along: list[np.ndarray | None] = []  # the waypoints' joints along all the moves, once a run needs them
+    along, solved = None, False  # the waypoints' joints along all the moves, once a run needs them
     for a, b in true_runs(singular):
         if a < 1 or b > moves or a - 1 < free_from or not np.isfinite(feed[a - 1:b]).all():
             continue
-        if not along:
+        if not solved:
             try:
-                along.append(joints_along(machine, program.tip, program.axis, start, after, lookahead)[0])
+                along = joints_along(machine, program.tip, program.axis, start, after, lookahead)[0]
             except UnreachableError:
-                along.append(None)
+                pass
+            solved = True
         try:
-            q = along[0][a - 1:b + 1] if along[0] is not None else \
+            q = along[a - 1:b + 1] if along is not None else \
                 inverse_kinematics(machine, program.tip[a - 1:b + 1], program.axis[a - 1:b + 1])
         except UnreachableError:
             continue
