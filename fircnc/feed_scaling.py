@@ -27,8 +27,9 @@ def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, m
 
     A sample with no move under way counts for the next one. ``first`` and ``stop`` are
     non-decreasing over the samples, so the samples where move k is under way are one run
-    [a_k, b_k): a range maximum, taken on a sparse table of maxima over 2^j samples."""
-    worst = max_last(ratios)
+    [a_k, b_k). The samples are cut at every run's ends into pieces, each piece's maximum taken
+    in one pass (``reduceat``), and each run's maximum over its pieces on a sparse table of
+    maxima over 2^j pieces: exact maxima, with no temporaries the size of the samples."""
     stop = np.maximum(stop, first + 1).clip(max=moves)
     if len(stop) > 1 and ((np.diff(first) < 0).any() or (np.diff(stop) < 0).any()):
         raise ValueError("the moves under way must not go back over the samples (see active_range)")
@@ -39,8 +40,13 @@ def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, m
     out = np.zeros((moves, 3))
     if not length.any():
         return out
+    cuts = np.unique(np.concatenate([a, b]))
+    cuts = cuts[cuts < len(ratios)]
+    worst = max_last(np.maximum.reduceat(ratios, cuts, axis=0))  # piece i: samples [cuts[i], cuts[i + 1])
+    a, b = np.searchsorted(cuts, a), np.searchsorted(cuts, b)  # runs of pieces [a, b)
+    length = np.maximum(b - a, 0)
     level = np.frexp(np.maximum(length, 1))[1] - 1  # floor(log2(length)), exact on integers
-    table = worst  # table[i]: the maximum over samples [i, i + 2^j)
+    table = worst  # table[i]: the maximum over pieces [i, i + 2^j)
     for j in range(int(level.max()) + 1):
         span = 1 << j
         rows = np.where((level == j) & (length > 0))[0]

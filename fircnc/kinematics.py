@@ -14,7 +14,7 @@ import numpy as np
 
 from fircnc.machine import Joint, Machine
 from fircnc.measure import angle_between
-from fircnc.rows import any_rows, cross_rows, row_dot, row_norm, sum_rows, true_runs, unit_rows
+from fircnc.rows import any_rows, by_chunks, cross_rows, row_dot, row_norm, sum_rows, true_runs, unit_rows
 
 _SINGULAR = 1e-9
 BRIDGE_RAMP = 100  # samples over which a free axis at the start or end of a run ramps
@@ -58,7 +58,11 @@ def forward_kinematics(machine: Machine, q: np.ndarray) -> tuple[np.ndarray, np.
     ``q`` is in internal units (mm, rad), columns in ``machine.joints`` order:
     tip = R_w^T (t_tool - t_work), axis = R_w^T R_tool a.
     """
-    q = np.atleast_2d(np.asarray(q, dtype=float))
+    return by_chunks(lambda rows: _forward_kinematics(machine, rows), np.atleast_2d(np.asarray(q, dtype=float)))
+
+
+def _forward_kinematics(machine: Machine, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`forward_kinematics` of the rows ``q`` (N, 5)."""
     tool, work = _chains(machine)
     rot_t, trans_t = _chain_translation(tool, q)
     rot_w, trans_w = _chain_translation(work, q)
@@ -111,6 +115,12 @@ def rotary_solutions(machine: Machine, axis: np.ndarray,
     one (there the angle is ill-conditioned), and a mask (N) of unreachable axes.
     """
     f = _rotary_factor(machine)
+    return by_chunks(lambda rows: _rotary_solutions(machine, f, rows, singular_cone), np.asarray(axis, dtype=float))
+
+
+def _rotary_solutions(machine: Machine, f: _RotaryFactor, axis: np.ndarray,
+                      singular_cone: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`rotary_solutions` of the rows ``axis`` (N, 3), with the machine's rotary factor ``f``."""
     p = np.array(machine.tool_axis)
     q = unit_rows(axis)
     u12 = float(f.u1 @ f.u2)
@@ -292,23 +302,32 @@ def _fill_free(angles: np.ndarray, free: np.ndarray) -> np.ndarray:
     return out
 
 
+def _branch_steps(angles: np.ndarray, free: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The branches (N, 2, 2) with their free angles held (:func:`_fill_free`), and per step from
+    one sample to the next (N - 1) whether the nearer continuation swaps the two: the part of
+    :func:`_continuous_branches` that every flip tried shares."""
+    filled = np.stack([_fill_free(angles[:, b], free[:, b]) for b in range(2)], axis=1)
+    prev, cur = filled[:-1], filled[1:]
+    same = sum_rows(np.abs(wrap_angle(cur - prev)))
+    swap = sum_rows(np.abs(wrap_angle(cur[:, ::-1] - prev)))
+    return filled, swap < same
+
+
 def _continuous_branches(angles: np.ndarray, free: np.ndarray, flip: int | None = None,
-                         other_way: bool = False) -> np.ndarray:
+                         other_way: bool = False,
+                         steps_of: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Relabel branches so each of the two stays continuous; then unwrap. Shape (N, 2, 2).
     ``flip``: the step (from sample ``flip`` to the next) whose choice is taken the other way;
     ``other_way``: a half turn of an axis at that step (the free axis onto the other solution)
-    turns the other way round (+pi and -pi are the same step, not the same path in a range)."""
-    filled = np.stack([_fill_free(angles[:, b], free[:, b]) for b in range(2)], axis=1)
+    turns the other way round (+pi and -pi are the same step, not the same path in a range).
+    ``steps_of``: :func:`_branch_steps` of these angles, where already computed."""
+    filled, swapped = _branch_steps(angles, free) if steps_of is None else steps_of
     if len(filled) > 1:
-        prev, cur = filled[:-1], filled[1:]
-        same = sum_rows(np.abs(wrap_angle(cur - prev)))
-        swap = sum_rows(np.abs(wrap_angle(cur[:, ::-1] - prev)))
-        swapped = swap < same
         if flip is not None:
+            swapped = swapped.copy()
             swapped[flip] = ~swapped[flip]
-        parity = np.concatenate([[0], np.cumsum(swapped) % 2])
-        take = np.stack([parity, 1 - parity], axis=1)
-        filled = np.take_along_axis(filled, take[:, :, None], axis=1)
+        parity = np.concatenate([[0], np.cumsum(swapped) % 2]).astype(bool)
+        filled = np.where(parity[:, None, None], filled[:, ::-1], filled)
     steps = wrap_angle(np.diff(filled, axis=0))
     if flip is not None and other_way:
         turn = steps[flip]
@@ -404,6 +423,11 @@ def linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarray
     tip_w = R_w^T (t_tool - t_work) is affine in the linear joints for fixed rotary angles:
     one pass over both chains gives its offset and matrix, then a 3x3 solve per sample.
     """
+    return by_chunks(lambda rows, tips: _linear_solve(machine, rows, tips), q, np.asarray(tip, dtype=float))
+
+
+def _linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarray:
+    """:func:`linear_solve` of the rows ``q`` and ``tip``."""
     tool, work = _chains(machine)
     _, trans_t, cols_t = _chain_affine(tool, q)
     rot_w, trans_w, cols_w = _chain_affine(work, q)
@@ -685,7 +709,15 @@ def _range_excess(machine: Machine, q: np.ndarray, columns: list[int] | None = N
     """The farthest any joint of ``q`` (N, the joints ``columns``) lies past its range (rad, mm),
     0 within the 1e-9 of rounding: an axis programmed at the end of its range is not pushed onto
     the other solution, far from the programmed start, by 1e-14 rad."""
-    excess = float(machine.past_range(q, columns).max())
+    low, high = machine.ranges()
+    if columns is not None:
+        low, high = low[columns], high[columns]
+    if len(q) == 0:
+        return 0.0
+    # max(q - high, low - q) taken from each column's extremes: the same numbers (a subtraction
+    # is monotonic in each operand) without (N, n) temporaries, column by column (numpy reduces
+    # an (N, n) array over its first axis several times slower)
+    excess = max(max(float(q[:, c].max()) - high[c], low[c] - float(q[:, c].min())) for c in range(q.shape[1]))
     return excess if excess > 1e-9 else 0.0
 
 
@@ -703,6 +735,18 @@ def jump_from_history(machine: Machine, joints: np.ndarray, history: np.ndarray 
         return None
     worst = int(np.argmax(step))
     return int(rot[worst]), float(step[worst])
+
+
+def _surely_after(rotary_key: tuple, key: tuple | None) -> bool:
+    """Whether a labelling whose rotary joints have the key ``rotary_key`` (past range, jump,
+    excess, distance from home, jump size) comes after the solution key ``key`` of
+    :func:`inverse_kinematics` (past range, jump, excess of all joints, ...) whatever its
+    linear joints: their excess only adds to the rotary joints'."""
+    if key is None or not rotary_key[0]:
+        return False
+    if not key[0]:
+        return True
+    return rotary_key[1] > key[1] or (rotary_key[1] == key[1] and rotary_key[2] > key[2])
 
 
 FLIP_TRIES = 8  # singularities passed whose other way round is tried where no labelling keeps in range
@@ -745,9 +789,12 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
     ref = None if start is None else np.asarray(start)[rot]
     free_order = _free_in_factor_order(machine, free[:, 0])
 
-    def solve(branches: np.ndarray, cross: bool = True) -> tuple[np.ndarray, np.ndarray, tuple]:
+    def solve(branches: np.ndarray, cross: bool = True,
+              beat: tuple | None = None) -> tuple[np.ndarray, np.ndarray, tuple] | None:
         """The better labelling of ``branches`` (N, 2, 2), its bridged mask and its key; ``cross``:
-        a bridge may end on the other solution (see :func:`_bridge_singular_runs`)."""
+        a bridge may end on the other solution (see :func:`_bridge_singular_runs`). With ``beat``
+        (the best key so far) a labelling that cannot come before it is not solved for its
+        linear joints (None where neither can)."""
         bridged = np.zeros(len(tip), dtype=bool)
         candidates = []
         labelled = [np.zeros((len(tip), len(machine.joints))) for _ in range(2)]  # each solution, in range
@@ -768,6 +815,8 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         candidates.sort(key=lambda c: c[0])
         best = None
         for rotary_key, q, bridged in candidates:
+            if _surely_after(rotary_key, best[2] if best is not None else beat):
+                continue
             q = linear_solve(machine, q, tip)
             if h:
                 q[:h] = history
@@ -783,7 +832,8 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         """In range, and (after a history) going on from it without a jump no motion can make."""
         return not key[0] and not (h and key[1])
 
-    best, bridged, key = solve(_continuous_branches(angles, free))
+    steps_of = _branch_steps(angles, free)
+    best, bridged, key = solve(_continuous_branches(angles, free, steps_of=steps_of))
     if not settled(key):
         # out of range on both labellings, or in range only on the one that jumps from the
         # history: where the motion passed a singularity (the free axis held, then the nearer
@@ -795,7 +845,10 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         tries = [(c, i, False) for c in (True, False) for i in steps][1:] + \
             [(c, i, True) for c in (True, False) for i in steps[1:]]
         for cross, step, other_way in tries:
-            q, b, k = solve(_continuous_branches(angles, free, step, other_way), cross)
+            tried = solve(_continuous_branches(angles, free, step, other_way, steps_of), cross, key)
+            if tried is None:
+                continue
+            q, b, k = tried
             if k < key:
                 best, bridged, key = q, b, k
             if settled(key):

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fircnc.rows import cross_rows, row_dot, row_norm, unit_rows
+from fircnc.rows import by_chunks, cross_rows, row_dot, row_norm, unit_rows
 from fircnc.machine import Machine
 
 
@@ -31,8 +31,13 @@ def limit_ratio_series(machine: Machine, joints: np.ndarray, rate: float) -> np.
     A difference is assigned to the middle of the samples it spans (rounded up), so a
     violation is attributed to the time where it happens.
     """
-    n = len(joints)
     limits = machine.limit_table()
+    return by_chunks(lambda rows: _limit_ratios(limits, rows, rate), joints, margin=3)
+
+
+def _limit_ratios(limits: np.ndarray, joints: np.ndarray, rate: float) -> np.ndarray:
+    """:func:`limit_ratio_series` of ``joints`` with the limit table ``limits`` (n_joints, 3)."""
+    n = len(joints)
     out = np.zeros((n, 3, joints.shape[1]))
     for order, deriv in enumerate(joint_derivatives(joints, rate)):
         if len(deriv) == 0:

@@ -5,7 +5,37 @@ on the (N, 3) sample arrays of the planner). No I/O.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
+
+CACHE_ROWS = 16384  # rows per chunk of a row-wise computation: its temporaries stay in the CPU's cache
+
+
+def by_chunks(row_wise: Callable[..., np.ndarray | tuple[np.ndarray, ...]], *arrays: np.ndarray,
+              rows: int = CACHE_ROWS, margin: int = 0) -> np.ndarray | tuple[np.ndarray, ...]:
+    """``row_wise(*arrays)`` computed on consecutive chunks of ``rows`` rows (of every array in
+    ``arrays``, all of one length N) and joined: the same numbers where each output row depends
+    only on the input rows within ``margin`` of it (a finite difference's neighbours), at a
+    fraction of the time on large arrays (numpy's temporaries of a few hundred thousand rows
+    miss the cache and fault in fresh pages: 2-10x slower a row). ``row_wise`` returns one
+    array or a tuple of arrays, each of N rows."""
+    n = len(arrays[0])
+    if n <= rows:
+        return row_wise(*arrays)
+    outs: list[np.ndarray] = []
+    single = False
+    for a in range(0, n, rows):
+        b = min(a + rows, n)
+        lo, hi = max(a - margin, 0), min(b + margin, n)
+        part = row_wise(*(x[lo:hi] for x in arrays))
+        single = not isinstance(part, tuple)
+        parts = (part,) if single else part
+        if not outs:
+            outs = [np.empty((n,) + p.shape[1:], dtype=p.dtype) for p in parts]
+        for out, p in zip(outs, parts):
+            out[a:b] = p[a - lo:b - lo]
+    return outs[0] if single else tuple(outs)
 
 
 def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:

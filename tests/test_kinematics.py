@@ -372,3 +372,71 @@ def test_jump_from_history_names_the_rotary_joint_that_steps():
     assert jump_from_history(machine, joints, history) == (c, pytest.approx(np.pi))
     assert jump_from_history(machine, joints, None) is None
     assert jump_from_history(machine, joints[:2], history) is None  # nothing after the history
+
+
+def test_chunked_row_wise_work_gives_the_whole_arrays_numbers():
+    """The kinematics and the limit ratios computed chunk by chunk (rows.by_chunks, for the
+    cache) give the numbers of one pass over the whole array: forward and inverse kinematics
+    against the same functions run on single rows (no chunk seam can matter there), the limit
+    ratio series against finite differences written out here, over chunk seams with margins."""
+    from fircnc import rows
+    from fircnc.kinematics import linear_solve, rotary_solutions
+    from fircnc.measure import limit_ratio_series
+
+    machine = load_machine("trunnion-bc-offset")
+    rng = np.random.default_rng(11)
+    n = 70
+    q = np.column_stack([rng.uniform(-50, 50, (n, 3)), rng.uniform(-1.5, 1.5, n), rng.uniform(-3, 3, n)])
+    tip, axis = forward_kinematics(machine, q)
+    for k in range(0, n, 17):  # single rows: no chunk at all
+        one_tip, one_axis = forward_kinematics(machine, q[k:k + 1])
+        np.testing.assert_allclose(one_tip[0], tip[k], atol=1e-12)
+        np.testing.assert_allclose(one_axis[0], axis[k], atol=1e-15)
+    small = 8  # chunks of 8 rows, seams everywhere
+    np.testing.assert_array_equal(rows.by_chunks(lambda x: forward_kinematics(machine, x)[0], q, rows=small), tip)
+    chunked = rows.by_chunks(lambda a: rotary_solutions(machine, a), axis, rows=small)
+    for got, whole in zip(chunked, rotary_solutions(machine, axis)):
+        np.testing.assert_array_equal(got, whole)
+    np.testing.assert_array_equal(rows.by_chunks(lambda a, b: linear_solve(machine, a, b), q, tip, rows=small),
+                                  linear_solve(machine, q, tip))
+    np.testing.assert_allclose(linear_solve(machine, q, tip), q, atol=1e-9)  # the linear joints back
+
+    joints = np.cumsum(rng.normal(size=(3 * rows.CACHE_ROWS + 5, 5)), axis=0)
+    rate = 1000.0
+    ratios = limit_ratio_series(machine, joints, rate)
+    limits = machine.limit_table()
+    expected = np.zeros_like(ratios)
+    d1 = joints[1:] - joints[:-1]
+    d2 = d1[1:] - d1[:-1]
+    d3 = d2[1:] - d2[:-1]
+    expected[1:len(d1) + 1, 0] = np.abs(d1 * rate) / limits[:, 0]  # each difference at the middle of its span
+    expected[1:len(d2) + 1, 1] = np.abs(d2 * rate**2) / limits[:, 1]
+    expected[2:len(d3) + 2, 2] = np.abs(d3 * rate**3) / limits[:, 2]
+    np.testing.assert_array_equal(ratios, expected)  # the seams of its chunks (CACHE_ROWS) included
+    assert len(joints) > 3 * rows.CACHE_ROWS
+
+
+def test_a_labelling_skipped_in_the_flip_tries_could_never_have_been_chosen():
+    """The inverse kinematics skips the linear joints of a labelling whose rotary key already
+    puts it after the best solution so far (_surely_after): for every linear joints' excess
+    that the full key could take, it would come after indeed (brute force over a grid)."""
+    from fircnc.kinematics import _surely_after
+
+    rng = np.random.default_rng(3)
+    excesses = [0.0, 1e-3, 0.5, 2.0]
+    skipped = 0
+    for _ in range(400):
+        rot_excess = float(rng.choice(excesses))
+        rotary_key = (rot_excess > 0.0, bool(rng.integers(2)), rot_excess, float(rng.random()), float(rng.random()))
+        best_excess = float(rng.choice(excesses))
+        best = (best_excess > 0.0, bool(rng.integers(2)), best_excess, float(rng.random()), float(rng.random()))
+        if not _surely_after(rotary_key, best):
+            continue
+        skipped += 1
+        for linear_excess in [0.0, 1e-4, 0.7, 5.0]:  # the excess over all joints: at least the rotary one
+            excess = max(rot_excess, linear_excess)
+            full = (excess > 0.0, rotary_key[1], excess, rotary_key[3], rotary_key[4])
+            assert full > best
+    assert skipped > 50
+    assert not _surely_after((False, False, 0.0, 0.0, 0.0), (True, True, 9.0, 9.0, 9.0))  # in range: solved
+    assert not _surely_after((True, False, 1.0, 0.0, 0.0), None)
