@@ -16,7 +16,7 @@ from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics
 from fircnc.machine import Machine
 from fircnc.measure import joint_derivatives, limit_ratio_series
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
-from fircnc.rows import any_rows, max_last, true_runs, unit_rows
+from fircnc.rows import any_rows, by_chunks, max_last, true_runs, unit_rows
 from fircnc.trajectory import Plan, active_range, dilate, evaluate
 
 LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
@@ -42,7 +42,7 @@ def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, m
         return out
     cuts = np.unique(np.concatenate([a, b]))
     cuts = cuts[cuts < len(ratios)]
-    worst = max_last(np.maximum.reduceat(ratios, cuts, axis=0))  # piece i: samples [cuts[i], cuts[i + 1])
+    worst = np.maximum.reduceat(by_chunks(max_last, ratios), cuts, axis=0)  # piece i: samples [cuts[i], cuts[i + 1])
     a, b = np.searchsorted(cuts, a), np.searchsorted(cuts, b)  # runs of pieces [a, b)
     length = np.maximum(b - a, 0)
     level = np.frexp(np.maximum(length, 1))[1] - 1  # floor(log2(length)), exact on integers
