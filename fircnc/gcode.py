@@ -1,14 +1,15 @@
 """G-code reader: a 5-axis CAM program -> waypoints (tool tip P, tool axis O) and per-move data.
 
 The dialect is RS274/NGC with the tool-vector extensions of CAM posts (see README, "G-code").
-Lines are read as a stream; every error names the file, line and word. Units out: mm, s,
-unit tool vectors in the workpiece frame. The only I/O is reading the program file.
+Lines are read as a stream and cut into words by :mod:`fircnc.gcode_words`; here each block's
+words act on the modal state (:func:`_apply_motion_block` and the steps it calls), and a move
+in rotary angles becomes chords (:mod:`fircnc.rotary_chords`). Every error names the file, line
+and word. Units out: mm, s, unit tool vectors in the workpiece frame.
 """
 
 from __future__ import annotations
 
 import math
-import re
 from collections import Counter
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -17,25 +18,12 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 
 from fircnc.errors import FircncError
-from fircnc.kinematics import crosses_fold, forward_kinematics, rotary_solutions, wrap_angle
+from fircnc.gcode_words import read_lines, siemens_mode, strip_comments, tokenize
+from fircnc.kinematics import crosses_fold, forward_kinematics
 from fircnc.work_planes import CYCLES, about_axis, cycle_steps, euler_zxz, in_plane_rotation, rotation_about_point
 from fircnc.machine import Machine
-from fircnc.measure import angle_between
-from fircnc.rows import row_norm
-from fircnc.search import furthest
+from fircnc.rotary_chords import ROTARY_CHORD_TOLERANCE, ROTARY_RAPID_CHORD_TOLERANCE, rotary_path
 
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)")
-_SIEMENS_VECTOR = re.compile(r"([ABC])3\s*=", re.IGNORECASE)
-# Siemens addresses X=10, and X=AC(10) / X=IC(10) (absolute / incremental for this word only), C=DC(45)
-_SIEMENS_ASSIGN = re.compile(r"=\s*(?:(AC|IC|DC|ACP|ACN)\s*\(\s*([^)]*?)\s*\)|([^\s]*))", re.IGNORECASE)
-_SIEMENS_MODE_LETTERS = "XYZABC"
-_SIEMENS_MODE = re.compile(r"=\s*(AC|IC|DC)\s*\(", re.IGNORECASE)
-_SIEMENS_CALL = re.compile(r"(?:=\s*(?:AC|IC|DC|ACP|ACN)|CYCLE800)\s*$", re.IGNORECASE)  # its "(" is no comment
-_SIEMENS_TOOL = re.compile(r'([TD])\s*=\s*(?:"[^"]*"|[+-]?(?:\d+\.?\d*|\.\d+))(?=\s|$)', re.IGNORECASE)  # T="BALL6"
-# a block of plain words only (letter, number; no O, keyword, Siemens vector or parameter):
-# read by one regex, the same words the general loop of tokenize() reads
-_SIMPLE_WORD = re.compile(r"([A-NP-Za-np-z]) *([+-]?(?:\d+\.?\d*|\.\d+))")
-_SIMPLE_BLOCK = re.compile(r"(?:\s*[A-NP-Za-np-z] *[+-]?(?:\d+\.?\d*|\.\d+))*\s*")
 INCH = 25.4
 
 # Modal groups of the G codes we accept (RS274/NGC numbering where it exists).
@@ -80,29 +68,14 @@ _G_UNSUPPORTED = {
                    f"into G0/G1 moves" for code in (74.0, 76.0, 84.0, 87.0, 88.0)},
 }
 
-# Siemens words for the controller's own transformation, smoothing and compressors: fircnc plans
-# the tool tip and axis itself (TCP as with TRAORI), so they are accepted and counted, not applied
-_SIEMENS_KEYWORDS = {"TRAORI", "TRAFOOF", "ORIWKS", "ORIMKS", "ORIAXES", "ORIVECT", "ORICONCW", "ORICONCCW",
-                     "SOFT", "BRISK", "FFWON", "FFWOF", "COMPCAD", "COMPCURV", "COMPSURF", "COMPOF", "CYCLE832",
-                     "UPATH", "SPATH"}
-_KEYWORD = re.compile(r"([A-Za-z_]{2}[A-Za-z_0-9]*)\s*(\([^)]*\))?(?=\s|$)")
-_HEIDENHAIN = re.compile(r"\d+\s+(?:BEGIN PGM|END PGM|BLK FORM|TOOL CALL|L |LN |CC |CR |CT |C |CYCL DEF|FN )",
-                         re.IGNORECASE)  # a numbered Klartext block
-_PROGRAM_NUMBER = re.compile(r"[oO]\s*\d+")  # a program number alone on its line (not a subroutine)
 _IGNORED_LETTERS = {"S", "T", "D", "H"}
 _AXIS_LETTERS = ("X", "Y", "Z")
 _VECTOR_LETTERS = ("I", "J", "K")
 _ROTARY_LETTERS = ("A", "B", "C")
+_POSE_LETTERS = _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS  # the words of a block that move the tool
 ARC_CHORD_TOLERANCE = 0.001  # mm: an arc becomes chords whose midpoints are this close to it
-ROTARY_CHORD_TOLERANCE = 3e-4  # rad: a move in rotary angles becomes chords whose tool axes are this
-# close to its joint-space path (3 um at a 10 mm tool offset; at 1e-4 an impeller post's steps of
-# 0.5 deg in A and 2.7 deg in C became chords on a third of its moves and planned 10 % slower)
 FOLD_COUNT = ("moves in rotary angles across the head's fold, where its two solutions meet (WARNING: the "
               "joints follow the tool axis back onto the other solution, not the programmed angles)")
-ROTARY_RAPID_CHORD_TOLERANCE = 3e-3  # rad, for a rapid (G0): a positioning move, not cut, whose chords
-# need only follow the joint path's way round (a third of a typical tool-axis tolerance); fewer,
-# longer chords run faster (a 360 deg unwind on head-bc: 128 chords 8.8 s, 25 chords 7.9 s)
-ROTARY_CHORDS_MAX = 4096
 ARC_RADIUS_TOLERANCE = 0.002  # mm (or 0.1 % of the radius): the end point's distance from the centre
 # plane (G17, G18, G19) -> the in-plane axes (first, second: CCW from first to second seen from
 # the normal's positive side), the normal, and the centre-offset letters of the first two
@@ -218,156 +191,11 @@ class _State:
     cycle: dict = field(default_factory=dict)  # a canned cycle's sticky words: R Z Q P (plane mm, s)
 
 
-def tokenize(text: str, where: str, line: int) -> list[tuple[str, float, str]]:
-    """Words of one block as (letter, value, original text); comments already removed.
-
-    Siemens tool-vector words ``A3=``, ``B3=``, ``C3=`` come back as I, J, K.
-    """
-    if _SIMPLE_BLOCK.fullmatch(text):
-        return [(word[1].upper(), float(word[2]), word[0]) for word in _SIMPLE_WORD.finditer(text)]
-    return _tokenize_general(text, where, line)
-
-
-def _tokenize_general(text: str, where: str, line: int) -> list[tuple[str, float, str]]:
-    """:func:`tokenize` one character at a time: every word kind, and the errors."""
-    words = []
-    pos, n = 0, len(text)
-    while pos < n:
-        ch = text[pos]
-        if ch.isspace():
-            pos += 1
-            continue
-        if ch == "#":
-            raise FircncError(f"{text[pos:].split()[0]!r}: parameters (#) are not supported", where, line)
-        keyword = _KEYWORD.match(text, pos) if ch.isalpha() and pos + 1 < n and (
-            text[pos + 1].isalpha() or text[pos + 1] == "_") else None
-        if keyword and keyword.group(1).upper() == "CYCLE800":
-            words.append(("CYCLE800", 0.0, keyword.group(0)))
-            pos = keyword.end()
-            continue
-        if keyword:
-            name = keyword.group(1).upper()
-            if name not in _SIEMENS_KEYWORDS:
-                raise FircncError(f"{keyword.group(0)!r}: unknown word", where, line)
-            words.append(("KEYWORD", 0.0, name))
-            pos = keyword.end()
-            continue
-        if ch in "oO" and not words and _PROGRAM_NUMBER.fullmatch(text[pos:].strip()):
-            words.append(("O", float(text[pos + 1:].strip()), text[pos:].strip()))  # Fanuc/Haas O1234
-            break
-        if ch in "oO":
-            raise FircncError(f"{text[pos:].split()[0]!r}: O-word subroutines are not supported", where, line)
-        if not ch.isalpha():
-            if _HEIDENHAIN.match(text):
-                raise FircncError(f"{text[:40]!r}: Heidenhain conversational (Klartext) is not read: fircnc reads "
-                                  f"RS274/ISO G-code (post the program for a Fanuc, Siemens or LinuxCNC control)",
-                                  where, line)
-            raise FircncError(f"unexpected {text[pos:].split()[0]!r}: a word is a letter and a number", where, line)
-        tool = _SIEMENS_TOOL.match(text, pos)
-        if tool:  # a tool by name or number, ignored like T and D words
-            words.append((tool.group(1).upper(), 0.0, tool.group(0)))
-            pos = tool.end()
-            continue
-        siemens = _SIEMENS_VECTOR.match(text, pos)
-        if siemens:
-            letter = "IJK"["ABC".index(siemens.group(1).upper())]
-            start, pos = pos, siemens.end()
-        else:
-            letter, start, pos = ch.upper(), pos, pos + 1
-        while pos < n and text[pos] == " ":
-            pos += 1
-        if not siemens and pos < n and text[pos] == "=":
-            words.append(_siemens_address(letter, text, start, pos, where, line))
-            pos = _SIEMENS_ASSIGN.match(text, pos).end()
-            continue
-        number = _NUMBER.match(text, pos)
-        end = number.end() if number else pos
-        while end < n and not text[end].isspace() and not text[end].isalpha():
-            end += 1
-        original = text[start:end].strip()
-        if number is None or number.end() != end:
-            raise FircncError(f"{original!r}: {letter} needs a number", where, line)
-        words.append((letter, float(number.group()), original))
-        pos = end
-    return words
-
-
-def _siemens_address(letter: str, text: str, start: int, at: int, where: str, line: int) -> tuple[str, float, str]:
-    """A Siemens address ``X=10``, or on an axis ``X=AC(10)`` / ``X=IC(10)`` (absolute /
-    incremental for this word, whatever G90/G91 says) and ``C=DC(45)`` (absolute by the short
-    way, as fircnc turns an endless axis anyway): the word as (letter, value, original text),
-    the mode kept in the text (see :func:`_word_incremental`)."""
-    match = _SIEMENS_ASSIGN.match(text, at)
-    mode, inner, plain = match.group(1), match.group(2), match.group(3)
-    original = text[start:match.end()]
-    number = (inner if mode else plain) or ""
-    if mode and letter not in _SIEMENS_MODE_LETTERS:
-        raise FircncError(f"{original!r}: {mode.upper()}() belongs with the axes {', '.join(_SIEMENS_MODE_LETTERS)}",
-                          where, line)
-    if mode and mode.upper() in ("ACP", "ACN"):
-        raise FircncError(f"{original!r}: {mode.upper()} (a direction of turn) is not supported: an endless axis "
-                          f"turns the short way, a limited one as programmed", where, line)
-    if not _NUMBER.fullmatch(number):
-        raise FircncError(f"{original!r}: {letter} needs a number"
-                          + (" (expressions and variables are not read)" if number else ""), where, line)
-    return letter, float(number), original
-
-
 def _word_incremental(word: tuple[float, str], state: "_State") -> bool:
     """Whether a coordinate word counts from the last point: G91, unless the word says AC/DC
     (absolute) or IC (incremental) itself (Siemens ``X=IC(5)``)."""
-    mode = _SIEMENS_MODE.search(word[1]) if "=" in word[1] else None
-    return state.incremental if mode is None else mode.group(1).upper() == "IC"
-
-
-def _strip_comments(raw: str, where: str, line: int) -> str:
-    if "(" not in raw and ";" not in raw:
-        return raw.strip()
-    out, depth, call = [], 0, False
-    for ch in raw:
-        if depth:
-            depth += ch == "("
-            depth -= ch == ")"
-        elif call:  # inside Siemens X=IC(...): not a comment
-            out.append(ch)
-            call = ch != ")"
-        elif ch == "(" and _SIEMENS_CALL.search("".join(out[-10:])):
-            out.append(ch)
-            call = True
-        elif ch == "(":
-            depth = 1
-        elif ch == ";":
-            break
-        else:
-            out.append(ch)
-    if depth:
-        raise FircncError("comment '(' is not closed on this line", where, line)
-    return "".join(out).strip()
-
-
-def read_lines(path: Path) -> Iterator[tuple[int, str]]:
-    """Stream (line number, text) of a program; names the file when it is missing or not text."""
-    where = str(path)
-    try:
-        handle = open(path, "rb")
-    except FileNotFoundError:
-        raise FircncError("no such file", where) from None
-    except IsADirectoryError:
-        raise FircncError("is a directory, not a program", where) from None
-    except OSError as exc:
-        raise FircncError(f"cannot read: {exc.strerror}", where) from None
-    with handle:
-        for number, raw in enumerate(handle, start=1):
-            if b"\0" in raw:
-                raise FircncError("not a text file (NUL byte)", where, number)
-            try:
-                text = raw.decode("utf-8")
-            except UnicodeDecodeError:
-                try:
-                    text = raw.decode("latin-1")
-                except UnicodeDecodeError:  # pragma: no cover - latin-1 decodes any byte
-                    raise FircncError("not a text file", where, number) from None
-            yield number, text.rstrip("\r\n")
+    mode = siemens_mode(word[1])
+    return state.incremental if mode is None else mode == "IC"
 
 
 class _Builder:
@@ -460,7 +288,7 @@ def iter_program(path: str | Path, machine: Machine, lines: Iterable[tuple[int, 
         if text.startswith("/"):
             counts["block-delete lines skipped"] += 1
             continue
-        block = _strip_comments(text, where, number)
+        block = strip_comments(text, where, number)
         if not block:
             continue
         words = tokenize(block, where, number)
@@ -806,17 +634,57 @@ def _apply_block(words: list[tuple[str, float, str]], state: _State, out: _Build
     return False
 
 
+@dataclass
+class _Block:
+    """One block's words by kind: its G codes (and each modal group's word), M codes, a Siemens
+    CYCLE800(...) call, and the valued words (letter: value and text), which the steps of
+    :func:`_apply_motion_block` take out as they use them."""
+
+    groups: dict[str, str] = field(default_factory=dict)
+    values: dict[str, tuple[float, str]] = field(default_factory=dict)
+    swivel: str | None = None
+    g_codes: list[float] = field(default_factory=list)
+    m_codes: list[float] = field(default_factory=list)
+
+    def gives(self, letters: tuple[str, ...]) -> bool:
+        """Whether the block gives any of the words ``letters``."""
+        return _gives(self.values, letters)
+
+
+def _gives(values: dict[str, tuple[float, str]], letters: tuple[str, ...]) -> bool:
+    """Whether a block's valued words ``values`` give any of ``letters``."""
+    return any(k in values for k in letters)
+
+
 def _apply_motion_block(words: list[tuple[str, float, str]], state: _State, out: _Builder, machine: Machine,
                         rotary_names: dict[str, int], counts: Counter, where: str, line: int) -> None:
-    """Apply one block without its stops to the modal state; add a waypoint for a motion."""
+    """Apply one block without its stops to the modal state; add a waypoint for a motion: its
+    words sorted, its modal codes and feed applied, then whichever it is of a block without a
+    path of its own (a plane, a home return, a dwell...), a canned cycle, an arc or a line."""
     def fail(message: str) -> FircncError:
         return FircncError(message, where, line)
 
-    groups: dict[str, str] = {}
-    values: dict[str, tuple[float, str]] = {}
-    swivel: str | None = None  # a Siemens CYCLE800(...) call
-    g_codes: list[float] = []
-    m_codes: list[float] = []
+    block = _read_block(words, rotary_names, counts, fail)
+    _apply_modal_codes(block, state, counts, fail)
+    if _apply_pathless(block, state, out, counts, fail, line):
+        return
+    values = block.values
+    if state.motion in CYCLES:
+        _apply_cycle(values, state, out, counts, fail, line, block.groups.get("motion"))
+    elif state.motion in (2.0, 3.0):
+        if block.gives(_AXIS_LETTERS + ("I", "J", "K", "R")):  # (a full circle gives no X Y Z)
+            _start_held(state, out)
+        _apply_arc(values, state, out, counts, fail, line, 4.0 in block.g_codes)
+    else:
+        _apply_line(block, state, out, machine, rotary_names, counts, fail, line)
+
+
+def _read_block(words: list[tuple[str, float, str]], rotary_names: dict[str, int], counts: Counter,
+                fail: Callable[[str], FircncError]) -> _Block:
+    """The block's words sorted (:class:`_Block`); words without effect counted, unknown or
+    repeated ones refused."""
+    block = _Block()
+    values = block.values
     for letter, value, original in words:
         if letter == "N":
             continue
@@ -827,7 +695,7 @@ def _apply_motion_block(words: list[tuple[str, float, str]], state: _State, out:
             counts[f"{original} (controller transformation or smoothing) ignored"] += 1
             continue
         if letter == "CYCLE800":
-            swivel = original
+            block.swivel = original
             continue
         if letter == "G":
             code = round(value, 1)
@@ -836,12 +704,12 @@ def _apply_motion_block(words: list[tuple[str, float, str]], state: _State, out:
             if code not in _G_GROUPS:
                 raise fail(f"{original}: unknown or unsupported G code")
             group = _G_GROUPS[code]
-            if group in groups:
-                raise fail(f"{original}: {groups[group]} and {original} are in the same modal group")
-            groups[group] = original
-            g_codes.append(code)
+            if group in block.groups:
+                raise fail(f"{original}: {block.groups[group]} and {original} are in the same modal group")
+            block.groups[group] = original
+            block.g_codes.append(code)
         elif letter == "M":
-            m_codes.append(value)
+            block.m_codes.append(value)
         elif letter in _IGNORED_LETTERS:
             counts[f"{letter} words ignored"] += 1
         elif letter in "XYZIJKABCFPQRE":
@@ -853,8 +721,13 @@ def _apply_motion_block(words: list[tuple[str, float, str]], state: _State, out:
             values[letter] = (value, original)
         else:
             raise fail(f"{original}: unknown word {letter}")
+    return block
 
-    for code in g_codes:
+
+def _apply_modal_codes(block: _Block, state: _State, counts: Counter, fail: Callable[[str], FircncError]) -> None:
+    """The block's G codes (in their order), M codes and feed applied to the modal state."""
+    values, groups = block.values, block.groups
+    for code in block.g_codes:
         if code in (0.0, 1.0, 2.0, 3.0) + CYCLES:
             if code in CYCLES and state.motion not in CYCLES:
                 state.cycle = {"initial": float(_to_plane(state, state.tip)[2])}  # the level G98 goes back to
@@ -895,50 +768,64 @@ def _apply_motion_block(words: list[tuple[str, float, str]], state: _State, out:
             state.exact = False
             counts[f"G{int(code)} taken as G64 (the blend within the tolerances in force)"] += 1
         elif code == 64.0:
-            state.exact = False
-            state.pos_tol = math.nan
-            state.ori_tol = math.nan
-            if "P" in values:
-                tol = values.pop("P")
-                if tol[0] < 0:
-                    raise fail(f"{tol[1]}: the position tolerance must not be negative")
-                state.pos_tol = tol[0] * state.scale
-            if "Q" in values:
-                tol = values.pop("Q")
-                if tol[0] < 0:
-                    raise fail(f"{tol[1]}: the orientation tolerance (rad) must not be negative")
-                state.ori_tol = tol[0]
-    calls = [code for code in m_codes if code in _SUBPROGRAM_CALLS]
+            _blend_tolerances(values, state, fail)
+    calls = [code for code in block.m_codes if code in _SUBPROGRAM_CALLS]
     if calls:
         raise fail(f"M{calls[0]:g}: subprogram calls (M97/M98/M198) are not followed: post the program with its "
                    f"subprograms expanded")
-    if m_codes:
-        counts["M codes ignored"] += len(m_codes)
-
+    if block.m_codes:
+        counts["M codes ignored"] += len(block.m_codes)
     if "F" in values:
         f_value, f_text = values.pop("F")
         if f_value <= 0:
             raise fail(f"{f_text}: the feed must be positive")
         state.feed = f_value if state.inverse_time else f_value * state.feed_scale / 60.0
-    if swivel is not None:
-        if any(k in values for k in _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS) or g_codes:
-            raise fail(f"{swivel}: a CYCLE800 block takes nothing else")
-        state.frame = _swivel_plane(swivel, state, fail)
+
+
+def _blend_tolerances(values: dict[str, tuple[float, str]], state: _State, fail: Callable[[str], FircncError]) -> None:
+    """G64: blending, with the block's P (position tolerance, program units) and Q (orientation
+    tolerance, rad) in force until the next G64 or G61; without them the command line's."""
+    state.exact = False
+    state.pos_tol = math.nan
+    state.ori_tol = math.nan
+    if "P" in values:
+        tol = values.pop("P")
+        if tol[0] < 0:
+            raise fail(f"{tol[1]}: the position tolerance must not be negative")
+        state.pos_tol = tol[0] * state.scale
+    if "Q" in values:
+        tol = values.pop("Q")
+        if tol[0] < 0:
+            raise fail(f"{tol[1]}: the orientation tolerance (rad) must not be negative")
+        state.ori_tol = tol[0]
+
+
+def _apply_pathless(block: _Block, state: _State, out: _Builder, counts: Counter,
+                    fail: Callable[[str], FircncError], line: int) -> bool:
+    """The parts of a block that have no path of their own: a swivel plane (CYCLE800) or the
+    tool turned onto a tilted plane (G53.1), a home return or machine-coordinate move (stopped
+    there), the controller's smoothing codes, a dwell; and the words left that belong with a
+    motion mode not in force. True where the block is done (nothing more moves)."""
+    values, groups, g_codes = block.values, block.groups, block.g_codes
+    if block.swivel is not None:
+        if block.gives(_POSE_LETTERS) or g_codes:
+            raise fail(f"{block.swivel}: a CYCLE800 block takes nothing else")
+        state.frame = _swivel_plane(block.swivel, state, fail)
         if state.frame is None:
             counts["swivel planes deselected (CYCLE800)"] += 1
-            return
+            return True
         counts["swivel planes (CYCLE800), the tool turned onto each"] += 1
         _turn_onto_plane(state, out, line)
-        return
+        return True
     if 53.1 in g_codes:
         if state.frame is None:
             raise fail(f"{groups['tool-axis-control']}: G53.1 turns the tool onto a tilted working plane: "
                        f"give one with G68.2 first")
-        if any(k in values for k in _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS):
+        if block.gives(_POSE_LETTERS):
             raise fail(f"{groups['tool-axis-control']}: a G53.1 block takes no coordinates")
         counts["turns of the tool onto a tilted plane (G53.1)"] += 1
         _turn_onto_plane(state, out, line)
-        return
+        return True
     if 54.1 in g_codes or 154.0 in g_codes:  # Fanuc G54.1 P / Haas G154 P: a work offset, as G54-G59
         values.pop("P", None)
         counts["extended work offsets (G54.1/G154 P) ignored"] += 1
@@ -946,12 +833,11 @@ def _apply_motion_block(words: list[tuple[str, float, str]], state: _State, out:
         out.stop_here()
         counts["home returns (G28/G30) ignored: stopped there" if 53.0 not in g_codes
                else "machine-coordinate moves (G53) ignored: stopped there"] += 1
-        return
+        return True
     smoothing = [code for code in (5.0, 5.1, 8.0, 187.0) if code in g_codes]
     if smoothing:  # the controller's own smoothing (Fanuc, Haas): fircnc does it
-        coordinates = [k for k in values if k in _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS]
         mode_word = {5.0: "P", 5.1: "Q", 8.0: "P"}.get(smoothing[0])  # G05 P10000, G05.1 Q1, G08 P1
-        if coordinates or (mode_word is not None and mode_word not in values):
+        if block.gives(_POSE_LETTERS) or (mode_word is not None and mode_word not in values):
             raise fail(f"{groups['controller-smoothing']}: read as the controller's smoothing mode (Fanuc G05 "
                        f"P10000, G05.1 Q1, G08 P1), it needs its P or Q and takes no coordinates; LinuxCNC "
                        f"splines (G5, G5.1) and radius mode (G8) are not supported")
@@ -961,45 +847,41 @@ def _apply_motion_block(words: list[tuple[str, float, str]], state: _State, out:
     if "E" in values:
         raise fail(f"{values['E'][1]}: E belongs with G187")
     if 4.0 in g_codes:
-        if "P" not in values and "X" in values and len(values) == 1 + ("F" in values):
-            values["P"] = values.pop("X")  # Fanuc and Haas G04 X1.5: X is the dwell in s there
-        if "P" not in values:
-            raise fail("G4: a dwell needs P (seconds; Fanuc's X seconds also read)")
-        p_value, p_text = values.pop("P")
-        if p_value < 0:
-            raise fail(f"{p_text}: the dwell must not be negative")
-        _count_millisecond_like(p_value, p_text, counts)
-        if out.move["exact"]:
-            out.stop_here(p_value)
-            counts["dwells (G4)"] += 1
-        else:  # the trajectory starts at rest where the motion does: time before it is not part of it
-            counts["dwells before the first move ignored (the trajectory starts with the motion)"] += 1
+        _dwell(values, out, counts, fail)
     for letter in ("P", "Q"):
         if letter in values and state.motion not in CYCLES:
             raise fail(f"{values[letter][1]}: {letter} belongs with G4, G64 or a canned cycle")
     if "R" in values and state.motion not in (2.0, 3.0) + CYCLES:
         raise fail(f"{values['R'][1]}: R (arc radius) belongs with G2/G3")
-    if state.motion in CYCLES:
-        _apply_cycle(values, state, out, counts, fail, line, groups.get("motion"))
-        return
-    if state.motion in (2.0, 3.0):
-        if any(k in values for k in _AXIS_LETTERS + ("I", "J", "K", "R")):  # (a full circle gives no X Y Z)
-            _start_held(state, out)
-        _apply_arc(values, state, out, counts, fail, line, 4.0 in g_codes)
-        return
+    return False
 
-    moved = [k for k in values if k in _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS]
-    if not moved:
-        return
-    if state.motion is None:
-        raise fail(f"{values[moved[0]][1]}: coordinates without a motion mode (G0/G1)")
-    if 4.0 in g_codes:
-        raise fail("G4: a dwell block must not also move")
 
-    tip = _end_point(values, state)
-    axis = state.axis
-    has_vector = any(k in values for k in _VECTOR_LETTERS)
-    has_rotary = any(k in values for k in _ROTARY_LETTERS)
+def _dwell(values: dict[str, tuple[float, str]], out: _Builder, counts: Counter,
+           fail: Callable[[str], FircncError]) -> None:
+    """G4 P (s; Fanuc/Haas X): a stop of that long where the motion has started."""
+    if "P" not in values and "X" in values and len(values) == 1 + ("F" in values):
+        values["P"] = values.pop("X")  # Fanuc and Haas G04 X1.5: X is the dwell in s there
+    if "P" not in values:
+        raise fail("G4: a dwell needs P (seconds; Fanuc's X seconds also read)")
+    p_value, p_text = values.pop("P")
+    if p_value < 0:
+        raise fail(f"{p_text}: the dwell must not be negative")
+    _count_millisecond_like(p_value, p_text, counts)
+    if out.move["exact"]:
+        out.stop_here(p_value)
+        counts["dwells (G4)"] += 1
+    else:  # the trajectory starts at rest where the motion does: time before it is not part of it
+        counts["dwells before the first move ignored (the trajectory starts with the motion)"] += 1
+
+
+def _block_tool_axis(values: dict[str, tuple[float, str]], state: _State, machine: Machine,
+                     rotary_names: dict[str, int], fail: Callable[[str], FircncError]
+                     ) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """The tool axis at the end of a line (I J K normalised, or the forward kinematics of the
+    rotary angles, each checked against its range; else the last one), and the joints (rad, the
+    rotary ones set) where the block gives rotary angles, else None. Updates the state's angles."""
+    has_vector = _gives(values, _VECTOR_LETTERS)
+    has_rotary = _gives(values, _ROTARY_LETTERS)
     if has_vector and has_rotary:
         raise fail("a block must give the tool axis either as I J K or as rotary angles, not both")
     if has_vector and state.frame is not None:
@@ -1011,31 +893,48 @@ def _apply_motion_block(words: list[tuple[str, float, str]], state: _State, out:
         if norm < 1e-12:
             texts = " ".join(values[k][1] for k in _VECTOR_LETTERS if k in values)
             raise fail(f"{texts}: the tool vector is zero")
-        axis = vec / norm
-    q = None
+        state.rotary_known = False
+        return vec / norm, None
+    if not has_rotary:
+        return state.axis, None
+    q = np.zeros(len(machine.joints))
+    low, high = machine.ranges()
+    for name, col in rotary_names.items():
+        if name in values:
+            deg, text = values[name]
+            new = deg + (state.rotary[name] if _word_incremental(values[name], state) else 0.0)
+            rad = math.radians(new)
+            if not low[col] - 1e-12 <= rad <= high[col] + 1e-12:
+                raise fail(f"{text}: {name} is outside its range "
+                           f"{math.degrees(low[col]):g}..{math.degrees(high[col]):g} deg")
+            state.rotary[name] = new
+        q[col] = math.radians(state.rotary[name])
+    return forward_kinematics(machine, q[None, :])[1][0], q
+
+
+def _apply_line(block: _Block, state: _State, out: _Builder, machine: Machine, rotary_names: dict[str, int],
+                counts: Counter, fail: Callable[[str], FircncError], line: int) -> None:
+    """A G0/G1 block: its end point and tool axis; held back while X Y Z are not all known
+    before the motion starts; a move in rotary angles as chords along the joint path."""
+    values, g_codes = block.values, block.g_codes
+    moved = [k for k in values if k in _POSE_LETTERS]
+    if not moved:
+        return
+    if state.motion is None:
+        raise fail(f"{values[moved[0]][1]}: coordinates without a motion mode (G0/G1)")
+    if 4.0 in g_codes:
+        raise fail("G4: a dwell block must not also move")
+
+    tip = _end_point(values, state)
     # the rotary joints of the last waypoint, where programmed (the start of a move in angles)
     before = np.array([math.radians(state.rotary[name]) for name in rotary_names]) \
-        if has_rotary and state.rotary_known else None
-    if has_rotary:
-        q = np.zeros(len(machine.joints))
-        low, high = machine.ranges()
-        for name, col in rotary_names.items():
-            if name in values:
-                deg, text = values[name]
-                new = deg + (state.rotary[name] if _word_incremental(values[name], state) else 0.0)
-                rad = math.radians(new)
-                if not low[col] - 1e-12 <= rad <= high[col] + 1e-12:
-                    raise fail(f"{text}: {name} is outside its range "
-                               f"{math.degrees(low[col]):g}..{math.degrees(high[col]):g} deg")
-                state.rotary[name] = new
-            q[col] = math.radians(state.rotary[name])
-        axis = forward_kinematics(machine, q[None, :])[1][0]
-    elif has_vector:
-        state.rotary_known = False
+        if block.gives(_ROTARY_LETTERS) and state.rotary_known else None
+    axis, q = _block_tool_axis(values, state, machine, rotary_names, fail)
+    has_rotary = q is not None
 
     rapid = state.motion == 0.0
     known = state.known_axes | {k for k in _AXIS_LETTERS if k in values}
-    positioning = rapid or not any(k in values for k in _AXIS_LETTERS)
+    positioning = rapid or not block.gives(_AXIS_LETTERS)
     if not out.tip and positioning and (state.held_line is not None or known != set(_AXIS_LETTERS)):
         # a positioning block before the motion starts while X Y Z are not all known: held back,
         # and the motion starts where the one that makes them known leaves the tool
@@ -1082,129 +981,3 @@ def _apply_motion_block(words: list[tuple[str, float, str]], state: _State, out:
     if has_rotary:
         state.rotary_known = True
     _end_move(state, tip, axis)
-
-
-def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary: list[int],
-                tolerance: float = ROTARY_CHORD_TOLERANCE) -> list[np.ndarray]:
-    """Joints (n_joints each; rad, linear joints 0) at the ends of the fewest equal chords (in
-    the joint-space parameter) of a move from the rotary angles ``before`` to ``after`` (rad, of
-    the joints ``rotary``) whose tool axes, interpolated along each chord's great circle, stay
-    within ``tolerance`` (rad) of the axis the rotary joints give as they turn together
-    linearly (a controller's TCP mode with rotary angles, G43.4): checked at each chord's middle.
-
-    A limited rotary axis turns as programmed (C-20 after C340 is a turn of -360 deg: a post's
-    unwind on an axis with cables, which keeps the tool vector but sweeps it round); an endless
-    one the short way (as a modulo axis: C1 after C359 is +2 deg). Where the tool axis stays
-    near the great circle between its ends (CAM moves of a degree or two; a turn of the free
-    axis on a singularity, which keeps the tool vector) one chord: the move as given. Where a
-    limited axis runs near a range end, the chords are kept inside the range
-    (:func:`_chords_inside_range`)."""
-    low, high = machine.ranges()
-    endless = ~np.isfinite(low[rotary])
-    turn = np.where(endless, wrap_angle(after - before), after - before)
-    count = len(machine.joints)
-
-    def joints_at(s: np.ndarray) -> np.ndarray:
-        q = np.zeros((len(s), count))
-        q[:, rotary] = before + s[:, None] * turn
-        return q
-
-    # the tool axis turns at most sum|turn| per unit of the move's parameter and bends by at most
-    # its square: it stays within sum|turn|^2 / 8 of its chord, as the great circle does, so
-    # within a quarter of that square of the great circle (CAM steps: no kinematics to evaluate)
-    near_great_circle = float(np.abs(turn).sum()) ** 2 / 4.0 <= tolerance
-
-    def deviation(n: int) -> float:
-        ends = forward_kinematics(machine, joints_at(np.arange(n + 1) / n))[1]
-        middle = forward_kinematics(machine, joints_at((np.arange(n) + 0.5) / n))[1]
-        chord = ends[:-1] + ends[1:]  # towards each chord's great-circle midpoint
-        if (row_norm(chord) < 1e-9).any():  # a chord between opposite axes: no great circle to follow
-            return math.inf
-        return float(angle_between(chord, middle).max())
-
-    n = 1
-    if not near_great_circle and deviation(1) > tolerance:  # one past the most chords that are too few
-        most = furthest(lambda k: (deviation(k) > tolerance, None), ROTARY_CHORDS_MAX, None)[0]
-        n = min(most + 1, ROTARY_CHORDS_MAX)
-    ends = joints_at(np.arange(n + 1) / n)
-    ends[0, rotary], ends[-1, rotary] = before, after  # as programmed (an endless axis not wrapped)
-    limited = np.isfinite(low[rotary]) | np.isfinite(high[rotary])
-    margin = RANGE_MARGIN_CHORDS * tolerance
-    room = np.minimum(np.minimum(before, after) - low[rotary], high[rotary] - np.maximum(before, after))
-    if (limited & (room < margin)).any():  # an axis at the end of its range: keep the chords inside it
-        ends = _chords_inside_range(machine, joints_at, ends, rotary, tolerance)
-    return list(ends[1:])
-
-
-RANGE_MARGIN_CHORDS = 10  # a limited axis within this many chord tolerances of a range end is checked along the chords
-RANGE_SAMPLES = 16  # points checked on each chord's great circle
-
-
-def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> tuple[np.ndarray, np.ndarray]:
-    """The rotary joints (n, RANGE_SAMPLES - 1, len(rotary); rad) along the great circle of each
-    of the n chords between the joints ``ends`` (n + 1, n_joints), on the solution nearest the
-    joint-space line between the chord's ends, and that line at the same points."""
-    axes = forward_kinematics(machine, ends)[1]
-    u = (np.arange(1, RANGE_SAMPLES) / RANGE_SAMPLES)[None, :, None]
-    chord = (1.0 - u) * axes[:-1, None, :] + u * axes[1:, None, :]  # normalised below: the planner's
-    # interpolation of P and Q; the line between chord ends (under half a turn apart: an endless
-    # axis's last end is as programmed, a whole turn off the path's)
-    turns = wrap_angle(np.diff(ends[:, rotary], axis=0))
-    rot = ends[0, rotary] + np.concatenate([np.zeros((1, len(rotary))), np.cumsum(turns, axis=0)])
-    line = (1.0 - u) * rot[:-1, None, :] + u * rot[1:, None, :]
-    flat = chord.reshape(-1, 3)
-    angles = rotary_solutions(machine, flat / row_norm(flat)[:, None])[0]  # (m, 2 branches, 2 joints)
-    near = line.reshape(-1, 1, len(rotary))
-    along = near + wrap_angle(angles - near)  # each branch unwrapped about the line
-    best = np.argmin(np.abs(along - near).sum(axis=2), axis=1)
-    return along[np.arange(len(best)), best].reshape(line.shape), line
-
-
-RANGE_END_MARGIN = 1.0 / 64.0  # of a chord's bulge: how far inside its range end its checked points keep
-RANGE_ROUNDING = 1e-9  # rad: past a range end by rounding alone (an axis held at its range end)
-
-
-def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.ndarray], ends: np.ndarray,
-                         rotary: list[int], tolerance: float) -> np.ndarray:
-    """Chord ends ``ends`` (n + 1, n_joints; rad; ``joints_at`` gives the joint path at
-    parameters in [0, 1], an endless axis the short way) moved so that no chord's great circle takes a
-    limited rotary axis past its range: the great circle between two tool axes on a cone wider
-    than 90 deg (A120 with C turning) bulges outwards by its sagitta s, and with the inner ends
-    moved in by 4 s the chords from the programmed ends (at the range end) stay inside too
-    (the joint along such a chord is about L - 4 s u + 4 s u (1 - u) <= L). Where that would
-    leave the joint path by over ``tolerance`` (rad), the chords that pass it are halved first
-    (those alone: beside a singularity, where the axis answers a chord's bulge steeply, halving
-    every chord of a move made 9,728 of 38); a move of one chord becomes two. Returns ``ends``
-    unchanged where nothing passes the range."""
-    low, high = machine.ranges()
-    lo, hi = low[rotary], high[rotary]
-    first, last = ends[0].copy(), ends[-1].copy()
-    base, pull = ends, np.zeros((len(ends) - 2, len(rotary)))
-    share = np.arange(len(ends)) / (len(ends) - 1)  # each end's parameter along the move
-    before = None  # the worst excess before the last pull
-    for _ in range(8):
-        ends = base.copy()
-        ends[1:-1, rotary] = np.clip(base[1:-1, rotary], lo + pull, hi - pull)
-        along, line = _chord_joints(machine, ends, rotary)
-        # (n, len(rotary)), > 0: outside; by a share of the chord's bulge off its joint-space line,
-        # since the points checked miss the very top of the bulge (by 1.7e-7 rad where they gave
-        # 6.7e-10; a parabola's top lies within 1/256 of its height of the nearest of 16 points)
-        bulge = np.abs(along - line).max(axis=1)
-        excess = machine.past_range(along, rotary).max(axis=1) + RANGE_END_MARGIN * bulge - RANGE_ROUNDING
-        if (excess <= 0.0).all():
-            return ends
-        if 5.0 * float(excess.max()) + float(pull.max(initial=0.0)) > tolerance or len(ends) == 2:
-            out = (excess > 0.0).any(axis=1)
-            share = np.sort(np.concatenate([share, 0.5 * (share[:-1] + share[1:])[out]]))
-            base = joints_at(share)
-            base[0], base[-1] = first, last
-            pull, before = np.zeros((len(share) - 2, len(rotary))), None
-            continue
-        # the chords on both sides of each inner end: pulled in by 4 times their excess, or by
-        # as much more as the last pull's answer says it takes (from a programmed end at the
-        # range end a pull took away only a quarter of the excess: 8 pulls left 5.8e-7 rad)
-        worst = float(excess.max())
-        gain = 1.0 if before is None or worst >= before else min(1.2 * before / (before - worst), 100.0)
-        pull += 4.0 * gain * np.maximum(np.maximum(excess[:-1], excess[1:]), 0.0)
-        before = worst
-    return ends

@@ -16,7 +16,7 @@ the shift changes, the tool turns in place by those turns at the end of the run'
 whose tool axis is clear of the singularity (in a post's order, the top of the retract; beside
 a singularity, turning the free axis hardly moves the tool axis, so the planner would not see
 it): rapids with the tip held, laid out as chords along the joint path
-(:func:`~fircnc.gcode.rotary_path`, as for a rapid in rotary angles), back to the same pose.
+(:func:`~fircnc.rotary_chords.rotary_path`, as for a rapid in rotary angles), back to the same pose.
 Where a block alone spans more than the range, or no rapid between is clear of the singularity,
 the program stays as it is, and the planner names the line where the axis leaves its range.
 """
@@ -27,10 +27,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from fircnc.gcode import RANGE_ROUNDING, ROTARY_RAPID_CHORD_TOLERANCE, Program, rotary_path, with_moves
+from fircnc.gcode import Program, with_moves
 from fircnc.kinematics import (HISTORY_JUMP, TWO_PI, UnreachableError, along_moves, forward_kinematics,
                                inverse_kinematics, singular_distance, turns_into_range)
 from fircnc.machine import Machine
+from fircnc.rotary_chords import RANGE_ROUNDING, ROTARY_RAPID_CHORD_TOLERANCE, rotary_path
 from fircnc.rows import true_runs
 
 UNWIND_CLEARANCE = 0.1  # rad: the least distance from the singularity of a tool axis turned in place
@@ -183,7 +184,7 @@ def _turned_in_place(program: Program, machine: Machine, way: np.ndarray,
     given (n_joints each): the tool tip held at w while the rotary joints turn along their joint
     path to ``way[w]`` (mm, rad; the joints after the turn) from the same pose those turns back,
     as rapids of the line of the move that ends there, laid out as chords
-    (:func:`~fircnc.gcode.rotary_path`; ``machine`` with the turning axes' ranges wide, since
+    (:func:`~fircnc.rotary_chords.rotary_path`; ``machine`` with the turning axes' ranges wide, since
     ``way`` is on the branch followed, which need not be the planner's)."""
     rotary = list(np.flatnonzero(machine.rotary_mask))
     inserted = {}

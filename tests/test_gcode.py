@@ -13,7 +13,8 @@ from conftest import write_program
 from fircnc.cli import main
 from fircnc.errors import FircncError
 from fircnc.kinematics import forward_kinematics
-from fircnc.gcode import _tokenize_general, parse_program, tokenize
+from fircnc.gcode import parse_program
+from fircnc.gcode_words import _tokenize_general, tokenize
 from fircnc.machine import load_machine
 
 GOOD_START = "G21 G90 G94\nG1 X0 Y0 Z0 I0 J0 K1 F1200\n"
@@ -558,7 +559,7 @@ def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
     the fewest chords along it (brute force: within 5 % of it, one fewer over it). The unwind G0 C0 after C360,
     which keeps the tool vector, sweeps it round the 20 deg cone backwards; a 1 deg step stays
     one move; an endless axis takes the short way (C1 after C359)."""
-    from fircnc.gcode import ROTARY_CHORD_TOLERANCE, ROTARY_RAPID_CHORD_TOLERANCE, rotary_path
+    from fircnc.rotary_chords import ROTARY_CHORD_TOLERANCE, ROTARY_RAPID_CHORD_TOLERANCE, rotary_path
     from fircnc.kinematics import forward_kinematics
 
     bc = load_machine("head-bc")
@@ -672,7 +673,7 @@ def test_small_rotary_turns_stay_one_move_within_the_tolerance(name):
     axis sampled finely, its angle to the plane of the great circle through its ends), on every
     machine, from random angles inside the ranges (clear of their ends, where the chords are
     kept inside: test_range_ends): a bound too loose keeps turns that stray."""
-    from fircnc.gcode import ROTARY_CHORD_TOLERANCE, rotary_path
+    from fircnc.rotary_chords import ROTARY_CHORD_TOLERANCE, rotary_path
     from fircnc.kinematics import forward_kinematics
 
     machine = load_machine(name)

@@ -8,7 +8,8 @@ import pytest
 
 from conftest import MACHINE_FILES, assert_within_bounds, write_program
 from fircnc.engine import plan_program
-from fircnc.gcode import ROTARY_CHORD_TOLERANCE, parse_program
+from fircnc.gcode import parse_program
+from fircnc.rotary_chords import ROTARY_CHORD_TOLERANCE
 from fircnc.kinematics import forward_kinematics, inverse_kinematics
 from fircnc.machine import load_machine
 from fircnc.planner import PlanOptions

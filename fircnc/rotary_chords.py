@@ -1,0 +1,154 @@
+"""Moves in rotary angles as chords of tool axes (TCP mode with rotary angles, G43.4). No I/O.
+
+A controller in TCP mode turns the rotary joints of a move in angles together, linearly; the
+planner interpolates tool axes along great circles (P and Q on their lines). So such a move
+becomes the fewest chords whose great circles follow its joint path within a tolerance, and
+where a limited axis runs at the end of its range the chords are kept inside it. Units: rad.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import numpy as np
+
+from fircnc.kinematics import forward_kinematics, rotary_solutions, wrap_angle
+from fircnc.machine import Machine
+from fircnc.measure import angle_between
+from fircnc.rows import row_norm
+from fircnc.search import furthest
+
+ROTARY_CHORD_TOLERANCE = 3e-4  # rad: a move in rotary angles becomes chords whose tool axes are this
+# close to its joint-space path (3 um at a 10 mm tool offset; at 1e-4 an impeller post's steps of
+# 0.5 deg in A and 2.7 deg in C became chords on a third of its moves and planned 10 % slower)
+ROTARY_RAPID_CHORD_TOLERANCE = 3e-3  # rad, for a rapid (G0): a positioning move, not cut, whose chords
+# need only follow the joint path's way round (a third of a typical tool-axis tolerance); fewer,
+# longer chords run faster (a 360 deg unwind on head-bc: 128 chords 8.8 s, 25 chords 7.9 s)
+ROTARY_CHORDS_MAX = 4096
+
+
+def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary: list[int],
+                tolerance: float = ROTARY_CHORD_TOLERANCE) -> list[np.ndarray]:
+    """Joints (n_joints each; rad, linear joints 0) at the ends of the fewest equal chords (in
+    the joint-space parameter) of a move from the rotary angles ``before`` to ``after`` (rad, of
+    the joints ``rotary``) whose tool axes, interpolated along each chord's great circle, stay
+    within ``tolerance`` (rad) of the axis the rotary joints give as they turn together
+    linearly (a controller's TCP mode with rotary angles, G43.4): checked at each chord's middle.
+
+    A limited rotary axis turns as programmed (C-20 after C340 is a turn of -360 deg: a post's
+    unwind on an axis with cables, which keeps the tool vector but sweeps it round); an endless
+    one the short way (as a modulo axis: C1 after C359 is +2 deg). Where the tool axis stays
+    near the great circle between its ends (CAM moves of a degree or two; a turn of the free
+    axis on a singularity, which keeps the tool vector) one chord: the move as given. Where a
+    limited axis runs near a range end, the chords are kept inside the range
+    (:func:`_chords_inside_range`)."""
+    low, high = machine.ranges()
+    endless = ~np.isfinite(low[rotary])
+    turn = np.where(endless, wrap_angle(after - before), after - before)
+    count = len(machine.joints)
+
+    def joints_at(s: np.ndarray) -> np.ndarray:
+        q = np.zeros((len(s), count))
+        q[:, rotary] = before + s[:, None] * turn
+        return q
+
+    # the tool axis turns at most sum|turn| per unit of the move's parameter and bends by at most
+    # its square: it stays within sum|turn|^2 / 8 of its chord, as the great circle does, so
+    # within a quarter of that square of the great circle (CAM steps: no kinematics to evaluate)
+    near_great_circle = float(np.abs(turn).sum()) ** 2 / 4.0 <= tolerance
+
+    def deviation(n: int) -> float:
+        ends = forward_kinematics(machine, joints_at(np.arange(n + 1) / n))[1]
+        middle = forward_kinematics(machine, joints_at((np.arange(n) + 0.5) / n))[1]
+        chord = ends[:-1] + ends[1:]  # towards each chord's great-circle midpoint
+        if (row_norm(chord) < 1e-9).any():  # a chord between opposite axes: no great circle to follow
+            return math.inf
+        return float(angle_between(chord, middle).max())
+
+    n = 1
+    if not near_great_circle and deviation(1) > tolerance:  # one past the most chords that are too few
+        most = furthest(lambda k: (deviation(k) > tolerance, None), ROTARY_CHORDS_MAX, None)[0]
+        n = min(most + 1, ROTARY_CHORDS_MAX)
+    ends = joints_at(np.arange(n + 1) / n)
+    ends[0, rotary], ends[-1, rotary] = before, after  # as programmed (an endless axis not wrapped)
+    limited = np.isfinite(low[rotary]) | np.isfinite(high[rotary])
+    margin = RANGE_MARGIN_CHORDS * tolerance
+    room = np.minimum(np.minimum(before, after) - low[rotary], high[rotary] - np.maximum(before, after))
+    if (limited & (room < margin)).any():  # an axis at the end of its range: keep the chords inside it
+        ends = _chords_inside_range(machine, joints_at, ends, rotary, tolerance)
+    return list(ends[1:])
+
+
+RANGE_MARGIN_CHORDS = 10  # a limited axis within this many chord tolerances of a range end is checked along the chords
+RANGE_SAMPLES = 16  # points checked on each chord's great circle
+
+
+def _chord_joints(machine: Machine, ends: np.ndarray, rotary: list[int]) -> tuple[np.ndarray, np.ndarray]:
+    """The rotary joints (n, RANGE_SAMPLES - 1, len(rotary); rad) along the great circle of each
+    of the n chords between the joints ``ends`` (n + 1, n_joints), on the solution nearest the
+    joint-space line between the chord's ends, and that line at the same points."""
+    axes = forward_kinematics(machine, ends)[1]
+    u = (np.arange(1, RANGE_SAMPLES) / RANGE_SAMPLES)[None, :, None]
+    chord = (1.0 - u) * axes[:-1, None, :] + u * axes[1:, None, :]  # normalised below: the planner's
+    # interpolation of P and Q; the line between chord ends (under half a turn apart: an endless
+    # axis's last end is as programmed, a whole turn off the path's)
+    turns = wrap_angle(np.diff(ends[:, rotary], axis=0))
+    rot = ends[0, rotary] + np.concatenate([np.zeros((1, len(rotary))), np.cumsum(turns, axis=0)])
+    line = (1.0 - u) * rot[:-1, None, :] + u * rot[1:, None, :]
+    flat = chord.reshape(-1, 3)
+    angles = rotary_solutions(machine, flat / row_norm(flat)[:, None])[0]  # (m, 2 branches, 2 joints)
+    near = line.reshape(-1, 1, len(rotary))
+    along = near + wrap_angle(angles - near)  # each branch unwrapped about the line
+    best = np.argmin(np.abs(along - near).sum(axis=2), axis=1)
+    return along[np.arange(len(best)), best].reshape(line.shape), line
+
+
+RANGE_END_MARGIN = 1.0 / 64.0  # of a chord's bulge: how far inside its range end its checked points keep
+RANGE_ROUNDING = 1e-9  # rad: past a range end by rounding alone (an axis held at its range end)
+
+
+def _chords_inside_range(machine: Machine, joints_at: Callable[[np.ndarray], np.ndarray], ends: np.ndarray,
+                         rotary: list[int], tolerance: float) -> np.ndarray:
+    """Chord ends ``ends`` (n + 1, n_joints; rad; ``joints_at`` gives the joint path at
+    parameters in [0, 1], an endless axis the short way) moved so that no chord's great circle takes a
+    limited rotary axis past its range: the great circle between two tool axes on a cone wider
+    than 90 deg (A120 with C turning) bulges outwards by its sagitta s, and with the inner ends
+    moved in by 4 s the chords from the programmed ends (at the range end) stay inside too
+    (the joint along such a chord is about L - 4 s u + 4 s u (1 - u) <= L). Where that would
+    leave the joint path by over ``tolerance`` (rad), the chords that pass it are halved first
+    (those alone: beside a singularity, where the axis answers a chord's bulge steeply, halving
+    every chord of a move made 9,728 of 38); a move of one chord becomes two. Returns ``ends``
+    unchanged where nothing passes the range."""
+    low, high = machine.ranges()
+    lo, hi = low[rotary], high[rotary]
+    first, last = ends[0].copy(), ends[-1].copy()
+    base, pull = ends, np.zeros((len(ends) - 2, len(rotary)))
+    share = np.arange(len(ends)) / (len(ends) - 1)  # each end's parameter along the move
+    before = None  # the worst excess before the last pull
+    for _ in range(8):
+        ends = base.copy()
+        ends[1:-1, rotary] = np.clip(base[1:-1, rotary], lo + pull, hi - pull)
+        along, line = _chord_joints(machine, ends, rotary)
+        # (n, len(rotary)), > 0: outside; by a share of the chord's bulge off its joint-space line,
+        # since the points checked miss the very top of the bulge (by 1.7e-7 rad where they gave
+        # 6.7e-10; a parabola's top lies within 1/256 of its height of the nearest of 16 points)
+        bulge = np.abs(along - line).max(axis=1)
+        excess = machine.past_range(along, rotary).max(axis=1) + RANGE_END_MARGIN * bulge - RANGE_ROUNDING
+        if (excess <= 0.0).all():
+            return ends
+        if 5.0 * float(excess.max()) + float(pull.max(initial=0.0)) > tolerance or len(ends) == 2:
+            out = (excess > 0.0).any(axis=1)
+            share = np.sort(np.concatenate([share, 0.5 * (share[:-1] + share[1:])[out]]))
+            base = joints_at(share)
+            base[0], base[-1] = first, last
+            pull, before = np.zeros((len(share) - 2, len(rotary))), None
+            continue
+        # the chords on both sides of each inner end: pulled in by 4 times their excess, or by
+        # as much more as the last pull's answer says it takes (from a programmed end at the
+        # range end a pull took away only a quarter of the excess: 8 pulls left 5.8e-7 rad)
+        worst = float(excess.max())
+        gain = 1.0 if before is None or worst >= before else min(1.2 * before / (before - worst), 100.0)
+        pull += 4.0 * gain * np.maximum(np.maximum(excess[:-1], excess[1:]), 0.0)
+        before = worst
+    return ends
