@@ -94,3 +94,26 @@ def test_pieces_of_a_turn_in_place_follow_its_arc(tmp_path):
         nearest = np.arccos(np.clip(axis @ on_arc.T, -1.0, 1.0)).min(axis=1)
         assert nearest.max() <= 1.02 * tolerance
     assert worst_axis <= 1.02 * tolerance
+
+
+def test_the_posted_benchmark_programs_read_on_their_machines_as_drawn(tmp_path):
+    """benchmarks/posted.py: each seed's program is the same text every time, reads on its
+    machine file (benchmarks/machines/) without an error, and has the blocks it was drawn with:
+    a canned cycle's holes, a 3+2 plane, rapids; seeds differ."""
+    from fircnc.gcode import parse_program
+
+    spec = importlib.util.spec_from_file_location("posted", ROOT / "benchmarks" / "posted.py")
+    posted = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(posted)
+    texts = [posted.posted_program(seed) for seed in range(8)]
+    assert texts == [posted.posted_program(seed) for seed in range(8)]
+    assert len(set(texts)) == 8
+    joined = "".join(texts)
+    assert "G68.2" in joined and "G53.1" in joined and any(f"G{c} " in joined for c in (81, 82, 83, 73, 85, 89))
+    for seed, text in enumerate(texts):
+        machine = load_machine(ROOT / "benchmarks" / "machines" / f"{posted.MACHINES[seed % 4]}.yaml")
+        path = tmp_path / f"posted-{seed}.nc"
+        path.write_text(text)
+        program = parse_program(path, machine)
+        assert program.move_count >= 20
+        assert program.rapid.any() and (~program.rapid).any()
