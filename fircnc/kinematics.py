@@ -574,7 +574,43 @@ def _solve_other(machine: Machine, free_angle: np.ndarray, old_other: np.ndarray
     return new + TWO_PI * np.round((old_other - new) / TWO_PI), error
 
 
-def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, free: np.ndarray,
+@dataclass(frozen=True)
+class _PoleApproach:
+    """What :func:`_bridge_singular_runs` reads off the tool axes alone, the same for every
+    labelling the inverse kinematics tries: the unit axes ``target`` (N, 3), and where the
+    first factor's pole is bridged, the tool axes' ``distance`` from it (N, the sine of the
+    angle), the masks ``levels`` within each of ``BRIDGE_REACH`` cones (none in the held
+    samples), the path ``steps`` from each sample's predecessor (N, rad) and the ``rests``
+    (N), runs of ``BRIDGE_REST`` samples or more standing on the pole."""
+
+    target: np.ndarray
+    distance: np.ndarray | None = None
+    levels: tuple[np.ndarray, ...] = ()
+    steps: np.ndarray | None = None
+    rests: np.ndarray | None = None
+
+
+def _pole_approach(machine: Machine, axis: np.ndarray, free: np.ndarray, cone: float, held: int) -> _PoleApproach:
+    """:class:`_PoleApproach` of the tool axes ``axis`` (N, 3) with ``free`` (N, 2) the samples
+    within ``cone`` rad of each factor's singularity and ``held`` samples fixed before."""
+    target = unit_rows(axis)
+    mask = free[:, 0]
+    if cone <= 0 or mask.all():
+        return _PoleApproach(target)
+    u_free = _rotary_factor(machine).u1
+    distance = row_norm(cross_rows(target, np.broadcast_to(u_free, target.shape)))
+    levels = tuple(distance < np.sin(r * cone) for r in BRIDGE_REACH)
+    for level in levels:
+        level[:held] = False
+    step = row_norm(np.diff(target, axis=0))
+    steps = np.concatenate([step[:1], step])
+    rests = np.zeros(len(target), dtype=bool)
+    for a, b in true_runs(mask & (np.concatenate([[1.0], step]) < 1e-12)):
+        rests[a:b] = b - a >= BRIDGE_REST
+    return _PoleApproach(target, distance, levels, steps, rests)
+
+
+def _bridge_singular_runs(machine: Machine, q: np.ndarray, approach: _PoleApproach, free: np.ndarray,
                           cone: float, held: int = 0,
                           other_branch: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Across each run of samples near a singularity, move the free rotary axis smoothly from
@@ -600,7 +636,8 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
     stays a bridge in time, turning while the tool axis stands. A run that continues the ``held``
     samples fixed before it (a planning window's seam) is bridged at its widest reach, as the
     window before it was, to the end that turns the free axis less. Only the first factor's
-    distance from its pole varies with the tool axis.
+    distance from its pole varies with the tool axis. ``approach``: :func:`_pole_approach` of
+    the tool axes with the same ``free``, ``cone`` and ``held``.
     """
     f = _rotary_factor(machine)
     S = BRIDGE_STENCIL
@@ -610,7 +647,7 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
     source, alternative, own = q, other_branch, False
     n = len(q)
     rot = [f.col1, f.col2]
-    target = unit_rows(axis)
+    target = approach.target
     depends = free.any(axis=1)
     for k, (free_col, other_col, u_free, first) in enumerate(((f.col1, f.col2, f.u1, True),
                                                              (f.col2, f.col1, f.u2, False))):
@@ -621,18 +658,11 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, axis: np.ndarray, fre
             if first:
                 out[:, other_col], _ = _solve_other(machine, out[:, free_col], out[:, other_col], target, first)
             continue
-        levels: list[np.ndarray] = []
+        levels: tuple[np.ndarray, ...] = ()
         rests = np.zeros(n, dtype=bool)
         steps = distance = np.zeros(n)
         if first and cone > 0:
-            distance = row_norm(cross_rows(target, np.broadcast_to(u_free, target.shape)))
-            levels = [distance < np.sin(r * cone) for r in BRIDGE_REACH]
-            for level in levels:
-                level[:held] = False
-            step = row_norm(np.diff(target, axis=0))
-            steps = np.concatenate([step[:1], step])
-            for a, b in true_runs(mask & (np.concatenate([[1.0], step]) < 1e-12)):
-                rests[a:b] = b - a >= BRIDGE_REST
+            levels, rests, steps, distance = approach.levels, approach.rests, approach.steps, approach.distance
         reach = (levels[0] | mask) if levels else mask
         if not reach.any():
             continue
@@ -788,6 +818,7 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
     home = np.zeros(len(machine.joints)) if start is None else np.asarray(start)
     ref = None if start is None else np.asarray(start)[rot]
     free_order = _free_in_factor_order(machine, free[:, 0])
+    approach = _pole_approach(machine, axis, free_order, singular_cone, h) if singular_cone > 0 else None
 
     def solve(branches: np.ndarray, cross: bool = True,
               beat: tuple | None = None) -> tuple[np.ndarray, np.ndarray, tuple] | None:
@@ -803,7 +834,7 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         for b in range(2):
             q = labelled[b]
             if singular_cone > 0:
-                q, bridged = _bridge_singular_runs(machine, q, axis, free_order, singular_cone, h,
+                q, bridged = _bridge_singular_runs(machine, q, approach, free_order, singular_cone, h,
                                                    labelled[1 - b] if cross else None)
             if h:
                 q[:h, rot] = history[:, rot]
@@ -812,6 +843,7 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
             jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
             candidates.append(((rot_excess > 0.0, jump > HISTORY_JUMP, rot_excess,
                                 float(np.abs(q[0, rot] - home[rot]).sum()), jump), q, bridged))
+        del labelled  # (the bridged candidates are new arrays: these need not outlive their linear joints' solve)
         candidates.sort(key=lambda c: c[0])
         best = None
         for rotary_key, q, bridged in candidates:
