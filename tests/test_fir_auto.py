@@ -1,6 +1,5 @@
 """Filter delays matched to the machine (fir: auto, --fir)."""
 
-import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
