@@ -14,7 +14,7 @@ import numpy as np
 
 from fircnc.kinematics import UnreachableError, bridge_reach, inverse_kinematics, rotary_solutions
 from fircnc.machine import Machine
-from fircnc.measure import joint_derivatives, limit_ratio_series
+from fircnc.measure import joint_derivatives, worst_limit_ratios
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
 from fircnc.rows import any_rows, by_chunks, max_last, true_runs, unit_rows
 from fircnc.trajectory import Plan, active_range, dilate, evaluate
@@ -23,7 +23,8 @@ LIMIT_MARGIN = 1e-6  # planned ratios stay below 1 - margin
 
 
 def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, moves: int) -> np.ndarray:
-    """(K, 3): worst velocity, acceleration and jerk ratio of any joint while each move is under way.
+    """(K, 3): worst velocity, acceleration and jerk ratio of any joint while each move is under way,
+    from the ratios (N, 3, n_joints) of each sample, or their worst over the joints (N, 3).
 
     A sample with no move under way counts for the next one. ``first`` and ``stop`` are
     non-decreasing over the samples, so the samples where move k is under way are one run
@@ -42,7 +43,8 @@ def move_limit_ratios(ratios: np.ndarray, first: np.ndarray, stop: np.ndarray, m
         return out
     cuts = np.unique(np.concatenate([a, b]))
     cuts = cuts[cuts < len(ratios)]
-    worst = np.maximum.reduceat(by_chunks(max_last, ratios), cuts, axis=0)  # piece i: samples [cuts[i], cuts[i + 1])
+    worst = ratios if ratios.ndim == 2 else by_chunks(max_last, ratios)
+    worst = np.maximum.reduceat(worst, cuts, axis=0)  # piece i: samples [cuts[i], cuts[i + 1])
     a, b = np.searchsorted(cuts, a), np.searchsorted(cuts, b)  # runs of pieces [a, b)
     length = np.maximum(b - a, 0)
     level = np.frexp(np.maximum(length, 1))[1] - 1  # floor(log2(length)), exact on integers
@@ -141,7 +143,7 @@ def sequence_ratios(plan: Plan, first_move: int, stop_move: int, machine: Machin
     tip, axis = _at_rest_beside(plan, t, np.full(len(t), first_move), np.full(len(t), stop_move))
     joints = inverse_kinematics(machine, tip, axis, start=start_joints, singular_cone=cone)
     first, stop = active_range(plan, t)
-    ratios = limit_ratio_series(machine, joints, rate)
+    ratios = worst_limit_ratios(machine, joints, rate)
     inside = (first >= first_move) & (np.maximum(stop, first + 1) <= stop_move)
     ratio = move_limit_ratios(ratios[inside], first[inside], stop[inside], len(plan.pulse))[first_move:stop_move]
     at_start = joints[np.minimum(np.searchsorted(t, plan.start[first_move:stop_move] - 1e-12), len(t) - 1)]

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fircnc.rows import by_chunks, cross_rows, row_dot, row_norm, unit_rows
+from fircnc.rows import by_chunks, cross_rows, max_last, row_dot, row_norm, unit_rows
 from fircnc.machine import Machine
 
 
@@ -33,6 +33,13 @@ def limit_ratio_series(machine: Machine, joints: np.ndarray, rate: float) -> np.
     """
     limits = machine.limit_table()
     return by_chunks(lambda rows: _limit_ratios(limits, rows, rate), joints, margin=3)
+
+
+def worst_limit_ratios(machine: Machine, joints: np.ndarray, rate: float) -> np.ndarray:
+    """(N, 3): the worst joint's |v|/V, |a|/A, |j|/J at each sample, the maximum over the joints
+    of :func:`limit_ratio_series` (the same numbers) without its (N, 3, n_joints) array."""
+    limits = machine.limit_table()
+    return by_chunks(lambda rows: max_last(_limit_ratios(limits, rows, rate)), joints, margin=3)
 
 
 def _limit_ratios(limits: np.ndarray, joints: np.ndarray, rate: float) -> np.ndarray:

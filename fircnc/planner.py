@@ -28,7 +28,7 @@ from fircnc.kinematics import TWO_PI, UnreachableError, jump_from_history, rotar
 from fircnc.machine import MAX_SERVO_RATE, Machine
 from fircnc.pole_turns import TURN_GAIN, pole_turn_costs
 from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
-from fircnc.measure import limit_ratio_series, path_errors
+from fircnc.measure import limit_ratio_series, path_errors, worst_limit_ratios
 from fircnc.rows import max_last, max_rows
 from fircnc.trajectory import (Plan, Trajectory, active_range, dilate, first_tick_at, layout, resample, sample,
                                sample_times)
@@ -611,7 +611,7 @@ def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray 
             traj = win.run(plan, scale, near=start_joints)
             singular_since = False
             first, stop = active_range(plan, traj.t)
-            ratio = move_limit_ratios(limit_ratio_series(machine, traj.joints, rate), first, stop, moves)
+            ratio = move_limit_ratios(worst_limit_ratios(machine, traj.joints, rate), first, stop, moves)
             # each move's joints where it starts: later passes re-measure only the moves they slowed
             move_start_joints = traj.joints[np.minimum(np.searchsorted(traj.t, plan.start), len(traj.t) - 1)]
         else:

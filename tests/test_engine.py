@@ -475,6 +475,8 @@ def test_move_limit_ratios_equal_a_brute_force_scan():
             for move in range(first[i], min(max(stop[i], first[i] + 1), moves)):
                 expected[move] = np.maximum(expected[move], ratios[i].max(axis=1))
         np.testing.assert_array_equal(move_limit_ratios(ratios, first, stop, moves), expected)
+        # the same from each sample's worst joint (N, 3)
+        np.testing.assert_array_equal(move_limit_ratios(ratios.max(axis=2), first, stop, moves), expected)
 
 
 def test_a_blend_out_of_tolerance_shrinks_its_sharp_corner_not_the_arc_beside_it():

@@ -381,7 +381,7 @@ def test_chunked_row_wise_work_gives_the_whole_arrays_numbers():
     ratio series against finite differences written out here, over chunk seams with margins."""
     from fircnc import rows
     from fircnc.kinematics import linear_solve, rotary_solutions
-    from fircnc.measure import limit_ratio_series
+    from fircnc.measure import limit_ratio_series, worst_limit_ratios
 
     machine = load_machine("trunnion-bc-offset")
     rng = np.random.default_rng(11)
@@ -413,6 +413,7 @@ def test_chunked_row_wise_work_gives_the_whole_arrays_numbers():
     expected[1:len(d2) + 1, 1] = np.abs(d2 * rate**2) / limits[:, 1]
     expected[2:len(d3) + 2, 2] = np.abs(d3 * rate**3) / limits[:, 2]
     np.testing.assert_array_equal(ratios, expected)  # the seams of its chunks (CACHE_ROWS) included
+    np.testing.assert_array_equal(worst_limit_ratios(machine, joints, rate), expected.max(axis=2))
     assert len(joints) > 3 * rows.CACHE_ROWS
 
 
