@@ -52,7 +52,7 @@ def _terminal_progress():
     def show(stage: str, step: int, of: int) -> None:
         click.echo(f"\r{stage}: pass {step} (at most {of})   ", err=True, nl=False)
 
-    return show, lambda: click.echo("\r" + " " * 60 + "\r", err=True, nl=False)
+    return show, lambda: click.echo("\r" + " " * 79 + "\r", err=True, nl=False)
 
 
 def parse_fir(text: str | None) -> tuple[float, ...] | str | None:

@@ -341,6 +341,18 @@ def _after_turn(block: Block, turn: np.ndarray, machine: Machine, rate: float, f
                    exact_stop_time=block.exact_stop_time + shift, start_turn=shift)
 
 
+def _in_lines(progress: Callable[[str, int, int], None] | None, buffer: Program, frozen: int,
+              end: int) -> Callable[[str, int, int], None] | None:
+    """``progress`` with the stage named by the program lines of the window's new moves
+    [frozen, end) of ``buffer`` ("lines 120-388, blending"): a long program's passes restart
+    with every window, and the lines say how far the planner has come."""
+    if progress is None:
+        return None
+    lines = buffer.move_lines[frozen:end]
+    where = f"lines {int(lines.min())}-{int(lines.max())}" if len(lines) else "window"
+    return lambda stage, step, of: progress(f"{where}, {stage}", step, of)
+
+
 def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOptions,
                     progress: Callable[[str, int, int], None] | None = None) -> Iterator[Block]:
     """:func:`stream_plan` without the start turn."""
@@ -416,9 +428,9 @@ def _stream_windows(pieces: Iterable[Program], machine: Machine, options: PlanOp
         lookahead = None if last else branch_lookahead(machine, buffer, end, start_joints,
                                                        None if fixed is None else history[-1], seam_margin)
         try:
-            result: WindowPlan = plan_window(program_slice(buffer, 0, end), machine, options, fixed, progress,
-                                             start_joints, ends_program=last, shrinkable=shrinkable,
-                                             lookahead=lookahead)
+            result: WindowPlan = plan_window(program_slice(buffer, 0, end), machine, options, fixed,
+                                             _in_lines(progress, buffer, frozen, end), start_joints,
+                                             ends_program=last, shrinkable=shrinkable, lookahead=lookahead)
         except WindowTooLong as too_long:  # slowed by the limits beyond the sample budget: fewer moves
             lasting = min(too_long.moves, end - frozen - 1)
             continue

@@ -164,6 +164,34 @@ def test_blocks_arrive_while_planning_proceeds():
     assert seen == sorted(seen) and len(set(seen[:-1])) == len(seen) - 1 and seen[-2] == seen[-1]
 
 
+def test_the_progress_names_the_program_lines_of_each_window():
+    """A long program's passes start again with every window: the progress stage names the
+    program lines of the window's new moves, from the first move's line to the last move's,
+    each window after the one before (as the planner works through the program)."""
+    import re
+
+    import fircnc
+    from fircnc.gcode import parse_program
+    from fircnc.machine import load_machine
+
+    stages = []
+    planned = fircnc.stream(SAMPLES / "dense-spiral.nc", progress=lambda stage, step, of: stages.append(stage),
+                            window=40)
+    for _ in planned:
+        pass
+    ranges = []
+    for stage in stages:
+        match = re.fullmatch(r"lines (\d+)-(\d+), (feed scaling|blending)", stage)
+        assert match, stage
+        lines = (int(match.group(1)), int(match.group(2)))
+        if not ranges or ranges[-1] != lines:
+            ranges.append(lines)
+    program = parse_program(SAMPLES / "dense-spiral.nc", load_machine("trunnion-ac"))
+    assert len(ranges) >= 3
+    assert ranges[0][0] == program.move_lines.min() and ranges[-1][1] == program.move_lines.max()
+    assert all(a[1] < b[0] for a, b in zip(ranges, ranges[1:]))  # each window's new moves after the last's
+
+
 def test_an_unreachable_rerun_viewer_is_a_one_line_error_before_planning(tmp_path):
     """--rerun-connect to a port nothing listens on: exit 2, one line naming host and port, no
     output written (the SDK retried for 7 s, logged errors and dropped the data, exit 0); a
