@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -171,6 +172,7 @@ def interpolate(program: Path, machine: str, output: str | None, rerun_spawn: bo
         try:
             _check_is_program(program)
             output_suffix(out)
+            started = time.perf_counter()
             planned = stream(program, machine, progress=show, **plan_overrides(**planning))
             opts = planned.options
             meta = {"program": str(program), "position_tolerance_mm": opts.position_tolerance,
@@ -193,9 +195,13 @@ def interpolate(program: Path, machine: str, output: str | None, rerun_spawn: bo
             clear()
     except FircncError as exc:
         _fail(exc)
+    wall = max(time.perf_counter() - started, 1e-9)
     echo_err = out == "-"
-    for line in planned.summary.lines():
+    summary = planned.summary
+    for line in summary.lines():
         click.echo(line, err=echo_err)
+    click.echo(f"time      {wall:.2f} s reading, planning and writing ({summary.samples / wall:,.0f} samples/s, "
+               f"{summary.duration / wall:,.1f} s of motion a second)", err=echo_err)
     if out != "-":
         click.echo(f"output    {out}", err=echo_err)
 

@@ -77,6 +77,26 @@ def test_default_output_beside_program_and_summary(tmp_path):
     np.testing.assert_array_equal(data, csv_columns(interp.trajectory, interp.machine))
 
 
+def test_summary_time_line_agrees_with_the_samples_and_the_cycle(tmp_path):
+    """The time line: the wall time of the run, and samples a second and seconds of motion a
+    second that are the summary's own samples and cycle over it (to the digits printed)."""
+    import re
+
+    result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-o", str(tmp_path / "o.csv")])
+    assert result.exit_code == 0, result.output
+    cycle = re.search(r"^cycle +([\d.]+) s .*?, (\d+) samples at", result.output, re.M)
+    timing = re.search(r"^time +([\d.]+) s reading, planning and writing \(([\d,]+) samples/s, ([\d,.]+) s of "
+                       r"motion a second\)$", result.output, re.M)
+    assert cycle and timing, result.output
+    wall, rate, realtime = float(timing.group(1)), float(timing.group(2).replace(",", "")), \
+        float(timing.group(3).replace(",", ""))
+    assert wall > 0
+    assert abs(rate * wall - int(cycle.group(2))) <= 0.006 * rate + 1  # wall printed to 0.01 s
+    assert abs(realtime * wall - float(cycle.group(1))) <= 0.006 * realtime + 0.05 * wall
+    lines = result.output.splitlines()
+    assert lines[-1].startswith("output") and lines[-2].startswith("time")
+
+
 def test_csv_to_stdout_keeps_summary_off_stdout(tmp_path):
     result = CliRunner().invoke(main, ["interpolate", str(SAMPLES / "paper-table1.nc"), "-o", "-"])
     assert result.exit_code == 0
