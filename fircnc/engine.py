@@ -186,9 +186,11 @@ def branch_lookahead(machine: Machine, buffer: Program, end: int, near: np.ndarr
     stop = min(buffer.move_count, end + BRANCH_LOOKAHEAD_MOVES)
     tail_tip, tail_axis, _ = along_moves(machine, buffer.tip[end:stop + 1], buffer.axis[end:stop + 1])
     tail = tail_tip[1:], tail_axis[1:]
+    tip, axis = buffer.tip[:end + 1], buffer.axis[:end + 1]
+    points = along_moves(machine, tip, axis)
     try:
-        own, _ = joints_along(machine, buffer.tip[:end + 1], buffer.axis[:end + 1], near, after)
-        whole, in_range = joints_along(machine, buffer.tip[:end + 1], buffer.axis[:end + 1], near, after, tail)
+        own, _ = joints_along(machine, tip, axis, near, after, points=points)
+        whole, in_range = joints_along(machine, tip, axis, near, after, tail, points)
     except UnreachableError:
         return None  # the planner names the line
     if not in_range or np.abs(own[-1, rot] - whole[-1, rot]).max() <= HISTORY_JUMP:

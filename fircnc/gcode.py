@@ -648,12 +648,7 @@ class _Block:
 
     def gives(self, letters: tuple[str, ...]) -> bool:
         """Whether the block gives any of the words ``letters``."""
-        return _gives(self.values, letters)
-
-
-def _gives(values: dict[str, tuple[float, str]], letters: tuple[str, ...]) -> bool:
-    """Whether a block's valued words ``values`` give any of ``letters``."""
-    return any(k in values for k in letters)
+        return any(k in self.values for k in letters)
 
 
 def _apply_motion_block(words: list[tuple[str, float, str]], state: _State, out: _Builder, machine: Machine,
@@ -874,14 +869,13 @@ def _dwell(values: dict[str, tuple[float, str]], out: _Builder, counts: Counter,
         counts["dwells before the first move ignored (the trajectory starts with the motion)"] += 1
 
 
-def _block_tool_axis(values: dict[str, tuple[float, str]], state: _State, machine: Machine,
-                     rotary_names: dict[str, int], fail: Callable[[str], FircncError]
-                     ) -> tuple[np.ndarray | None, np.ndarray | None]:
+def _block_tool_axis(block: _Block, state: _State, machine: Machine, rotary_names: dict[str, int],
+                     fail: Callable[[str], FircncError]) -> tuple[np.ndarray | None, np.ndarray | None]:
     """The tool axis at the end of a line (I J K normalised, or the forward kinematics of the
     rotary angles, each checked against its range; else the last one), and the joints (rad, the
     rotary ones set) where the block gives rotary angles, else None. Updates the state's angles."""
-    has_vector = _gives(values, _VECTOR_LETTERS)
-    has_rotary = _gives(values, _ROTARY_LETTERS)
+    values = block.values
+    has_vector, has_rotary = block.gives(_VECTOR_LETTERS), block.gives(_ROTARY_LETTERS)
     if has_vector and has_rotary:
         raise fail("a block must give the tool axis either as I J K or as rotary angles, not both")
     if has_vector and state.frame is not None:
@@ -929,7 +923,7 @@ def _apply_line(block: _Block, state: _State, out: _Builder, machine: Machine, r
     # the rotary joints of the last waypoint, where programmed (the start of a move in angles)
     before = np.array([math.radians(state.rotary[name]) for name in rotary_names]) \
         if block.gives(_ROTARY_LETTERS) and state.rotary_known else None
-    axis, q = _block_tool_axis(values, state, machine, rotary_names, fail)
+    axis, q = _block_tool_axis(block, state, machine, rotary_names, fail)
     has_rotary = q is not None
 
     rapid = state.motion == 0.0

@@ -245,29 +245,39 @@ def along_moves(machine: Machine, tip: np.ndarray, axis: np.ndarray,
 
 
 def joints_along(machine: Machine, tip: np.ndarray, axis: np.ndarray, start: np.ndarray | None = None,
-                 after: np.ndarray | None = None,
-                 lookahead: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, bool]:
+                 after: np.ndarray | None = None, lookahead: tuple[np.ndarray, np.ndarray] | None = None,
+                 points: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, bool]:
     """Joints (M+1, n; mm, rad) at the waypoints of the moves through ``tip`` and ``axis``
     (M+1, 3 each), and whether their path keeps within the ranges: one solution followed along
-    the moves (:func:`along_moves`), chosen within the ranges for the tool path ``lookahead``
-    after them (tips and axes, (L, 3) each; left out where it leaves the rotary axes' reach) too,
-    nearest the joints ``start``, or going on from the joints ``after`` (its pose the first
-    point, a history). Raises :class:`UnreachableError` for a waypoint's tool axis."""
-    tips, axes, at = along_moves(machine, tip, axis)
+    the moves (:func:`along_moves`, or its result ``points`` where already computed), chosen
+    within the ranges for the tool path ``lookahead`` after them too
+    (:func:`solved_with_lookahead`), nearest the joints ``start``, or going on from the joints
+    ``after`` (its pose the first point, a history). Raises :class:`UnreachableError` for a
+    waypoint's tool axis."""
+    tips, axes, at = along_moves(machine, tip, axis) if points is None else points
     history = None
     if after is not None:
         pose_tip, pose_axis = forward_kinematics(machine, np.asarray(after, dtype=float)[None, :])
         tips, axes, at, history = np.vstack([pose_tip, tips]), np.vstack([pose_axis, axes]), at + 1, after[None, :]
+    joints = solved_with_lookahead(machine, tips, axes, lookahead, start=start, history=history)
+    return joints[at], _range_excess(machine, joints) == 0.0
+
+
+def solved_with_lookahead(machine: Machine, tip: np.ndarray, axis: np.ndarray,
+                          lookahead: tuple[np.ndarray, np.ndarray] | None, **options):
+    """:func:`inverse_kinematics` (with ``options``) of the rows ``tip`` and ``axis`` followed by
+    the tool path ``lookahead`` (tips and axes, (L, 3) each), so that the solution is chosen
+    within the ranges for that path too; the rows alone where the path leaves the rotary axes'
+    reach (an :class:`UnreachableError` of the rows themselves is raised). Returns the result on
+    every row solved, the rows' own first."""
     if lookahead is not None:
         try:
-            joints = inverse_kinematics(machine, np.vstack([tips, lookahead[0]]), np.vstack([axes, lookahead[1]]),
-                                        start=start, history=history)
-            return joints[at], bool(machine.past_range(joints).max() <= 1e-9)
+            return inverse_kinematics(machine, np.concatenate([tip, lookahead[0]]),
+                                      np.concatenate([axis, lookahead[1]]), **options)
         except UnreachableError as exc:
-            if exc.index < len(tips):
+            if exc.index < len(tip):
                 raise
-    joints = inverse_kinematics(machine, tips, axes, start=start, history=history)
-    return joints[at], bool(machine.past_range(joints).max() <= 1e-9)
+    return inverse_kinematics(machine, tip, axis, **options)
 
 
 def _free_in_factor_order(machine: Machine, free: np.ndarray) -> np.ndarray:

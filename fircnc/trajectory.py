@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fircnc.fir import FirChain, chain_pulse_fraction
-from fircnc.kinematics import BRIDGE_STENCIL, UnreachableError, forward_kinematics, inverse_kinematics
+from fircnc.kinematics import BRIDGE_STENCIL, forward_kinematics, inverse_kinematics, solved_with_lookahead
 from fircnc.machine import Machine
 from fircnc.rows import true_runs, unit_rows
 
@@ -185,19 +185,9 @@ def sample(plan: Plan, machine: Machine, rate: float, singular_cone: float = 0.0
     """
     t = sample_times(plan.duration, rate, first_tick)
     tip, axis = poses(plan, t)
-    joints = None
-    if lookahead is not None:
-        try:
-            joints, bridged = inverse_kinematics(machine, np.concatenate([tip, lookahead[0]]),
-                                                 np.concatenate([axis, lookahead[1]]), singular_cone=singular_cone,
-                                                 history=history, start=start_joints, return_bridged=True)
-            joints, bridged = joints[:len(t)], bridged[:len(t)]
-        except UnreachableError as exc:
-            if exc.index < len(t):
-                raise
-    if joints is None:
-        joints, bridged = inverse_kinematics(machine, tip, axis, singular_cone=singular_cone, history=history,
-                                             start=start_joints, return_bridged=True)
+    joints, bridged = solved_with_lookahead(machine, tip, axis, lookahead, singular_cone=singular_cone,
+                                            history=history, start=start_joints, return_bridged=True)
+    joints, bridged = joints[:len(t)], bridged[:len(t)]
     if bridged.any():
         tip, axis = tip.copy(), axis.copy()
         tip[bridged], axis[bridged] = forward_kinematics(machine, joints[bridged])
