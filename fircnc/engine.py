@@ -31,8 +31,8 @@ from fircnc.gcode import Program, join_programs, program_slice, with_moves
 from fircnc.kinematics import (BRIDGE_STENCIL, HISTORY_JUMP, UnreachableError, along_moves, bridge_reach,
                                forward_kinematics, inverse_kinematics, joints_along, linear_solve, rotary_solutions)
 from fircnc.machine import Machine
-from fircnc.planner import (FixedPrefix, PlanOptions, RepairExhausted, StuckSeam, WindowPlan, WindowTooLong, plan_window,
-                             programmed_pulses, waypoints_pq, window_cone)
+from fircnc.planner import PlanOptions, WindowPlan, plan_window, programmed_pulses, waypoints_pq, window_cone
+from fircnc.window import FixedPrefix, RepairExhausted, StuckSeam, WindowTooLong
 from fircnc.measure import angle_between
 from fircnc.rows import any_rows, unit_rows
 from fircnc.pole_turns import start_turn

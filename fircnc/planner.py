@@ -6,6 +6,10 @@ Data flow: :class:`~fircnc.gcode.Program` -> waypoints on P and Q -> pulse durat
 the joint limits -> overlapping times at the corners -> :class:`~fircnc.trajectory.Plan`,
 then measured on its servo-rate samples and repaired locally until every sample is within the
 tolerances and the joint limits. Units: mm, s, rad. No I/O.
+
+The window's shared state and how one plan of it is sampled and measured are in
+:mod:`fircnc.window`; the exact-stop feed scaling every blended plan starts from, in
+:mod:`fircnc.exact_stop`.
 """
 
 from __future__ import annotations
@@ -17,39 +21,26 @@ from typing import Callable
 import numpy as np
 
 from fircnc.errors import FircncError
-from fircnc.fir import ONE_FILTER, FirChain, rest_to_rest_widths
+from fircnc.exact_stop import exact_stop_scale, own_filters, with_own_filters
+from fircnc.fir import ONE_FILTER, FirChain
 from fircnc.gcode import Program
 from fircnc import repair
 from fircnc.corners import corner_overlaps
-from fircnc.feed_scaling import (LIMIT_MARGIN, TIME_SCALING_ORDER, box_products, feed_scale_step, move_limit_ratios,
-                                 near_groups, observed_order, rest_to_rest_ratios, rest_to_rest_step,
-                                 sampled_rest_to_rest_ratios, sequence_ratios)
-from fircnc.kinematics import TWO_PI, UnreachableError, jump_from_history, rotary_solutions
+from fircnc.feed_scaling import LIMIT_MARGIN, TIME_SCALING_ORDER, feed_scale_step, move_limit_ratios, observed_order
+from fircnc.kinematics import TWO_PI, rotary_solutions
 from fircnc.machine import MAX_SERVO_RATE, Machine
 from fircnc.pole_turns import TURN_GAIN, pole_turn_costs
-from fircnc.move_peaks import JointPolynomials, joint_polynomials, polynomial_peaks
-from fircnc.measure import limit_ratio_series, path_errors, worst_limit_ratios
+from fircnc.measure import limit_ratio_series
 from fircnc.rows import max_last, max_rows
-from fircnc.trajectory import (Plan, Trajectory, active_range, dilate, first_tick_at, layout, resample, sample,
-                               sample_times)
+from fircnc.trajectory import Plan, Trajectory, active_range, dilate, first_tick_at
+from fircnc.window import (CRAWL_REACH, FeedCollapse, FeedCrawl, FeedUnanswered, FixedPrefix, Measured, RepairExhausted,
+                           StuckSeam, Window, WindowTooLong)
 
 _TINY = 1e-9
 SINGULAR_CONE_SHARE = 0.5  # of the orientation tolerance: the cone where a free axis is bridged
 RANGE_SLACK = 1e-9  # rad or mm: a joint this far past its range end is in it (rounding)
 RANGE_SHRINK = 0.5  # the overlap factor of a blended corner near a sample past a joint's range end
-FEED_STEPS, BISECT_STEPS = 80, 30  # exact-stop feed scaling: steps in all, and those that may speed up
-CLOSE_ENOUGH = 0.97  # a move measured feasible at this share of its limits is not sped up further
-BRACKET_WIDTH = 1.03  # nor one whose scale is known this closely (fastest over vs slowest within)
-EXACT_STOP_AIM = 0.999  # a rest-to-rest move over a limit is slowed to this ratio: finite differences
-# at the servo rate depend on where the ticks fall on the pulses, which shifts with earlier moves' feeds
-SEQUENCE_AIM = 0.995  # the aim of a move once measured over in sequence though within on its own
-STALL_STEP = 1.05  # the largest step of a move whose ratios do not answer its slow-downs
 DWELL_STRETCH = (1.5, 2.25)  # longer turns at rest tried, in turn, where a window does not plan with them
-STALLS_ALONE = 2  # exact-stop steps a move near a singularity measured alone may not answer: then in sequence
-STALLS_OVER = 2.0  # (those steps count where its worst ratio is over this)
-WEAK_FROM = 10  # exact-stop steps after which a move whose ratios answer weakly takes the step they ask for
-LARGEST_STEP = 8.0  # the largest slow-down of one exact-stop step: a few steps reach any feed
-SHAPE_STEPS = 8  # exact-stop steps in which a rest-to-rest move's own filters are chosen again
 OWN_STOP_MARGIN = 1.05  # an exact stop on own filters is planned where its model estimate is this close
 OWN_STOP_GIVE_UP = 4.0  # the own-filter exact stop is given up where a step's plan is this many blends long
 STOP_TRIES = 6  # measurements of that exact stop in sequence, each stretching the moves over a limit
@@ -193,31 +184,6 @@ def programmed_pulses(program: Program, machine: Machine, waypoints: np.ndarray)
 
 
 @dataclass(frozen=True)
-class FixedPrefix:
-    """The committed start of a window (see :mod:`fircnc.engine`).
-
-    Its first L >= 1 moves keep ``pulse`` (L, s), ``scale`` (L) and the corners between them
-    ``overlap`` (L-1, s); corner L-1, to the first new move, is free. ``origin`` is the global
-    start time of the first move (s); samples from ``check_from`` (s) on are the window's own;
-    ``history`` (h, n_joints) holds the joints already emitted at the h ticks just before it;
-    ``delays`` (L, n) s the filters of each committed move (None: the chain's for all);
-    ``lead_tip`` mm and ``lead_axis`` (3 each) the waypoint before the window's first (None at
-    the program's start): a sample's tool tip is measured against the move from it too, as the
-    window before measured it (its nearest point may lie on a move already complete).
-    """
-
-    pulse: np.ndarray
-    overlap: np.ndarray
-    scale: np.ndarray
-    origin: float
-    check_from: float
-    history: np.ndarray
-    delays: np.ndarray | None = None
-    lead_tip: np.ndarray | None = None
-    lead_axis: np.ndarray | None = None
-
-
-@dataclass(frozen=True)
 class WindowPlan:
     """A window's plan (global times), its samples from the first tick it needs, and what it took:
     the measured errors of each sample (mm, rad) and the move ``nearest`` it (window index);
@@ -239,516 +205,6 @@ class WindowPlan:
     dwell: np.ndarray = field(default_factory=lambda: np.empty(0), repr=False)
 
 
-@dataclass(frozen=True)
-class _Window:
-    """What the planning steps of one window share: its program and machine, FIR chain, P/Q
-    waypoints, programmed pulses (s), committed prefix, free-move mask and singular cone (rad).
-
-    ``filter_share`` (K, n): for a move with its own filters (rest to rest, see
-    :func:`~fircnc.fir.rest_to_rest_widths`) their delays per second of its pulse, so that a
-    feed scale stretches the whole motion in time (Eq. 14); NaN rows use the chain ``fir``.
-    Own filters are never shorter than ``min_delay`` s. ``shrinkable``: a plan over the sample
-    budget raises :class:`WindowTooLong` (the engine plans fewer moves). Not ``patient``: a move
-    whose ratio does not answer the exact-stop feed scaling raises :class:`FeedUnanswered`; a
-    move of the mask ``crawl_moves`` it slows over :data:`CRAWL_SCALE` times in a long plan raises
-    :class:`FeedCrawl`. ``lookahead``: the tool path after the window (tips and axes), solved
-    with its samples where the engine found that it changes their choice of solution
-    (:func:`~fircnc.trajectory.sample`; the samples are then never reused from an earlier pass).
-    """
-
-    program: Program
-    machine: Machine
-    options: PlanOptions
-    fir: FirChain
-    way: np.ndarray
-    base_pulse: np.ndarray
-    fixed: FixedPrefix | None
-    free_move: np.ndarray
-    cone: float
-    filter_share: np.ndarray | None = None
-    min_delay: float = 0.0
-    shrinkable: bool = True
-    patient: bool = True
-    crawl_moves: np.ndarray | None = None
-    lookahead: tuple[np.ndarray, np.ndarray] | None = None
-
-    def delays(self, pulse: np.ndarray) -> np.ndarray | None:
-        """(K, n) filter delays (s) of each move at pulses ``pulse`` (s); None: the chain's for all."""
-        committed = None if self.fixed is None else self.fixed.delays
-        if self.filter_share is None and committed is None:
-            return None
-        out = np.tile(np.array(self.fir.delays), (len(pulse), 1))
-        if self.filter_share is not None:
-            own = ~np.isnan(self.filter_share[:, 0])
-            out[own] = np.maximum(self.filter_share[own] * pulse[own, None], self.min_delay)
-        if committed is not None:
-            out[:len(committed)] = committed
-        return out
-
-    def pulses(self, scale: np.ndarray) -> np.ndarray:
-        """Pulse durations (s) at feed scale ``scale``; committed moves keep theirs."""
-        out = self.base_pulse * scale
-        if self.fixed is not None:
-            out[:len(self.fixed.pulse)] = self.fixed.pulse
-        return out
-
-    def total_delay(self, pulse: np.ndarray) -> np.ndarray:
-        """(K) Td of each move (s) at pulses ``pulse`` (s)."""
-        delays = self.delays(pulse)
-        return np.full(len(pulse), self.fir.total_delay) if delays is None else delays.sum(axis=1)
-
-    def make_plan(self, pulse: np.ndarray, overlap: np.ndarray, at: float, previous: Plan | None = None) -> Plan:
-        """The plan of pulses ``pulse`` (s) and overlaps ``overlap`` (s) from time ``at`` (s).
-
-        With ``previous`` (a plan of the same moves), each gap between pulse starts that differs
-        from its gap there grows by under a servo tick (its overlap shrinks by that; an exact
-        stop waits), so the moves after it shift by whole ticks and the samples of the unchanged
-        stretches line up with the previous plan's (:func:`~fircnc.trajectory.resample`)."""
-        program = self.program
-        delays = self.delays(pulse)
-        td = np.full(len(pulse), self.fir.total_delay) if delays is None else delays.sum(axis=1)
-        if delays is not None:  # a blend never starts the next pulse before the earlier one ends
-            overlap = np.minimum(overlap, td[:-1])
-        if previous is not None and len(previous.pulse) == len(pulse) and len(pulse) > 1:
-            rate = self.options.servo_rate
-            change = (pulse[:-1] + td[:-1] - overlap + program.dwell[:-1] - np.diff(previous.start)) * rate
-            overlap = overlap - np.where(np.abs(change) < 1e-6, 0.0, np.ceil(change - 1e-6) - change) / rate
-        return Plan(self.way, at + layout(pulse, overlap, program.dwell, td), pulse, overlap,
-                    self.fir, self.options.tool_offset, program.move_lines, program.feed, delays)
-
-    def path_errors(self, tip: np.ndarray, axis: np.ndarray, first: np.ndarray,
-                    stop: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:func:`~fircnc.measure.path_errors` of samples on the window's path, with the move
-        into its first waypoint from the committed one before it where there is one (the
-        nearest move is then counted as the window's first)."""
-        program, fixed = self.program, self.fixed
-        if fixed is None or fixed.lead_tip is None:
-            return path_errors(tip, axis, program.tip, program.axis, first, stop)
-        tip_err, axis_err, nearest = path_errors(tip, axis, np.vstack([fixed.lead_tip, program.tip]),
-                                                 np.vstack([fixed.lead_axis, program.axis]), first + 1, stop + 1)
-        return tip_err, axis_err, np.maximum(nearest - 1, 0)
-
-    def measure(self, plan: Plan, scale: np.ndarray, tick: int, past: np.ndarray | None, near: np.ndarray | None,
-                previous: "_Measured | None" = None) -> "_Measured":
-        """Sample ``plan`` (:meth:`run`) and measure each sample's tool-tip and tool-axis errors;
-        with ``previous`` (the measured plan it was made from, :meth:`make_plan`), the samples and
-        errors of the unchanged stretches are taken over from it. A plan too slow to sample is
-        refused first (:meth:`guard`), whichever way it is sampled."""
-        reused = None
-        if previous is not None and self.lookahead is None:
-            self.guard(plan, scale)  # (a feed scaled 10^10 x: 44 trillion ticks to resample)
-            try:
-                reused = resample(previous.plan, previous.trajectory, plan, self.machine, self.options.servo_rate,
-                                  self.cone, tick, past, (previous.first, previous.stop))
-            except UnreachableError:
-                reused = None  # the full run names the line
-        if reused is not None:
-            self.continues(reused[0], past)
-        if reused is None:
-            traj = self.run(plan, scale, tick, past, near)
-            first, stop = active_range(plan, traj.t)
-            tip_err, axis_err, nearest = self.path_errors(traj.tip, traj.axis, first, stop)
-            return _Measured(plan, traj, first, stop, tip_err, axis_err, nearest)
-        traj, source = reused
-        first, stop = active_range(plan, traj.t)
-        fresh = source < 0
-        tip_err, axis_err, nearest = (np.empty(len(traj.t)), np.empty(len(traj.t)),
-                                      np.empty(len(traj.t), dtype=previous.nearest.dtype))
-        if fresh.any():
-            tip_err[fresh], axis_err[fresh], nearest[fresh] = self.path_errors(traj.tip[fresh], traj.axis[fresh],
-                                                                               first[fresh], stop[fresh])
-        kept = source[~fresh]
-        tip_err[~fresh], axis_err[~fresh] = previous.tip_err[kept], previous.axis_err[kept]
-        nearest[~fresh] = previous.nearest[kept]
-        return _Measured(plan, traj, first, stop, tip_err, axis_err, nearest)
-
-    def run(self, plan: Plan, scale: np.ndarray, tick: int = 0, past: np.ndarray | None = None,
-            near: np.ndarray | None = None) -> Trajectory:
-        """Sample ``plan`` with inverse kinematics; a plan too slow to sample (:meth:`guard`), or
-        one leaving the rotary axes' reach, is a one-line error naming the program line."""
-        program, rate = self.program, self.options.servo_rate
-        self.guard(plan, scale)
-        try:
-            traj = sample(plan, self.machine, rate, singular_cone=self.cone, first_tick=tick, history=past,
-                          start_joints=near, lookahead=self.lookahead)
-        except UnreachableError as exc:
-            when = sample_times(plan.duration, rate, tick)[exc.index:exc.index + 1]
-            first, _ = active_range(plan, when)
-            line = int(plan.lines[min(int(first[0]), program.move_count - 1)])
-            raise _leaves_reach(exc, program, line) from None
-        self.continues(traj, past)
-        return traj
-
-    def continues(self, traj: Trajectory, past: np.ndarray | None) -> None:
-        """A :class:`StuckSeam` where the joints of ``traj`` jump from the committed ones ``past``:
-        no solution goes on from the last window's within the rotary ranges over this window
-        (:func:`~fircnc.kinematics.jump_from_history`), which no repair of its feeds can mend
-        (the engine plans the last window again, longer, to choose its solution for both)."""
-        jump = jump_from_history(self.machine, traj.joints, past)
-        if jump is None:
-            return
-        column, step = jump
-        joint = self.machine.joints[column]
-        low, high = self.machine.ranges()
-        frozen = 0 if self.fixed is None else len(self.fixed.pulse)
-        within = f"within its range {np.degrees(low[column]):g}..{np.degrees(high[column]):g} deg" \
-            if np.isfinite(low[column]) or np.isfinite(high[column]) else "on its solution"
-        raise StuckSeam(f"joint {joint.name} cannot continue the last planning window's motion {within} (it would "
-                        f"jump {np.degrees(step):.0f} deg; try a larger --window)", self.program.source,
-                        int(self.program.move_lines[min(frozen, self.program.move_count - 1)]))
-
-    def ticks(self, plan: Plan) -> float:
-        """Servo ticks ``plan`` lasts from its first move's start."""
-        return (plan.duration - plan.start[0]) * self.options.servo_rate
-
-    def guard(self, plan: Plan, scale: np.ndarray) -> None:
-        """Before ``plan`` (at feed scale ``scale``) is sampled: over ``window_samples`` ticks a
-        shrinkable window raises :class:`WindowTooLong`; over :data:`HARD_SAMPLE_LIMIT` budgets any
-        window is a one-line error."""
-        program, rate = self.program, self.options.servo_rate
-        budget = self.options.window_samples
-        ticks = self.ticks(plan)
-        frozen = 0 if self.fixed is None else len(self.fixed.pulse)
-        if ticks > budget and self.shrinkable and program.move_count - frozen > 1:
-            fit = int(((plan.end[frozen:] - plan.start[0]) * rate <= budget).sum())
-            raise WindowTooLong(max(fit, 1))  # the engine plans fewer moves at once
-        if ticks > HARD_SAMPLE_LIMIT * budget:
-            slow = int(np.argmax(scale))
-            if scale[slow] > 10.0:  # after a seam the last window, planned again longer, may help
-                raise (StuckSeam if frozen else FeedCollapse)(
-                    f"the joint limits would need the feed cut to {100 / scale[slow]:.2g} % of programmed "
-                    f"(a singularity or a move the machine cannot follow)", program.source, int(plan.lines[slow]))
-            raise FircncError(f"a move lasting {plan.duration - plan.start[0]:.0f} s is too long to sample in one "
-                              f"window (at most {HARD_SAMPLE_LIMIT * budget / rate:.0f} s at {rate:g} Hz: split it)",
-                              program.source, int(plan.lines[-1]))
-
-
-class StuckSeam(FircncError):
-    """The window's motion cannot meet the tolerances and limits where it continues the last
-    window's committed motion (its seam): a larger last window might have ended elsewhere."""
-
-
-class FeedCollapse(FircncError):
-    """The feed scaling slowed a move so far that the window's plan is too long to sample."""
-
-
-class FeedUnanswered(FeedCollapse):
-    """A move of an impatient window (:class:`_Window`) stayed over a limit while the exact-stop
-    feed scaling slowed it :data:`UNANSWERED` times: the window is planned again with its pole
-    turns at rest first, and only then slowed as far as the limits need."""
-
-
-class FeedCrawl(FeedCollapse):
-    """The exact-stop feed scaling slowed a move over :data:`CRAWL_SCALE` times near a waypoint
-    that a try with more pole turns at rest turns on (``_Window.crawl_moves``), in a plan over
-    :data:`CRAWL_TICKS` long: a feed cut that deep there is the slow-down a turn at rest avoids,
-    and each step of it samples a plan that long (a random trunnion-ac program,
-    tests/data/trunnion-ac-pole-run-turn.nc, crawled 60 s to a 772 s move). On the slow-down
-    alone, at 100x 97 of 333 random programs planned longer cycles (up to 1.74x), 4 shorter."""
-
-
-CRAWL_SCALE, CRAWL_REACH = 100.0, 2  # that slow-down, of a move within 2 moves of such a waypoint
-CRAWL_TICKS = 100_000  # in a plan of over this many servo ticks
-
-
-class RepairExhausted(FircncError):
-    """The measured repair did not bring every sample within bounds in ``max_passes`` passes.
-    ``stop_at_corners()``: the window's plan stopping at every new corner instead, where that
-    keeps every bound, else None (see :func:`_plan_window`)."""
-
-    stop_at_corners: Callable[[], "WindowPlan | None"] = staticmethod(lambda: None)
-
-
-class WindowTooLong(Exception):
-    """A window's plan lasts over ``PlanOptions.window_samples`` servo ticks before it is sampled:
-    ``moves`` of its new moves (at least one) end within that many ticks of their first start."""
-
-    def __init__(self, moves: int) -> None:
-        super().__init__(f"window too long to sample; {moves} new moves fit")
-        self.moves = moves
-
-
-UNANSWERED, PLATEAU_FALL = 50.0, 0.01  # a move whose ratio fell under 1 % over a 50x slow-down
-HARD_SAMPLE_LIMIT = 8  # window budgets a window that cannot be made smaller may last; beyond, it is refused
-
-
-@dataclass(frozen=True)
-class _Measured:
-    """A plan, its samples and, per sample, the moves that may be under way ``[first, stop)``,
-    the tool-tip error (mm), tool-axis error (rad) and the nearest move."""
-
-    plan: Plan
-    trajectory: Trajectory
-    first: np.ndarray
-    stop: np.ndarray
-    tip_err: np.ndarray
-    axis_err: np.ndarray
-    nearest: np.ndarray
-
-
-@dataclass(frozen=True)
-class _ExactStop:
-    """Where :func:`_exact_stop_scale` ended: feed ``scale`` (K) and ``window`` (own filter
-    shares), each move's last measured ``ratio`` (K, 3), the joints where it starts and the
-    joint polynomials q(s) of its moves (:mod:`fircnc.move_peaks`)."""
-
-    scale: np.ndarray
-    window: _Window
-    ratio: np.ndarray
-    start_joints: np.ndarray
-    polynomials: JointPolynomials | None = None
-
-    @property
-    def move_time(self) -> np.ndarray:
-        """(K) pulse plus filter delays of each move, s: its share of the exact-stop cycle."""
-        pulse = self.window.pulses(self.scale)
-        return pulse + self.window.total_delay(pulse)
-
-
-def _own_filters(win: _Window, ratio: np.ndarray, pulse: np.ndarray, delays: np.ndarray,
-                 moves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Filter shares (len(moves), n) and pulses (s) of the listed rest-to-rest moves, measured
-    at ``ratio`` (K, 3) with pulses ``pulse`` (K, s) and filters ``delays`` (K, n, s): the
-    shortest box chain of :func:`~fircnc.fir.rest_to_rest_widths` for the limits those ratios
-    imply (the model of :func:`rest_to_rest_step`), its peak tool-tip speed L / w1 within the
-    programmed feed. Curved joint motion answers the model only roughly; chosen again on each
-    measurement, the shape settles where the measured peaks meet the limits."""
-    products = box_products(pulse[moves], delays[moves])
-    goal = EXACT_STOP_AIM * (1.0 - 2 * LIMIT_MARGIN)
-    need = ratio[moves] * products / goal
-    need[:, 0] = np.maximum(need[:, 0], win.base_pulse[moves])  # L / w1 <= F
-    best = rest_to_rest_widths(need[:, 0], need[:, 1], need[:, 2])
-    return best[:, 1:] / best[:, :1], best[:, 0]
-
-
-def _leaves_reach(exc: UnreachableError, program: Program, line: int) -> FircncError:
-    """The one-line error for a smoothed path that leaves the rotary axes' reach at ``line``."""
-    return FircncError(f"the smoothed path leaves the reach of the rotary axes: {exc}", program.source, line)
-
-
-def _closed_form_exact_stop(win: _Window, plan: Plan, poly: JointPolynomials) -> tuple[np.ndarray, np.ndarray] | None:
-    """The first step of :func:`_exact_stop_scale` without sampling the whole exact-stop plan:
-    each move's ratios (K, 3) in closed form on the joint polynomials ``poly`` of its moves
-    (:mod:`fircnc.move_peaks`; those it does not hold for sampled on their own stretch) and the
-    joints where each starts (K, n_joints, mm and rad). None where a move comes near a
-    singularity: a bridged free axis is measured in sequence."""
-    groups, long = near_groups(poly.near, plan, win.options.servo_rate)
-    if long.any():
-        return None
-    ratio = polynomial_peaks(win.machine, poly, plan.pulse, plan.move_delays)
-    start_joints = poly.start_joints.copy()
-    for a, b in groups:  # in sequence, as the bridged free axis runs
-        try:
-            ratio[a:b], start_joints[a:b] = sequence_ratios(plan, a, b, win.machine, win.options.servo_rate,
-                                                            win.cone, poly.start_joints[a])
-        except UnreachableError:
-            return None  # the whole plan's run names the line
-    redo = np.where(~poly.holds & ~dilate(poly.near, 1))[0]
-    if len(redo):
-        try:
-            ratio[redo], _ = sampled_rest_to_rest_ratios(plan, redo, win.machine, win.options.servo_rate, win.cone,
-                                                         poly.start_joints[redo])
-        except UnreachableError as exc:
-            raise _leaves_reach(exc, win.program, int(plan.lines[redo[exc.index]])) from None
-    return ratio, start_joints
-
-
-def _exact_stop_scale(win: _Window, scale: np.ndarray, start_joints: np.ndarray | None,
-                      progress: Callable[[str, int, int], None] | None,
-                      rest_moves: np.ndarray | None = None, resume: _ExactStop | None = None,
-                      max_duration: float = np.inf) -> _ExactStop | None:
-    """Feed scale per move (>= 1) at which each move, from rest to rest, meets the joint limits:
-    Eqs. (14)-(15) iterated on the peaks of the exact-stop plan. The first step takes each
-    move's peaks in closed form (:func:`_closed_form_exact_stop`), or samples the whole plan
-    where a move comes near a singularity; later steps re-measure only the moves they changed
-    (:func:`rest_to_rest_ratios`), then near a singularity the whole plan once more.
-    Each move's scale is bracketed between the fastest known over its limits and the slowest
-    known within them, so a step that overshot is bisected back.
-
-    With ``resume`` (an earlier result: no first whole-plan measurement) the moves
-    ``rest_moves`` (a mask: exact stops on both sides) take their own filters
-    (:func:`_own_filters`, chosen again on each measurement for ``SHAPE_STEPS`` steps), scaled
-    in time with their pulse; one that becomes slower than in ``resume`` goes back to that.
-    """
-    program, machine, fir, free_move = win.program, win.machine, win.fir, win.free_move
-    rate, moves = win.options.servo_rate, program.move_count
-    zero = np.zeros(moves - 1)
-    redo, full = np.arange(moves), True
-    feasible_at, over_at = np.full(moves, np.inf), np.zeros(moves)
-    in_sequence = np.zeros(moves, dtype=bool)
-    last_step, last_worst = np.ones(moves), np.zeros(moves)
-    stalls = np.zeros(moves, dtype=int)
-    plateau_scale, plateau_worst = scale.copy(), np.full(moves, np.inf)  # where each move's ratio last fell
-    singular_since = False  # a stretch measured since the last whole-plan run came near a singularity
-    own = np.zeros(moves, dtype=bool) if rest_moves is None else rest_moves & free_move
-    if own.any() and resume is None:
-        raise ValueError("own filters are chosen from an earlier result (resume)")
-    if resume is not None:
-        scale, full = resume.scale.copy(), False
-        base_time = resume.move_time
-        poly = resume.polynomials
-    else:
-        try:
-            poly = joint_polynomials(machine, win.way[:-1], win.way[1:], win.cone, start_joints)
-        except UnreachableError as exc:
-            raise _leaves_reach(exc, program, int(program.move_lines[exc.index])) from None
-    # joint polynomials along the moves hold for the whole scaling (moves near a singularity are
-    # measured with their group in sequence, see rest_to_rest_ratios)
-    steady = poly
-    for step in range(FEED_STEPS):
-        if progress:
-            progress("feed scaling", step + 1, FEED_STEPS)
-        plan = win.make_plan(win.pulses(scale), zero, 0.0)
-        if plan.duration > max_duration:
-            return None  # slower than what it is meant to beat: not worth sampling
-        win.guard(plan, scale)  # the moves measured alone or in sequence are samples of this plan too
-        closed = _closed_form_exact_stop(win, plan, poly) if step == 0 and resume is None else None
-        if step == 0 and resume is not None:
-            ratio, move_start_joints = resume.ratio.copy(), resume.start_joints
-        elif closed is not None:
-            ratio, move_start_joints = closed
-        elif full:
-            traj = win.run(plan, scale, near=start_joints)
-            singular_since = False
-            first, stop = active_range(plan, traj.t)
-            ratio = move_limit_ratios(worst_limit_ratios(machine, traj.joints, rate), first, stop, moves)
-            # each move's joints where it starts: later passes re-measure only the moves they slowed
-            move_start_joints = traj.joints[np.minimum(np.searchsorted(traj.t, plan.start), len(traj.t) - 1)]
-        else:
-            ratio = ratio.copy()
-            try:
-                ratio[redo], near_singular = rest_to_rest_ratios(plan, redo, machine, rate, win.cone,
-                                                                 move_start_joints[redo], steady)
-                singular_since |= near_singular
-            except UnreachableError as exc:
-                raise _leaves_reach(exc, program, int(plan.lines[redo[exc.index]])) from None
-        # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
-        # moves once found over in sequence (the ticks fell differently on them) aim lower
-        aim = np.where(in_sequence, SEQUENCE_AIM, EXACT_STOP_AIM)
-        delays = plan.move_delays
-        stretched = None if win.filter_share is None else ~np.isnan(win.filter_share[:, 0])
-        alpha = np.where(free_move, rest_to_rest_step(ratio, plan.pulse, delays, aim, 1.001 if step >= 3 else 1.0,
-                                                      time_scaled=stretched), 1.0)
-        worst = ratio.max(axis=1)
-        feasible = worst <= 1.0 - LIMIT_MARGIN
-        # a move still over whose ratio has not fallen while its feed came down UNANSWERED times
-        # (a bridged free axis that turns as it must at any feed) is not the feed's to repair:
-        # sampling the plan at ever lower feeds only costs time (a random trunnion-bc-offset
-        # window sampled 3.7 million ticks a step, 66 s, before its pole turns at rest planned it)
-        fell = (worst <= (1.0 - PLATEAU_FALL) * plateau_worst) | feasible | (scale < plateau_scale)
-        plateau_scale = np.where(fell, scale, plateau_scale)
-        plateau_worst = np.where(fell, worst, plateau_worst)
-        if win.crawl_moves is not None and resume is None and win.ticks(plan) > CRAWL_TICKS:
-            crawling = free_move & win.crawl_moves & (scale > CRAWL_SCALE)
-            if crawling.any():
-                slow = int(np.argmax(np.where(crawling, scale, 0.0)))
-                raise FeedCrawl(f"the joint limits slow the move to {100 / scale[slow]:.2g} % of the programmed "
-                                f"feed", program.source, int(plan.lines[slow]))
-        hopeless = free_move & ~feasible & (scale > UNANSWERED * plateau_scale)
-        if hopeless.any() and not win.patient:
-            slow = int(np.argmax(np.where(hopeless, scale / plateau_scale, 0.0)))
-            raise FeedUnanswered(
-                f"the joint limits are not met by slowing the feed: the move's worst ratio stays "
-                f"x{worst[slow]:.3g} at {100 / scale[slow]:.2g} % of the programmed feed (a singularity "
-                f"or a move the machine cannot follow)", program.source, int(plan.lines[slow]))
-        # a move still over whose ratio did not fall with its last slow-down (a bridged free axis
-        # that holds and ramps whatever the feed, say) takes twice that step (log scale) next
-        measured = np.zeros(moves, dtype=bool)
-        measured[redo] = True
-        answered = (measured | full) & (last_step > 1.0) & ~feasible
-        stalled = answered & (worst >= (1.0 - 1e-4) * last_worst)
-        alpha = np.where(stalled & free_move, np.maximum(alpha, np.minimum(last_step**2, STALL_STEP)), alpha)
-        # one whose ratio still falls less than its slow-down after WEAK_FROM steps (exponent e < 1/2
-        # of the feed): the step that exponent asks for, (r / aim)^(1/e), at most STALL_STEP (a
-        # move of a random mixed-bc program crept by 0.25 % a step and did not converge in 80)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            exponent = np.log(last_worst / worst) / np.log(last_step)
-            weak = answered & ~stalled & (exponent < 0.5) & (step >= WEAK_FROM)
-            step_asked = np.exp(np.log(worst / aim) / np.maximum(exponent, 1e-3))
-        alpha = np.where(weak & free_move, np.maximum(alpha, np.minimum(step_asked, STALL_STEP)), alpha)
-        # one near a singularity measured alone, over twice its limit, whose ratio twice answered its
-        # slow-down weakly or not at all is measured in sequence from here on: alone, its stretch's
-        # ends bridge the free axis as the plan does not (a random trunnion-ac program's move was
-        # slowed 10^6 x for a jerk of its neighbour's bridge); one just over creeps to its limit
-        if not full:
-            stalls += answered & (stalled | (exponent < 0.5)) & (worst > STALLS_OVER)
-            in_sequence |= (stalls >= STALLS_ALONE) & steady.near
-        alpha = np.minimum(alpha, LARGEST_STEP)  # a model far off (a free axis bridged) never asks for hours
-        last_worst = np.where(measured | full, worst, last_worst)
-        # each move's scale is bracketed between the fastest known over its limits and the slowest
-        # known within them; a step that overshot is bisected back up (log scale)
-        if full:  # measured in sequence: that overrides a move measured alone, which is then
-            # measured in sequence from here on (a free axis bridged across its ends, say)
-            in_sequence |= ~feasible & np.isfinite(feasible_at)
-            feasible_at = np.where(feasible, feasible_at, np.inf)
-        feasible_at = np.where(feasible, np.minimum(feasible_at, scale), feasible_at)
-        # a feasible move this close to its limits is done: a faster try would gain little
-        close = feasible & (ratio.max(axis=1) >= CLOSE_ENOUGH)
-        over_at = np.where(feasible & ~close, over_at, np.maximum(over_at, scale))
-        bracketed = np.isfinite(feasible_at) & (over_at > 0) & (over_at < feasible_at)
-        wide = bracketed & (feasible_at > BRACKET_WIDTH * over_at)
-        new = scale * alpha
-        new = np.where(~feasible & np.isfinite(feasible_at), np.minimum(new, feasible_at), new)
-        if step < BISECT_STEPS:
-            new = np.where(wide, np.sqrt(feasible_at * over_at), np.where(bracketed, feasible_at, new))
-        else:  # late steps only slow down, as the plain Eqs. (14)-(15) iteration: it always ends
-            new = scale * alpha
-        new = np.where(free_move, new, scale)
-        if own.any() and win.filter_share is not None:  # a move slower on its own filters goes back
-            trial = win.pulses(new)
-            give_up = own & (trial + win.total_delay(trial) > base_time * (1 + 1e-9))
-            if give_up.any():
-                share = win.filter_share.copy()
-                share[give_up] = np.nan if resume.window.filter_share is None else resume.window.filter_share[give_up]
-                win = replace(win, filter_share=share)
-                new[give_up], ratio[give_up], own = resume.scale[give_up], resume.ratio[give_up], own & ~give_up
-                scale = np.where(give_up, new, scale)  # as measured before: nothing to re-measure
-        changed = np.abs(new - scale) > 1e-12 * scale
-        reshape = own & (measured | full) if step < SHAPE_STEPS else np.zeros(moves, dtype=bool)
-        if reshape.any():  # the rest-to-rest moves take their own filters, chosen on each measurement
-            share = np.full((moves, fir.order), np.nan) if win.filter_share is None else win.filter_share.copy()
-            now = plan.move_delays
-            share[reshape], pulse_own = _own_filters(win, ratio, plan.pulse, now, np.where(reshape)[0])
-            settled = np.zeros(moves, dtype=bool)
-            settled[reshape] = np.abs(pulse_own / plan.pulse[reshape] - 1.0) < 1e-3
-            settled &= np.all(np.abs(share - (now / plan.pulse[:, None])) < 1e-3 * np.abs(share), axis=1)
-            win = replace(win, filter_share=share)
-            new[reshape] = pulse_own / win.base_pulse[reshape]
-            changed = np.abs(new - scale) > 1e-12 * scale
-            changed |= reshape & ~settled
-            feasible_at[reshape], over_at[reshape] = np.inf, 0.0
-        if not changed.any():
-            if full or not singular_since:
-                # stretches clear of singularities sample the plan's own ticks with the same
-                # inverse kinematics as in sequence: only a bridged free axis can differ there
-                break
-            full = True  # converged move by move: measured once more in sequence before it counts
-            continue
-        last_step = np.where(changed & ~reshape, new / scale, 1.0)  # a new shape is not a slow-down
-        scale = new
-        redo = np.where(changed)[0]
-        full = bool(in_sequence[redo].any())
-    else:
-        raise FircncError("feed scaling to the joint limits did not converge", program.source)
-    return _ExactStop(scale, win, ratio, move_start_joints, poly)
-
-
-def _with_own_filters(base: _ExactStop, moves: np.ndarray, start_joints: np.ndarray | None,
-                      progress: Callable[[str, int, int], None] | None, max_duration: float = np.inf) -> _ExactStop:
-    """``base`` with the moves of the mask ``moves`` (exact stops on both sides) on their own
-    filters where that measures faster from rest to rest than ``base`` has them; the others kept.
-    The scaling gives up (``base`` returned) where a step's plan lasts over ``max_duration`` s."""
-    own = _exact_stop_scale(base.window, base.scale, start_joints, progress, moves, resume=base,
-                            max_duration=max_duration)
-    if own is None or own.window.filter_share is None:  # given up, or none took own filters
-        return base
-    slower = moves & (own.move_time >= base.move_time)
-    if not slower.any():
-        return own
-    share = own.window.filter_share.copy()
-    share[slower] = np.nan if base.window.filter_share is None else base.window.filter_share[slower]
-    return _ExactStop(np.where(slower, base.scale, own.scale), replace(own.window, filter_share=share),
-                      np.where(slower[:, None], base.ratio, own.ratio), base.start_joints, base.polynomials)
 
 
 def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed: FixedPrefix | None = None,
@@ -759,7 +215,7 @@ def plan_window(program: Program, machine: Machine, options: PlanOptions, fixed:
 
     The window ends at rest on its last waypoint (the program's end if ``ends_program``). Without ``fixed`` the joint solution starts
     nearest ``start_joints`` (mm, rad). ``lookahead``: the tool path after the window (tips and
-    axes, (M, 3) each), for which its samples choose their solution too (see :class:`_Window`).
+    axes, (M, 3) each), for which its samples choose their solution too (see :class:`Window`).
     Raises FircncError for bad input; with ``shrinkable``,
     :class:`WindowTooLong` where its plan would last over ``options.window_samples`` ticks.
     ``progress(stage, step, of)`` is called once per pass when given.
@@ -858,7 +314,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
                  ends_program: bool, shrinkable: bool, lookahead: tuple[np.ndarray, np.ndarray] | None = None,
                  patient: bool = True, crawl_moves: np.ndarray | None = None) -> WindowPlan:
     """:func:`plan_window` on a program whose pole turns are set (``patient``, ``crawl_moves``:
-    see :class:`_Window`). Where the repair does not converge, :class:`RepairExhausted` carries
+    see :class:`Window`). Where the repair does not converge, :class:`RepairExhausted` carries
     the exact stop at every new corner (``stop_at_corners``)."""
     fir = FirChain(options.fir_delays)
     rate = options.servo_rate
@@ -881,23 +337,23 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
     scale = np.ones(moves)
     if fixed is not None:
         scale[:frozen] = fixed.scale
-    win = _Window(program, machine, options, fir, way, base_pulse, fixed, free_move, cone,
-                  min_delay=max(machine.controller.fir_min_delay, 2.0 / rate), shrinkable=shrinkable,
-                  patient=patient, crawl_moves=crawl_moves, lookahead=lookahead)
+    win = Window(program, machine, options, fir, way, base_pulse, fixed, free_move, cone,
+                 min_delay=max(machine.controller.fir_min_delay, 2.0 / rate), shrinkable=shrinkable,
+                 patient=patient, crawl_moves=crawl_moves, lookahead=lookahead)
     # a move with exact stops on both sides (G61, G9, zero tolerance; the program's start, and
     # its end where this window reaches it) runs on its own filters: nothing blends with it
     stop_before = np.concatenate([[fixed is None], (corner_pos <= 0) | (corner_ori <= 0)])
     stop_after = np.concatenate([(corner_pos <= 0) | (corner_ori <= 0), [ends_program]])
     rest_moves = stop_before & stop_after
     near = start_joints if history is None else history[-1]
-    exact_stop = _exact_stop_scale(win, scale, near, progress)
-    own_filters = options.own_filters and fir.order == 2  # own filters are chosen as two boxes
-    if own_filters and (rest_moves & free_move).any():
-        exact_stop = _with_own_filters(exact_stop, rest_moves & free_move, near, progress)
+    exact_stop = exact_stop_scale(win, scale, near, progress)
+    with_own = options.own_filters and fir.order == 2  # own filters are chosen as two boxes
+    if with_own and (rest_moves & free_move).any():
+        exact_stop = with_own_filters(exact_stop, rest_moves & free_move, near, progress)
     win, scale = exact_stop.window, exact_stop.scale.copy()
     exact_stop_full = win.pulses(scale)
     exact_stop_pulse = exact_stop_full[free_move]
-    exact_stop_scale = scale.copy()
+    exact_stop_feed = scale.copy()
 
     # Corners timed on the scaled feeds, then measured and repaired locally: a sample out of
     # tolerance or over a limit while a corner is blended shortens that corner's overlap (towards
@@ -919,7 +375,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
     limit_shrunk, near_worst, last_factor = np.zeros(moves - 1, dtype=bool), None, np.ones(moves - 1)
     stiff = np.zeros(moves - 1, dtype=bool)
     joint_smooth = repair.joint_smooth_corners(exact_stop.start_joints, machine)
-    def finish(measured: _Measured, scale: np.ndarray) -> WindowPlan:
+    def finish(measured: Measured, scale: np.ndarray) -> WindowPlan:
         """The window's plan of the measurement ``measured`` at feed scale ``scale``."""
         _check_ranges(machine, measured.trajectory, measured.plan, program)
         exact_stop_delay = win.total_delay(exact_stop_full)[free_move]
@@ -994,7 +450,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         # that keeps every bound
         def stop_at_corners() -> WindowPlan | None:
             try:
-                stopped = _measured_exact_stop(run, exact_stop_scale, STOP_TRIES, scale, timed, np.inf)
+                stopped = _measured_exact_stop(run, exact_stop_feed, STOP_TRIES, scale, timed, np.inf)
             except WindowTooLong:
                 return None
             return None if stopped is None else finish(*stopped)
@@ -1011,19 +467,19 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         measured = checked.measured
         # never slower than the exact stop: where the repairs cost more than the blends gain,
         # stop at every new corner (the rest-to-rest feeds were measured feasible), if it measures so
-        stopped_wins = [(win, exact_stop_scale, 1)]
+        stopped_wins = [(win, exact_stop_feed, 1)]
         own_stop = free_move & ((np.arange(moves) < moves - 1) | ends_program)
-        if own_filters and (own_stop & ~rest_moves).any():
+        if with_own and (own_stop & ~rest_moves).any():
             # and with every new move on its own filters, where their model says that may pay
             stopped = win.make_plan(exact_stop_full, np.where(free_corner, 0.0, timed), origin)
-            share, widths = _own_filters(win, exact_stop.ratio, exact_stop_full, stopped.move_delays,
-                                         np.where(own_stop)[0])
+            share, widths = own_filters(win, exact_stop.ratio, exact_stop_full, stopped.move_delays,
+                                        np.where(own_stop)[0])
             estimate = stopped.duration - float((stopped.pulse + stopped.total_delay)[own_stop].sum()) \
                 + float((widths * (1.0 + share.sum(axis=1))).sum())
             if estimate < OWN_STOP_MARGIN * measured.plan.duration:
                 # a heavily slowed move's own filters can overshoot by far: give up beyond a few blends
-                own = _with_own_filters(exact_stop, own_stop, near, progress,
-                                        OWN_STOP_GIVE_UP * measured.plan.duration)
+                own = with_own_filters(exact_stop, own_stop, near, progress,
+                                       OWN_STOP_GIVE_UP * measured.plan.duration)
                 stopped_wins.insert(0, (own.window, own.scale, STOP_TRIES))
         for stop_win, stop_scale, tries in stopped_wins:
             try:
@@ -1062,7 +518,7 @@ class _Checked:
     tolerance ``tolerance_excess`` (> 1: out) and each move's worst velocity, acceleration and
     jerk ratios while under way ``over`` (K, 3)."""
 
-    measured: _Measured
+    measured: Measured
     ratios: np.ndarray
     corner_shrink: np.ndarray
     tolerance_step: np.ndarray
@@ -1094,9 +550,9 @@ class _Blending:
     the window, the corners' tolerances (mm, rad; 0 at an exact stop), the path's tolerances
     at each corner (mm, rad; as programmed, see :func:`~fircnc.repair.tolerance_shrink`) and which corners are
     free, the plan's start ``origin`` (s) and the sampling's first tick, committed joints and
-    start joints (see :meth:`_Window.measure`)."""
+    start joints (see :meth:`Window.measure`)."""
 
-    win: _Window
+    win: Window
     corner_pos: np.ndarray
     corner_ori: np.ndarray
     path_pos: np.ndarray
@@ -1127,7 +583,7 @@ class _Blending:
         return np.where(self.free_corner, timed * shrink, timed)
 
     def measure(self, pulse: np.ndarray, overlap: np.ndarray, scale: np.ndarray,
-                last: _Measured | None = None) -> _Measured:
+                last: Measured | None = None) -> Measured:
         """The plan of pulses ``pulse`` (s) and overlaps ``overlap`` (s) at feed scale ``scale``,
         sampled and measured; where it changes few moves from ``last``, only around them
         (:func:`_few_changes`)."""
@@ -1137,7 +593,7 @@ class _Blending:
         plan = win.make_plan(pulse, overlap, self.origin, None if previous is None else previous.plan)
         return win.measure(plan, scale, self.first_tick, self.history, self.start_joints, previous)
 
-    def check(self, measured: _Measured, sharpest_only: bool = False, feed_allowed: bool = True) -> _Checked:
+    def check(self, measured: Measured, sharpest_only: bool = False, feed_allowed: bool = True) -> _Checked:
         """``measured`` against the tolerances and the joint limits; ``sharpest_only``: a sample
         out of the position tolerance shrinks only the sharpest corners near it; not
         ``feed_allowed``: none is repaired by a lower feed (see :func:`~fircnc.repair.tolerance_shrink`)."""
@@ -1272,7 +728,7 @@ def _gain(plan: Plan, scale: np.ndarray, trial_scale: np.ndarray) -> float:
 
 
 def _measured_exact_stop(run: _Blending, stop_scale: np.ndarray, tries: int, scale: np.ndarray, timed: np.ndarray,
-                         duration: float) -> tuple[_Measured, np.ndarray] | None:
+                         duration: float) -> tuple[Measured, np.ndarray] | None:
     """The exact stop at every free corner on ``run.win`` at feed scale ``stop_scale`` (committed
     moves keep ``scale`` and overlaps ``timed``), measured in sequence: (the measurement, its
     scale) if shorter than ``duration`` (s) and within every bound, else None. Moves over a
@@ -1311,7 +767,7 @@ INCREMENTAL_SHARE = 0.4  # a pass changing at most this share of the moves re-me
 def _few_changes(plan: Plan, pulse: np.ndarray, overlap: np.ndarray, rate: float) -> bool:
     """Whether pulses ``pulse`` and overlaps ``overlap`` (s) change few enough of ``plan``'s moves
     (a new pulse, or a corner's overlap by more than a tick at ``rate`` Hz: the tick a changed
-    gap may have grown by, see :meth:`_Window.make_plan`) to re-measure only around them."""
+    gap may have grown by, see :meth:`Window.make_plan`) to re-measure only around them."""
     if len(plan.pulse) != len(pulse) or len(pulse) < 2:
         return False
     changed = (plan.pulse != pulse) | _moves_of(np.abs(plan.overlap - overlap) > 1.0 / rate)
@@ -1357,7 +813,7 @@ def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Progr
                       program.source, int(plan.lines[move]))
 
 
-def _range_shrink(machine: Machine, measured: _Measured, overlap: np.ndarray) -> tuple[float, np.ndarray]:
+def _range_shrink(machine: Machine, measured: Measured, overlap: np.ndarray) -> tuple[float, np.ndarray]:
     """The farthest any joint of ``measured`` passes its range end (rad or mm; <= 0: none), and
     the factor (K-1, ``RANGE_SHRINK`` or 1) for the overlap of every corner with an overlap in
     ``overlap`` (s, K-1; 0 where stopped or committed) blended at a sample past a range end: a

@@ -165,7 +165,7 @@ def tolerance_shrink(tip_err: np.ndarray, axis_err: np.ndarray, first: np.ndarra
     times the pulses ``pulse`` (s; inf: committed) of the moves under way. On a smooth curve of
     short moves (no corner near the sample turning over ``CURVE_TURN``, most overlapping by the
     whole filter delay: ``overlap_share``, K-1, is each corner's overlap over the delay that
-    bounds it, see :meth:`_Window.make_plan`; a corner under ``STOPPED_SHARE`` of it counts as
+    bounds it, see :meth:`fircnc.window.Window.make_plan`; a corner under ``STOPPED_SHARE`` of it counts as
     stopped, turning nothing) the filters act as a moving average, whose pull-in follows the
     feed squared (0.5 curvature F^2 (T1^2 + T2^2) / 12, see the method notes): there the feed
     is cheap, while shortening dozens of full overlaps turns the pulse train into stops (a

@@ -68,7 +68,8 @@ def test_feed_scaling_slows_no_move_more_than_its_limits_need(tmp_path):
     from fircnc.fir import FirChain
     from fircnc.measure import limit_ratio_series
     from fircnc.feed_scaling import move_limit_ratios
-    from fircnc.planner import BRACKET_WIDTH, PlanOptions, plan_window, programmed_pulses, waypoints_pq
+    from fircnc.exact_stop import BRACKET_WIDTH
+    from fircnc.planner import PlanOptions, plan_window, programmed_pulses, waypoints_pq
     from fircnc.trajectory import Plan, active_range, layout, sample
 
     machine = load_machine("mixed-bc")
@@ -624,16 +625,17 @@ def test_a_plan_too_long_to_sample_is_refused_when_resampled_too(tmp_path):
     numpy for 44 trillion ticks (MemoryError)."""
     from fircnc.errors import FircncError
     from fircnc.fir import FirChain
-    from fircnc.planner import PlanOptions, _Window, programmed_pulses, waypoints_pq, window_cone
+    from fircnc.planner import PlanOptions, programmed_pulses, waypoints_pq, window_cone
+    from fircnc.window import Window
 
     machine = load_machine("trunnion-ac")
     program = parse_program(write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 F1200\nX10\nX10 Y10\nX20 Y10\n"),
                             machine)
     options = PlanOptions.for_machine(machine)
     way = waypoints_pq(program, options.tool_offset)
-    win = _Window(program, machine, options, FirChain(options.fir_delays), way,
-                  programmed_pulses(program, machine, way), None, np.ones(3, dtype=bool),
-                  window_cone(program, options), shrinkable=False)
+    win = Window(program, machine, options, FirChain(options.fir_delays), way,
+                 programmed_pulses(program, machine, way), None, np.ones(3, dtype=bool),
+                 window_cone(program, options), shrinkable=False)
     scale = np.ones(3)
     plan = win.make_plan(win.pulses(scale), np.zeros(2), 0.0)
     first = win.measure(plan, scale, 0, None, None)

@@ -299,16 +299,16 @@ def test_a_feed_that_does_not_answer_is_given_up_for_the_turns_at_rest(monkeypat
     turn at rest, which plans it. The scaling now gives up after a 50x slow-down that the ratio
     does not answer, and that re-plan comes first: no plan sampled in the scaling is over 300,000
     ticks, and every sample is within bounds (brute force)."""
-    import fircnc.planner as planner
+    import fircnc.window as window
 
     longest = []
-    sample = planner._Window.run
+    sample = window.Window.run
 
     def measured_run(self, plan, scale, *args, **kwargs):
         longest.append((plan.duration - plan.start[0]) * self.options.servo_rate)
         return sample(self, plan, scale, *args, **kwargs)
 
-    monkeypatch.setattr(planner._Window, "run", measured_run)
+    monkeypatch.setattr(window.Window, "run", measured_run)
     machine = load_machine("trunnion-bc-offset")
     options = PlanOptions.for_machine(machine, tolerance_mode="contour", window=3)
     program = parse_program(SAMPLES.parent / "tests" / "data" / "trunnion-bc-offset-feed-unanswered.nc", machine)
