@@ -436,6 +436,21 @@ def linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarray
     return by_chunks(lambda rows, tips: _linear_solve(machine, rows, tips), q, np.asarray(tip, dtype=float))
 
 
+def linear_joints(machine: Machine, rotary: np.ndarray, tip: np.ndarray) -> np.ndarray:
+    """All joints (N, n_joints, mm and rad) from the rotary joints ``rotary`` (N, in joint
+    order) and the tool tips ``tip`` (N, 3, mm): :func:`linear_solve` without a whole (N,
+    n_joints) array to fill first (the inverse kinematics keeps only the rotary columns of
+    the labellings it tries)."""
+    rot = np.where(machine.rotary_mask)[0]
+
+    def rows(part: np.ndarray, tips: np.ndarray) -> np.ndarray:
+        q = np.zeros((len(part), len(machine.joints)))
+        q[:, rot] = part
+        return _linear_solve(machine, q, tips)
+
+    return by_chunks(rows, rotary, np.asarray(tip, dtype=float))
+
+
 def _linear_solve(machine: Machine, q: np.ndarray, tip: np.ndarray) -> np.ndarray:
     """:func:`linear_solve` of the rows ``q`` and ``tip``."""
     tool, work = _chains(machine)
@@ -625,8 +640,9 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, approach: _PoleApproa
                           other_branch: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Across each run of samples near a singularity, move the free rotary axis smoothly from
     its motion before the run to its motion after it, and set the other rotary axis to the angle
-    that then comes nearest the wanted tool axis (subproblem 1 on the projection). Returns the
-    joints and the (N) mask of the samples whose joints depend on the run they are in.
+    that then comes nearest the wanted tool axis (subproblem 1 on the projection). ``q`` (N, 2):
+    the rotary joints (rad) in joint order. Returns them bridged and the (N) mask of the samples
+    whose joints depend on the run they are in.
 
     ``free`` (N, 2): samples within ``cone`` rad of a singularity of each factor; there the free
     axis is bridged in time (:func:`_bridge`) whatever the error (at most about twice the cone,
@@ -637,8 +653,8 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, approach: _PoleApproa
     is at most the cone at every sample; else its runs within the next reach are tried, down to
     the cone itself; a bridge whose free axis has a larger third difference over the run than
     the motion it replaces is not kept either (a run with a stop beside the pole on head-bc). Such
-    a run may also end on the other solution (``other_branch``, (N, n)
-    joints, the rotary ones set), continued from there on, where that turns the free axis less:
+    a run may also end on the other solution (``other_branch``, (N, 2)
+    rotary joints), continued from there on, where that turns the free axis less:
     a pass beside the pole nearer than the cone then keeps the free axis nearly still, the other
     tilting through zero. A turn at rest on the pole (the tool axis still within the cone for
     ``BRIDGE_REST`` samples or more), or a stop within ``STOP_NEAR`` cones of it where the free
@@ -650,17 +666,19 @@ def _bridge_singular_runs(machine: Machine, q: np.ndarray, approach: _PoleApproa
     the tool axes with the same ``free``, ``cone`` and ``held``.
     """
     f = _rotary_factor(machine)
+    rot_cols = [int(c) for c in np.where(machine.rotary_mask)[0]]
+    col1, col2 = rot_cols.index(f.col1), rot_cols.index(f.col2)  # the factors' columns of q
     S = BRIDGE_STENCIL
     out = q.copy()
     # the solution followed (the other one after a run that switched) and the other one: the
     # callers' arrays, copied before a switch first changes them
     source, alternative, own = q, other_branch, False
     n = len(q)
-    rot = [f.col1, f.col2]
+    rot = [col1, col2]
     target = approach.target
     depends = free.any(axis=1)
-    for k, (free_col, other_col, u_free, first) in enumerate(((f.col1, f.col2, f.u1, True),
-                                                             (f.col2, f.col1, f.u2, False))):
+    for k, (free_col, other_col, u_free, first) in enumerate(((col1, col2, f.u1, True),
+                                                             (col2, col1, f.u2, False))):
         mask = free[:, k]
         if mask.all():  # nothing to bridge from: the free axis stays as filled; on the first factor's
             # pole the other reaches the wanted axis nearest from it, as a bridge would set it (a
@@ -838,28 +856,27 @@ def inverse_kinematics(machine: Machine, tip: np.ndarray, axis: np.ndarray,
         linear joints (None where neither can)."""
         bridged = np.zeros(len(tip), dtype=bool)
         candidates = []
-        labelled = [np.zeros((len(tip), len(machine.joints))) for _ in range(2)]  # each solution, in range
-        for b, q in enumerate(labelled):
-            q[:, rot] = _shift_into_range(branches[:, b], low[rot], high[rot], ref)
+        # each solution in range: its rotary joints (N, 2) only, until its linear joints are solved
+        labelled = [_shift_into_range(branches[:, b], low[rot], high[rot], ref) for b in range(2)]
         for b in range(2):
             q = labelled[b]
             if singular_cone > 0:
                 q, bridged = _bridge_singular_runs(machine, q, approach, free_order, singular_cone, h,
                                                    labelled[1 - b] if cross else None)
             if h:
-                q[:h, rot] = history[:, rot]
-            rot_excess = _range_excess(machine, q[:, rot], rot)
+                q[:h] = history[:, rot]
+            rot_excess = _range_excess(machine, q, rot)
             # after a history both labels share it: the branch that continues it has no jump
-            jump = float(np.abs(q[h, rot] - q[h - 1, rot]).sum()) if 0 < h < len(q) else 0.0
+            jump = float(np.abs(q[h] - q[h - 1]).sum()) if 0 < h < len(q) else 0.0
             candidates.append(((rot_excess > 0.0, jump > HISTORY_JUMP, rot_excess,
-                                float(np.abs(q[0, rot] - home[rot]).sum()), jump), q, bridged))
+                                float(np.abs(q[0] - home[rot]).sum()), jump), q, bridged))
         del labelled  # (the bridged candidates are new arrays: these need not outlive their linear joints' solve)
         candidates.sort(key=lambda c: c[0])
         best = None
         for rotary_key, q, bridged in candidates:
             if _surely_after(rotary_key, best[2] if best is not None else beat):
                 continue
-            q = linear_solve(machine, q, tip)
+            q = linear_joints(machine, q, tip)
             if h:
                 q[:h] = history
             excess = _range_excess(machine, q)

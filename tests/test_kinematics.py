@@ -380,7 +380,7 @@ def test_chunked_row_wise_work_gives_the_whole_arrays_numbers():
     against the same functions run on single rows (no chunk seam can matter there), the limit
     ratio series against finite differences written out here, over chunk seams with margins."""
     from fircnc import rows
-    from fircnc.kinematics import linear_solve, rotary_solutions
+    from fircnc.kinematics import linear_joints, linear_solve, rotary_solutions
     from fircnc.measure import limit_ratio_series, worst_limit_ratios
 
     machine = load_machine("trunnion-bc-offset")
@@ -400,6 +400,12 @@ def test_chunked_row_wise_work_gives_the_whole_arrays_numbers():
     np.testing.assert_array_equal(rows.by_chunks(lambda a, b: linear_solve(machine, a, b), q, tip, rows=small),
                                   linear_solve(machine, q, tip))
     np.testing.assert_allclose(linear_solve(machine, q, tip), q, atol=1e-9)  # the linear joints back
+    # from the rotary columns alone (what the inverse kinematics keeps of its labellings), the same
+    # numbers as filling the whole array first, over chunk seams too
+    rotary = q[:, machine.rotary_mask]
+    np.testing.assert_array_equal(linear_joints(machine, rotary, tip), linear_solve(machine, q, tip))
+    np.testing.assert_array_equal(rows.by_chunks(lambda a, b: linear_joints(machine, a, b), rotary, tip, rows=small),
+                                  linear_solve(machine, q, tip))
 
     joints = np.cumsum(rng.normal(size=(3 * rows.CACHE_ROWS + 5, 5)), axis=0)
     rate = 1000.0
