@@ -42,6 +42,12 @@ def worst_limit_ratios(machine: Machine, joints: np.ndarray, rate: float) -> np.
     return by_chunks(lambda rows: max_last(_limit_ratios(limits, rows, rate)), joints, margin=3)
 
 
+def leading_limit_ratios(machine: Machine, joints: np.ndarray, rate: float, count: int) -> np.ndarray:
+    """(count, 3, n_joints): the first ``count`` rows of :func:`limit_ratio_series`, from the
+    joints they depend on alone (a difference spans at most the three samples after a row)."""
+    return limit_ratio_series(machine, joints[:count + 3], rate)[:count]
+
+
 def _limit_ratios(limits: np.ndarray, joints: np.ndarray, rate: float) -> np.ndarray:
     """:func:`limit_ratio_series` of ``joints`` with the limit table ``limits`` (n_joints, 3)."""
     n = len(joints)

@@ -30,7 +30,7 @@ from fircnc.feed_scaling import LIMIT_MARGIN, TIME_SCALING_ORDER, feed_scale_ste
 from fircnc.kinematics import TWO_PI, rotary_solutions
 from fircnc.machine import MAX_SERVO_RATE, Machine
 from fircnc.pole_turns import TURN_GAIN, pole_turn_costs
-from fircnc.measure import limit_ratio_series
+from fircnc.measure import leading_limit_ratios, worst_limit_ratios
 from fircnc.rows import max_last, max_rows
 from fircnc.trajectory import Plan, Trajectory, active_range, dilate, first_tick_at
 from fircnc.window import (CRAWL_REACH, FeedCollapse, FeedCrawl, FeedUnanswered, FixedPrefix, Measured, RepairExhausted,
@@ -416,7 +416,7 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
                                                   np.where(free_corner, overlap, 0.0),
                                                   np.where(free_corner, shrink, 0.0), repair_order.min(axis=1), stiff)
         limit_shrink = np.where(free_corner, limit_shrink, 1.0)
-        over = move_limit_ratios(ratios * stuck[:, None, None], first, stop, moves)
+        over = move_limit_ratios(ratios * stuck[:, None], first, stop, moves)
         over[~free_move] = 0.0
         if slowed is not None:  # learn how each slowed move's ratios answered its feed cut
             learn = (slowed[1] > 1.0)[:, None] & (over > 0)
@@ -426,7 +426,11 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
         if checked.settled:
             break
         if fixed is not None and shrink[frozen - 1] == 0.0:
-            _raise_at_a_stuck_seam(ratios, stop <= frozen, program, machine, int(program.move_lines[frozen]))
+            committed = int(np.count_nonzero(stop <= frozen))  # (a first stretch: stop never falls)
+            if ratios[:committed].max(initial=0.0) > 1.0 - LIMIT_MARGIN:  # name the joint from its series
+                series = leading_limit_ratios(machine, measured.trajectory.joints, rate, committed)
+                _raise_at_a_stuck_seam(series, np.ones(committed, dtype=bool), program, machine,
+                                       int(program.move_lines[frozen]))
         if (alpha <= 1.0).all() and (corner_shrink >= 1.0).all() and (limit_shrink >= 1.0).all():
             # out of bounds where only committed moves are under way (a window seam): stop at
             # the seam, after which the committed motion ends as the last window measured it
@@ -511,8 +515,8 @@ def _raise_at_a_stuck_seam(ratios: np.ndarray, committed_only: np.ndarray, progr
 
 @dataclass(frozen=True)
 class _Checked:
-    """A measured plan against the window's bounds: per-sample joint limit ratios ``ratios``
-    (N, 3, n_joints), the overlap factor ``corner_shrink`` (K-1) of the corners blended at a
+    """A measured plan against the window's bounds: per-sample worst joint limit ratios ``ratios``
+    (N, 3: velocity, acceleration, jerk of the worst joint), the overlap factor ``corner_shrink`` (K-1) of the corners blended at a
     sample out of tolerance, the feed step ``tolerance_step`` (K, >= 1) of the moves under way
     at one repaired by a lower feed instead (:func:`~fircnc.repair.tolerance_shrink`), the worst error over its
     tolerance ``tolerance_excess`` (> 1: out) and each move's worst velocity, acceleration and
@@ -598,7 +602,7 @@ class _Blending:
         out of the position tolerance shrinks only the sharpest corners near it; not
         ``feed_allowed``: none is repaired by a lower feed (see :func:`~fircnc.repair.tolerance_shrink`)."""
         moves = self.win.program.move_count
-        ratios = limit_ratio_series(self.win.machine, measured.trajectory.joints, self.win.options.servo_rate)
+        ratios = worst_limit_ratios(self.win.machine, measured.trajectory.joints, self.win.options.servo_rate)
         plan = measured.plan
         shrink, feed_step, excess = repair.tolerance_shrink(
             measured.tip_err, measured.axis_err, measured.first, measured.stop, self.corner_pos, self.corner_ori,

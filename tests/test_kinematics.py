@@ -381,7 +381,7 @@ def test_chunked_row_wise_work_gives_the_whole_arrays_numbers():
     ratio series against finite differences written out here, over chunk seams with margins."""
     from fircnc import rows
     from fircnc.kinematics import linear_joints, linear_solve, rotary_solutions
-    from fircnc.measure import limit_ratio_series, worst_limit_ratios
+    from fircnc.measure import leading_limit_ratios, limit_ratio_series, worst_limit_ratios
 
     machine = load_machine("trunnion-bc-offset")
     rng = np.random.default_rng(11)
@@ -420,6 +420,8 @@ def test_chunked_row_wise_work_gives_the_whole_arrays_numbers():
     expected[2:len(d3) + 2, 2] = np.abs(d3 * rate**3) / limits[:, 2]
     np.testing.assert_array_equal(ratios, expected)  # the seams of its chunks (CACHE_ROWS) included
     np.testing.assert_array_equal(worst_limit_ratios(machine, joints, rate), expected.max(axis=2))
+    for count in (0, 1, 7, rows.CACHE_ROWS + 1, len(joints)):  # the first rows from the joints they need alone
+        np.testing.assert_array_equal(leading_limit_ratios(machine, joints, rate, count), expected[:count])
     assert len(joints) > 3 * rows.CACHE_ROWS
 
 
