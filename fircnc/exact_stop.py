@@ -115,7 +115,7 @@ def exact_stop_scale(win: Window, scale: np.ndarray, start_joints: np.ndarray | 
     in time with their pulse; one that becomes slower than in ``resume`` goes back to that.
     """
     program, machine, fir, free_move = win.program, win.machine, win.fir, win.free_move
-    rate, moves = win.options.servo_rate, program.move_count
+    moves = program.move_count
     zero = np.zeros(moves - 1)
     redo, full = np.arange(moves), True
     feasible_at, over_at = np.full(moves, np.inf), np.zeros(moves)
@@ -152,20 +152,11 @@ def exact_stop_scale(win: Window, scale: np.ndarray, start_joints: np.ndarray | 
         elif closed is not None:
             ratio, move_start_joints = closed
         elif full:
-            traj = win.run(plan, scale, near=start_joints)
+            ratio, move_start_joints = _whole_plan_ratios(win, plan, scale, start_joints)
             singular_since = False
-            first, stop = active_range(plan, traj.t)
-            ratio = move_limit_ratios(worst_limit_ratios(machine, traj.joints, rate), first, stop, moves)
-            # each move's joints where it starts: later passes re-measure only the moves they slowed
-            move_start_joints = traj.joints[np.minimum(np.searchsorted(traj.t, plan.start), len(traj.t) - 1)]
         else:
-            ratio = ratio.copy()
-            try:
-                ratio[redo], near_singular = rest_to_rest_ratios(plan, redo, machine, rate, win.cone,
-                                                                 move_start_joints[redo], steady)
-                singular_since |= near_singular
-            except UnreachableError as exc:
-                raise leaves_reach(exc, program, int(plan.lines[redo[exc.index]])) from None
+            ratio, near_singular = _changed_move_ratios(win, plan, ratio, redo, move_start_joints, steady)
+            singular_since |= near_singular
         # after the first steps, a move still over is slowed by at least 0.1 %: no long tail of tiny steps
         # moves once found over in sequence (the ticks fell differently on them) aim lower
         aim = np.where(in_sequence, SEQUENCE_AIM, EXACT_STOP_AIM)
@@ -182,34 +173,13 @@ def exact_stop_scale(win: Window, scale: np.ndarray, start_joints: np.ndarray | 
         fell = (worst <= (1.0 - PLATEAU_FALL) * plateau_worst) | feasible | (scale < plateau_scale)
         plateau_scale = np.where(fell, scale, plateau_scale)
         plateau_worst = np.where(fell, worst, plateau_worst)
-        if win.crawl_moves is not None and resume is None and win.ticks(plan) > CRAWL_TICKS:
-            crawling = free_move & win.crawl_moves & (scale > CRAWL_SCALE)
-            if crawling.any():
-                slow = int(np.argmax(np.where(crawling, scale, 0.0)))
-                raise FeedCrawl(f"the joint limits slow the move to {100 / scale[slow]:.2g} % of the programmed "
-                                f"feed", program.source, int(plan.lines[slow]))
-        hopeless = free_move & ~feasible & (scale > UNANSWERED * plateau_scale)
-        if hopeless.any() and not win.patient:
-            slow = int(np.argmax(np.where(hopeless, scale / plateau_scale, 0.0)))
-            raise FeedUnanswered(
-                f"the joint limits are not met by slowing the feed: the move's worst ratio stays "
-                f"x{worst[slow]:.3g} at {100 / scale[slow]:.2g} % of the programmed feed (a singularity "
-                f"or a move the machine cannot follow)", program.source, int(plan.lines[slow]))
-        # a move still over whose ratio did not fall with its last slow-down (a bridged free axis
-        # that holds and ramps whatever the feed, say) takes twice that step (log scale) next
+        _refuse_crawl_or_unanswered(win, plan, scale, worst, feasible, plateau_scale, resume is None)
+        # how each move still over its limits answered its last slow-down corrects its next step
         measured = np.zeros(moves, dtype=bool)
         measured[redo] = True
         answered = (measured | full) & (last_step > 1.0) & ~feasible
-        stalled = answered & (worst >= (1.0 - 1e-4) * last_worst)
-        alpha = np.where(stalled & free_move, np.maximum(alpha, np.minimum(last_step**2, STALL_STEP)), alpha)
-        # one whose ratio still falls less than its slow-down after WEAK_FROM steps (exponent e < 1/2
-        # of the feed): the step that exponent asks for, (r / aim)^(1/e), at most STALL_STEP (a
-        # move of a random mixed-bc program crept by 0.25 % a step and did not converge in 80)
-        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            exponent = np.log(last_worst / worst) / np.log(last_step)
-            weak = answered & ~stalled & (exponent < 0.5) & (step >= WEAK_FROM)
-            step_asked = np.exp(np.log(worst / aim) / np.maximum(exponent, 1e-3))
-        alpha = np.where(weak & free_move, np.maximum(alpha, np.minimum(step_asked, STALL_STEP)), alpha)
+        alpha, stalled, exponent = _answered_steps(alpha, worst, aim, last_worst, last_step, answered,
+                                                   step >= WEAK_FROM, free_move)
         # one near a singularity measured alone, over twice its limit, whose ratio twice answered its
         # slow-down weakly or not at all is measured in sequence from here on: alone, its stretch's
         # ends bridge the free axis as the plan does not (a random trunnion-ac program's move was
@@ -224,19 +194,8 @@ def exact_stop_scale(win: Window, scale: np.ndarray, start_joints: np.ndarray | 
         if full:  # measured in sequence: that overrides a move measured alone, which is then
             # measured in sequence from here on (a free axis bridged across its ends, say)
             in_sequence |= ~feasible & np.isfinite(feasible_at)
-            feasible_at = np.where(feasible, feasible_at, np.inf)
-        feasible_at = np.where(feasible, np.minimum(feasible_at, scale), feasible_at)
-        # a feasible move this close to its limits is done: a faster try would gain little
-        close = feasible & (ratio.max(axis=1) >= CLOSE_ENOUGH)
-        over_at = np.where(feasible & ~close, over_at, np.maximum(over_at, scale))
-        bracketed = np.isfinite(feasible_at) & (over_at > 0) & (over_at < feasible_at)
-        wide = bracketed & (feasible_at > BRACKET_WIDTH * over_at)
-        new = scale * alpha
-        new = np.where(~feasible & np.isfinite(feasible_at), np.minimum(new, feasible_at), new)
-        if step < BISECT_STEPS:
-            new = np.where(wide, np.sqrt(feasible_at * over_at), np.where(bracketed, feasible_at, new))
-        else:  # late steps only slow down, as the plain Eqs. (14)-(15) iteration: it always ends
-            new = scale * alpha
+        new, feasible_at, over_at = _bracketed_scale(scale, alpha, ratio, feasible, feasible_at, over_at, full,
+                                                     step < BISECT_STEPS)
         new = np.where(free_move, new, scale)
         if own.any() and win.filter_share is not None:  # a move slower on its own filters goes back
             trial = win.pulses(new)
@@ -275,6 +234,104 @@ def exact_stop_scale(win: Window, scale: np.ndarray, start_joints: np.ndarray | 
     else:
         raise FircncError("feed scaling to the joint limits did not converge", program.source)
     return ExactStop(scale, win, ratio, move_start_joints, poly)
+
+
+def _whole_plan_ratios(win: Window, plan: Plan, scale: np.ndarray,
+                       start_joints: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """Each move's worst ratios (K, 3) on the whole exact-stop ``plan`` sampled in one run (a
+    bridged free axis in sequence, as it will run) from the joints ``start_joints``, and the
+    joints where each move starts (K, n_joints, mm and rad): later steps re-measure only the
+    moves they change, from there."""
+    traj = win.run(plan, scale, near=start_joints)
+    first, stop = active_range(plan, traj.t)
+    rate = win.options.servo_rate
+    ratio = move_limit_ratios(worst_limit_ratios(win.machine, traj.joints, rate), first, stop, win.program.move_count)
+    return ratio, traj.joints[np.minimum(np.searchsorted(traj.t, plan.start), len(traj.t) - 1)]
+
+
+def _changed_move_ratios(win: Window, plan: Plan, ratio: np.ndarray, redo: np.ndarray,
+                         move_start_joints: np.ndarray, steady: JointPolynomials) -> tuple[np.ndarray, bool]:
+    """``ratio`` (K, 3) with the moves ``redo`` measured again on ``plan``
+    (:func:`~fircnc.feed_scaling.rest_to_rest_ratios` on the joint polynomials ``steady``), and
+    whether any of them came near a singularity; a move leaving the reach is a one-line error."""
+    ratio = ratio.copy()
+    try:
+        ratio[redo], near_singular = rest_to_rest_ratios(plan, redo, win.machine, win.options.servo_rate,
+                                                         win.cone, move_start_joints[redo], steady)
+    except UnreachableError as exc:
+        raise leaves_reach(exc, win.program, int(plan.lines[redo[exc.index]])) from None
+    return ratio, near_singular
+
+
+def _refuse_crawl_or_unanswered(win: Window, plan: Plan, scale: np.ndarray, worst: np.ndarray, feasible: np.ndarray,
+                                plateau_scale: np.ndarray, first_scaling: bool) -> None:
+    """Give up the feed scaling of ``plan`` (feed scales ``scale``, worst ratios ``worst`` (K)):
+    :class:`~fircnc.window.FeedCrawl` where a move of ``win.crawl_moves`` is slowed over
+    ``CRAWL_SCALE`` times in a plan over ``CRAWL_TICKS`` long (on the ``first_scaling`` only,
+    not the own-filter one resumed from it); :class:`~fircnc.window.FeedUnanswered` in an
+    impatient window where a move still over its limits (not ``feasible``) was slowed over
+    ``UNANSWERED`` times since its ratio last fell (at ``plateau_scale``)."""
+    program, free_move = win.program, win.free_move
+    if win.crawl_moves is not None and first_scaling and win.ticks(plan) > CRAWL_TICKS:
+        crawling = free_move & win.crawl_moves & (scale > CRAWL_SCALE)
+        if crawling.any():
+            slow = int(np.argmax(np.where(crawling, scale, 0.0)))
+            raise FeedCrawl(f"the joint limits slow the move to {100 / scale[slow]:.2g} % of the programmed "
+                            f"feed", program.source, int(plan.lines[slow]))
+    hopeless = free_move & ~feasible & (scale > UNANSWERED * plateau_scale)
+    if hopeless.any() and not win.patient:
+        slow = int(np.argmax(np.where(hopeless, scale / plateau_scale, 0.0)))
+        raise FeedUnanswered(
+            f"the joint limits are not met by slowing the feed: the move's worst ratio stays "
+            f"x{worst[slow]:.3g} at {100 / scale[slow]:.2g} % of the programmed feed (a singularity "
+            f"or a move the machine cannot follow)", program.source, int(plan.lines[slow]))
+
+
+def _answered_steps(alpha: np.ndarray, worst: np.ndarray, aim: np.ndarray, last_worst: np.ndarray,
+                    last_step: np.ndarray, answered: np.ndarray, late: bool,
+                    free_move: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The steps ``alpha`` (K) of the moves still over their limits after a slow-down by
+    ``last_step`` (the mask ``answered``), corrected by how their worst ratio answered it
+    (``last_worst`` -> ``worst``): one whose ratio did not fall (``stalled``: a bridged free
+    axis that holds and ramps whatever the feed, say) takes twice that step (log scale), at most
+    ``STALL_STEP``; where ``late``, one whose ratio falls less than its slow-down (the exponent
+    e of the feed under 1/2) the step that exponent asks for, (r / aim)^(1/e), at most
+    ``STALL_STEP`` (a move of a random mixed-bc program crept by 0.25 % a step and did not
+    converge in 80). Returns the steps, the stalled mask and the exponents."""
+    stalled = answered & (worst >= (1.0 - 1e-4) * last_worst)
+    alpha = np.where(stalled & free_move, np.maximum(alpha, np.minimum(last_step**2, STALL_STEP)), alpha)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        exponent = np.log(last_worst / worst) / np.log(last_step)
+        weak = answered & ~stalled & (exponent < 0.5) & late
+        step_asked = np.exp(np.log(worst / aim) / np.maximum(exponent, 1e-3))
+    alpha = np.where(weak & free_move, np.maximum(alpha, np.minimum(step_asked, STALL_STEP)), alpha)
+    return alpha, stalled, exponent
+
+
+def _bracketed_scale(scale: np.ndarray, alpha: np.ndarray, ratio: np.ndarray, feasible: np.ndarray,
+                     feasible_at: np.ndarray, over_at: np.ndarray, whole_plan: bool,
+                     may_speed_up: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The next feed scale of each move (K) from its step ``alpha`` at ``scale``, bracketed
+    between the fastest scale known over its limits (``over_at``) and the slowest known within
+    them (``feasible_at``), and both brackets updated with this measurement (its worst ratios
+    ``ratio`` (K, 3), ``feasible`` or not; ``whole_plan``: measured in sequence, which overrides
+    a feasible scale found measured alone). A feasible move within ``CLOSE_ENOUGH`` of its
+    limits is done; a wide bracket is bisected (log scale) while ``may_speed_up``; afterwards
+    steps only slow down, as the plain Eqs. (14)-(15) iteration, which always ends."""
+    if whole_plan:
+        feasible_at = np.where(feasible, feasible_at, np.inf)
+    feasible_at = np.where(feasible, np.minimum(feasible_at, scale), feasible_at)
+    close = feasible & (ratio.max(axis=1) >= CLOSE_ENOUGH)
+    over_at = np.where(feasible & ~close, over_at, np.maximum(over_at, scale))
+    bracketed = np.isfinite(feasible_at) & (over_at > 0) & (over_at < feasible_at)
+    wide = bracketed & (feasible_at > BRACKET_WIDTH * over_at)
+    new = scale * alpha
+    new = np.where(~feasible & np.isfinite(feasible_at), np.minimum(new, feasible_at), new)
+    if may_speed_up:
+        new = np.where(wide, np.sqrt(feasible_at * over_at), np.where(bracketed, feasible_at, new))
+    else:
+        new = scale * alpha
+    return new, feasible_at, over_at
 
 
 def with_own_filters(base: ExactStop, moves: np.ndarray, start_joints: np.ndarray | None,
