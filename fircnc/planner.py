@@ -21,7 +21,7 @@ from typing import Callable
 import numpy as np
 
 from fircnc.errors import FircncError
-from fircnc.exact_stop import exact_stop_scale, own_filters, with_own_filters
+from fircnc.exact_stop import ExactStop, exact_stop_scale, own_filters, with_own_filters
 from fircnc.fir import ONE_FILTER, FirChain
 from fircnc.gcode import Program
 from fircnc import repair
@@ -468,33 +468,45 @@ def _plan_window(program: Program, machine: Machine, options: PlanOptions, fixed
             checked, scale, timed, tries = _speed_up(run, checked, scale, timed, timed_pulse, shrink, over_at,
                                                      repair_order)
             passes += tries
-        measured = checked.measured
         # never slower than the exact stop: where the repairs cost more than the blends gain,
         # stop at every new corner (the rest-to-rest feeds were measured feasible), if it measures so
-        stopped_wins = [(win, exact_stop_feed, 1)]
         own_stop = free_move & ((np.arange(moves) < moves - 1) | ends_program)
-        if with_own and (own_stop & ~rest_moves).any():
-            # and with every new move on its own filters, where their model says that may pay
-            stopped = win.make_plan(exact_stop_full, np.where(free_corner, 0.0, timed), origin)
-            share, widths = own_filters(win, exact_stop.ratio, exact_stop_full, stopped.move_delays,
-                                        np.where(own_stop)[0])
-            estimate = stopped.duration - float((stopped.pulse + stopped.total_delay)[own_stop].sum()) \
-                + float((widths * (1.0 + share.sum(axis=1))).sum())
-            if estimate < OWN_STOP_MARGIN * measured.plan.duration:
-                # a heavily slowed move's own filters can overshoot by far: give up beyond a few blends
-                own = with_own_filters(exact_stop, own_stop, near, progress,
-                                       OWN_STOP_GIVE_UP * measured.plan.duration)
-                stopped_wins.insert(0, (own.window, own.scale, STOP_TRIES))
-        for stop_win, stop_scale, tries in stopped_wins:
-            try:
-                accepted = _measured_exact_stop(replace(run, win=stop_win), stop_scale, tries, scale, timed,
-                                                measured.plan.duration)
-            except WindowTooLong:  # over the sample budget, so slower than the blends measured within it
-                accepted = None
-            if accepted is not None:
-                measured, scale = accepted
-                break
+        measured, scale = _no_slower_than_exact_stops(run, checked.measured, scale, timed, exact_stop,
+                                                      own_stop if with_own else None, rest_moves, near, progress)
     return finish(measured, scale)
+
+
+def _no_slower_than_exact_stops(run: "_Blending", measured: Measured, scale: np.ndarray, timed: np.ndarray,
+                                exact_stop: ExactStop, own_stop: np.ndarray | None, rest_moves: np.ndarray,
+                                near: np.ndarray | None,
+                                progress: Callable[[str, int, int], None] | None) -> tuple[Measured, np.ndarray]:
+    """The blended plan ``measured`` (at feed scale ``scale``, overlaps ``timed`` s) or, where it
+    measures faster within every bound, the exact stop at every new corner on the rest-to-rest
+    feeds of ``exact_stop``; first, where their model says it may pay, with every move of the
+    mask ``own_stop`` (None: own filters off) on its own filters (not only the ``rest_moves``,
+    which have theirs already). Returns the measurement kept and its scale."""
+    win, free_corner = exact_stop.window, run.free_corner
+    exact_stop_full = win.pulses(exact_stop.scale)
+    stopped_wins = [(win, exact_stop.scale, 1)]
+    if own_stop is not None and (own_stop & ~rest_moves).any():
+        stopped = win.make_plan(exact_stop_full, np.where(free_corner, 0.0, timed), run.origin)
+        share, widths = own_filters(win, exact_stop.ratio, exact_stop_full, stopped.move_delays,
+                                    np.where(own_stop)[0])
+        estimate = stopped.duration - float((stopped.pulse + stopped.total_delay)[own_stop].sum()) \
+            + float((widths * (1.0 + share.sum(axis=1))).sum())
+        if estimate < OWN_STOP_MARGIN * measured.plan.duration:
+            # a heavily slowed move's own filters can overshoot by far: give up beyond a few blends
+            own = with_own_filters(exact_stop, own_stop, near, progress, OWN_STOP_GIVE_UP * measured.plan.duration)
+            stopped_wins.insert(0, (own.window, own.scale, STOP_TRIES))
+    for stop_win, stop_scale, tries in stopped_wins:
+        try:
+            accepted = _measured_exact_stop(replace(run, win=stop_win), stop_scale, tries, scale, timed,
+                                            measured.plan.duration)
+        except WindowTooLong:  # over the sample budget, so slower than the blends measured within it
+            accepted = None
+        if accepted is not None:
+            return accepted
+    return measured, scale
 
 
 def _raise_at_a_stuck_seam(ratios: np.ndarray, committed_only: np.ndarray, program: Program, machine: Machine,
