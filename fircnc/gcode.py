@@ -76,7 +76,14 @@ _POSE_LETTERS = _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS  # the words o
 ARC_CHORD_TOLERANCE = 0.001  # mm: an arc becomes chords whose midpoints are this close to it
 FOLD_COUNT = ("moves in rotary angles across the head's fold, where its two solutions meet (WARNING: the "
               "joints follow the tool axis back onto the other solution, not the programmed angles)")
-ARC_RADIUS_TOLERANCE = 0.002  # mm (or 0.1 % of the radius): the end point's distance from the centre
+ARC_RADIUS_TOLERANCE = 0.002  # mm: how far an R arc's end point may lie beyond its diameter
+# a centre-format arc whose end point is off the start's circle is accepted as LinuxCNC accepts it
+# (interp_arc.cc, arc_data_ijk, with its compiled defaults): radii up to T apart, or up to 0.1 % of
+# the radius while at most 100 T, T = 0.02 sqrt(2) mm in G21 and 0.002 sqrt(2) in in G20 (a post
+# rounding to 4 decimals of an inch misses by up to 0.0001 in); it is cut as a spiral between them
+ARC_SPIRAL_TOLERANCE_MM = 0.02 * math.sqrt(2.0)
+ARC_SPIRAL_TOLERANCE_INCH = 0.002 * math.sqrt(2.0)
+ARC_SPIRAL_RELATIVE = 1e-3
 # plane (G17, G18, G19) -> the in-plane axes (first, second: CCW from first to second seen from
 # the normal's positive side), the normal, and the centre-offset letters of the first two
 _ARC_PLANES = {17.0: (0, 1, 2, "I", "J"), 18.0: (2, 0, 1, "K", "I"), 19.0: (1, 2, 0, "J", "K")}
@@ -345,6 +352,16 @@ def _feed_of(state: _State, word: str, fail) -> tuple[float, float]:
     return (math.nan, 60.0 / state.feed) if state.inverse_time else (state.feed, math.nan)
 
 
+def arc_radii_differ(r0: float, r1: float, inch: bool = False) -> bool:
+    """Whether a centre-format arc from a start at radius ``r0`` to an end at ``r1`` (mm) is
+    refused, as LinuxCNC refuses it: the radii more than 100 T apart, or more than T and 0.1 %
+    of the larger radius, T = ``ARC_SPIRAL_TOLERANCE_MM`` mm (``ARC_SPIRAL_TOLERANCE_INCH`` in
+    where the program is in inches)."""
+    tolerance = ARC_SPIRAL_TOLERANCE_INCH * INCH if inch else ARC_SPIRAL_TOLERANCE_MM
+    mismatch = abs(r1 - r0)
+    return mismatch > 100.0 * tolerance or (mismatch > ARC_SPIRAL_RELATIVE * max(r0, r1) and mismatch > tolerance)
+
+
 def arc_points(start: np.ndarray, end: np.ndarray, center: np.ndarray, clockwise: bool, plane: float,
                chord_tolerance: float = ARC_CHORD_TOLERANCE) -> np.ndarray:
     """Chord end points (n, 3, mm) of the arc from ``start`` to ``end`` about ``center`` (its
@@ -424,7 +441,7 @@ def _apply_arc(values: dict[str, tuple[float, str]], state: _State, out: _Builde
         r1 = float(np.hypot(*(end[[a, b]] - center[[a, b]])))
         if r0 < 1e-9:
             raise fail(f"{code}: the centre is the start point")
-        if abs(r1 - r0) > max(ARC_RADIUS_TOLERANCE, 1e-3 * r0):
+        if arc_radii_differ(r0, r1, inch=state.scale == INCH):
             raise fail(f"{code}: the end point is not on the arc (radius {r0:.4f} mm at the start, "
                        f"{r1:.4f} mm at the end)")
     points = _from_plane(state, arc_points(start, end, center, clockwise, state.plane))

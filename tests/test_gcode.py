@@ -376,6 +376,37 @@ G90 G1 X0 Y0 Z0
 """
 
 
+def test_arc_end_points_off_the_circle_are_read_as_linuxcnc_reads_them(tmp_path):
+    """A centre-format arc whose end point misses the start's circle (a post's rounding) is read
+    where LinuxCNC reads it (interp_arc.cc: radii at most T = 0.02 sqrt(2) mm apart in G21,
+    0.002 sqrt(2) in in G20, or at most 0.1 % of the radius while at most 100 T) and cut as a
+    spiral from the start's radius to the end's, ending exactly on the end point; beyond that it
+    is a one-line error naming the line. A G20 arc missing by 0.0025 in (0.0635 mm, a 4-decimal
+    post's rounding twice) reads; the same miss in mm does not."""
+    from fircnc.gcode import arc_radii_differ
+
+    machine = load_machine("trunnion-ac")
+    start = "G1 X0 Y0 Z0 I0 J0 K1 F600\n"
+    accepted = [("G21", "G2 X10.02 Y0 I5 J0", (5.0, 0.0), 5.0, 5.02),  # 0.02 mm <= T, 0.4 % of r
+                ("G21", "G2 X200.09 Y0 I100 J0", (100.0, 0.0), 100.0, 100.09),  # 0.09 mm > T but 0.09 %
+                ("G20", "G2 X0.4025 Y0 I0.2 J0", (5.08, 0.0), 5.08, 5.1435)]  # 0.0635 mm <= 0.0718 mm
+    for units, arc, centre, r0, r1 in accepted:
+        program = parse_program(write_program(tmp_path, f"{units} G90 G94\n{start}{arc}\nM30\n"), machine)
+        points = program.tip[np.where(program.lines == 3)[0]]
+        np.testing.assert_allclose(points[-1][:2], [2 * centre[0] + (r1 - r0), 0.0], atol=1e-12)  # the end exactly
+        radius = np.hypot(points[:, 0] - centre[0], points[:, 1] - centre[1])
+        assert np.all(np.diff(radius) > 0) and radius[-1] == pytest.approx(r1, abs=1e-9)  # a spiral out to it
+    refused = [("G21", "G2 X10.03 Y0 I5 J0"),  # 0.03 mm > T and 0.6 % of r
+               ("G21", "G2 X200.11 Y0 I100 J0"),  # 0.11 mm > T and 0.11 %
+               ("G21", "G2 X10.2235 Y0 I5.08 J0")]  # the G20 arc's 0.0635 mm miss, in mm
+    for units, arc in refused:
+        with pytest.raises(FircncError, match=r":3: G2: the end point is not on the arc"):
+            parse_program(write_program(tmp_path, f"{units} G90 G94\n{start}{arc}\nM30\n"), machine)
+    # the cap of 100 T (2.83 mm in G21) on a large radius, within 0.1 % of it either way
+    assert not arc_radii_differ(5000.0, 5002.8) and arc_radii_differ(5000.0, 5002.9)
+    assert not arc_radii_differ(1.0, 1.0 + 0.028) and arc_radii_differ(1.0, 1.0 + 0.0285)
+
+
 def test_arcs_become_chords_on_the_arc(tmp_path):
     """Chord end points on the circle, chord midpoints within the chord tolerance of it but not
     needlessly close (fewest chords), the sense of G2/G3 seen from the plane's normal (G18: ZX),
