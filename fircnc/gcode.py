@@ -76,7 +76,7 @@ _POSE_LETTERS = _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS  # the words o
 ARC_CHORD_TOLERANCE = 0.001  # mm: an arc becomes chords whose midpoints are this close to it
 FOLD_COUNT = ("moves in rotary angles across the head's fold, where its two solutions meet (WARNING: the "
               "joints follow the tool axis back onto the other solution, not the programmed angles)")
-ARC_RADIUS_TOLERANCE = 0.002  # mm: how far an R arc's end point may lie beyond its diameter
+ARC_RADIUS_TOLERANCE = 0.00127  # mm: how far half an R arc's chord may exceed R (LinuxCNC's 0.00005 in)
 # a centre-format arc whose end point is off the start's circle is accepted as LinuxCNC accepts it
 # (interp_arc.cc, arc_data_ijk, with its compiled defaults): radii up to T apart, or up to 0.1 % of
 # the radius while at most 100 T, T = 0.02 sqrt(2) mm in G21 and 0.002 sqrt(2) in in G20 (a post
@@ -422,7 +422,7 @@ def _apply_arc(values: dict[str, tuple[float, str]], state: _State, out: _Builde
         d = float(np.hypot(*chord))
         if d < 1e-9:
             raise fail(f"{r_text}: an R arc cannot be a full circle: give the centre as {first} {second}")
-        if d > 2 * radius + ARC_RADIUS_TOLERANCE:
+        if d / 2 - radius > ARC_RADIUS_TOLERANCE:
             raise fail(f"{r_text}: radius {radius:g} mm is too small for an end point {d:g} mm away")
         h = math.sqrt(max(radius * radius - d * d / 4, 0.0))
         # the centre left of the chord for G3 with R > 0 (at most half a turn), right for G2

@@ -382,7 +382,8 @@ def test_arc_end_points_off_the_circle_are_read_as_linuxcnc_reads_them(tmp_path)
     0.002 sqrt(2) in in G20, or at most 0.1 % of the radius while at most 100 T) and cut as a
     spiral from the start's radius to the end's, ending exactly on the end point; beyond that it
     is a one-line error naming the line. A G20 arc missing by 0.0025 in (0.0635 mm, a 4-decimal
-    post's rounding twice) reads; the same miss in mm does not."""
+    post's rounding twice) reads; the same miss in mm does not. An R arc reads while half its
+    chord exceeds R by at most LinuxCNC's 0.00005 in (0.00127 mm)."""
     from fircnc.gcode import arc_radii_differ
 
     machine = load_machine("trunnion-ac")
@@ -402,6 +403,10 @@ def test_arc_end_points_off_the_circle_are_read_as_linuxcnc_reads_them(tmp_path)
     for units, arc in refused:
         with pytest.raises(FircncError, match=r":3: G2: the end point is not on the arc"):
             parse_program(write_program(tmp_path, f"{units} G90 G94\n{start}{arc}\nM30\n"), machine)
+    # an R arc: half its chord at most 0.00127 mm (0.00005 in) longer than R, as in LinuxCNC
+    parse_program(write_program(tmp_path, f"G21 G90 G94\n{start}G2 X10.0025 Y0 R5\nM30\n"), machine)
+    with pytest.raises(FircncError, match=r":3: R5: radius 5 mm is too small"):
+        parse_program(write_program(tmp_path, f"G21 G90 G94\n{start}G2 X10.003 Y0 R5\nM30\n"), machine)
     # the cap of 100 T (2.83 mm in G21) on a large radius, within 0.1 % of it either way
     assert not arc_radii_differ(5000.0, 5002.8) and arc_radii_differ(5000.0, 5002.9)
     assert not arc_radii_differ(1.0, 1.0 + 0.028) and arc_radii_differ(1.0, 1.0 + 0.0285)
