@@ -175,6 +175,7 @@ class _State:
     incremental: bool = False
     scale: float = 1.0  # mm per program unit of length
     feed_scale: float = 1.0  # mm per program unit of feed (per minute): Siemens G70 leaves feeds in mm
+    spindle_speed: float | None = None  # rpm, the last S outside a dwell (for a Siemens G4 S)
     absolute_centres: bool = False  # G90.1: arc centres I J K are absolute, not offsets from the start
     inverse_time: bool = False
     feed: float | None = None  # mm/s
@@ -462,6 +463,8 @@ def _end_move(state: _State, tip: np.ndarray, axis: np.ndarray) -> None:
     state.axis = axis
 
 
+SIEMENS_DWELL_COUNT = "dwells given as G4 F (Siemens: F is the time in s there; the feed stays)"
+SIEMENS_TURNS_COUNT = "dwells given as G4 S (Siemens: spindle revolutions at the S programmed before)"
 MS_LIKE_DWELL = 10.0  # s: a dwell this long written as a whole number is likely a Fanuc P in ms
 MS_LIKE_COUNT = ("dwells P of 10 s or more without a decimal point (WARNING: read in s, as LinuxCNC; a Fanuc "
                  "P counts ms)")
@@ -660,6 +663,7 @@ class _Block:
     groups: dict[str, str] = field(default_factory=dict)
     values: dict[str, tuple[float, str]] = field(default_factory=dict)
     swivel: str | None = None
+    spindle: tuple[float, str] | None = None  # its S word (the spindle speed, or a Siemens G4 S's turns)
     g_codes: list[float] = field(default_factory=list)
     m_codes: list[float] = field(default_factory=list)
 
@@ -724,6 +728,8 @@ def _read_block(words: list[tuple[str, float, str]], rotary_names: dict[str, int
             block.m_codes.append(value)
         elif letter in _IGNORED_LETTERS:
             counts[f"{letter} words ignored"] += 1
+            if letter == "S":
+                block.spindle = (value, original)
         elif letter in "XYZIJKABCFPQRE":
             if letter in values:
                 raise fail(f"{original}: {letter} appears twice in the block")
@@ -787,6 +793,11 @@ def _apply_modal_codes(block: _Block, state: _State, counts: Counter, fail: Call
                    f"subprograms expanded")
     if block.m_codes:
         counts["M codes ignored"] += len(block.m_codes)
+    if block.spindle is not None and 4.0 not in block.g_codes:
+        state.spindle_speed = block.spindle[0]
+    if 4.0 in block.g_codes and "F" in values and "P" not in values and "X" not in values:
+        values["P"] = values.pop("F")  # Siemens G4 F2.5: F is the dwell (s) there, the feed stays
+        counts[SIEMENS_DWELL_COUNT] += 1
     if "F" in values:
         f_value, f_text = values.pop("F")
         if f_value <= 0:
@@ -859,7 +870,7 @@ def _apply_pathless(block: _Block, state: _State, out: _Builder, counts: Counter
     if "E" in values:
         raise fail(f"{values['E'][1]}: E belongs with G187")
     if 4.0 in g_codes:
-        _dwell(values, out, counts, fail)
+        _dwell(values, out, counts, fail, block.spindle, state.spindle_speed)
     for letter in ("P", "Q"):
         if letter in values and state.motion not in CYCLES:
             raise fail(f"{values[letter][1]}: {letter} belongs with G4, G64 or a canned cycle")
@@ -869,12 +880,23 @@ def _apply_pathless(block: _Block, state: _State, out: _Builder, counts: Counter
 
 
 def _dwell(values: dict[str, tuple[float, str]], out: _Builder, counts: Counter,
-           fail: Callable[[str], FircncError]) -> None:
-    """G4 P (s; Fanuc/Haas X): a stop of that long where the motion has started."""
+           fail: Callable[[str], FircncError], spindle: tuple[float, str] | None = None,
+           spindle_speed: float | None = None) -> None:
+    """G4 P (s; Fanuc/Haas X, Siemens F: see :func:`_apply_modal_codes`): a stop of that long
+    where the motion has started. ``spindle``: the block's S word, for Siemens G4 S, a dwell of
+    that many spindle revolutions at ``spindle_speed`` (rpm, the S programmed before; refused
+    by name without one)."""
     if "P" not in values and "X" in values and len(values) == 1 + ("F" in values):
         values["P"] = values.pop("X")  # Fanuc and Haas G04 X1.5: X is the dwell in s there
+    if "P" not in values and spindle is not None:
+        turns, text = spindle
+        if not spindle_speed or spindle_speed <= 0:
+            raise fail(f"{text}: G4 S (Siemens: a dwell in spindle revolutions) needs the spindle speed: program "
+                       f"S (rpm) before it, or give the dwell in seconds (G4 F or G4 P)")
+        values["P"] = (turns * 60.0 / spindle_speed, text)
+        counts[SIEMENS_TURNS_COUNT] += 1
     if "P" not in values:
-        raise fail("G4: a dwell needs P (seconds; Fanuc's X seconds also read)")
+        raise fail("G4: a dwell needs P (seconds; Fanuc's X and Siemens' F seconds also read)")
     p_value, p_text = values.pop("P")
     if p_value < 0:
         raise fail(f"{p_text}: the dwell must not be negative")

@@ -171,6 +171,27 @@ def test_fanuc_dwell_in_x_and_a_dwell_before_the_motion(tmp_path, ac):
         parse_program(write_program(tmp_path, "G1 X0 Y0 Z0 F60\nX1\nG4 X1.5 Y2\n"), ac)
 
 
+def test_siemens_dwells_in_seconds_and_in_spindle_revolutions(tmp_path, ac):
+    """Siemens writes the dwell as G4 F (s): read as P, and the modal feed stays the one before
+    (F is the time in that block, not a feed); G4 S is that many spindle revolutions at the S
+    programmed before (refused naming the word where none was). With P given, F is the feed as
+    in RS274NGC."""
+    text = "G71 G90 G94\nG1 X0 Y0 Z0 F600\nX1\nG4 F2.5\nX2\nG4 P0.5 F1200\nX3\n"
+    prog = parse_program(write_program(tmp_path, text), ac)
+    assert prog.dwell.tolist() == [2.5, 0.5, 0.0] and prog.exact_stop.tolist() == [True, True, False]
+    np.testing.assert_allclose(prog.feed, [10.0, 10.0, 20.0])  # mm/s: F600 kept after G4 F2.5, then F1200
+    assert prog.counts["dwells given as G4 F (Siemens: F is the time in s there; the feed stays)"] == 1
+    # G4 S: that many spindle revolutions at the S before it (S8000: 100 turns in 0.75 s); it
+    # leaves the spindle speed as it was (a second G4 S30 is 30 turns at S8000 too)
+    turns = parse_program(write_program(tmp_path, "G71 G90 G94\nS8000 M3\nG1 X0 Y0 Z0 F600\nX1\nG4 S100\nX2\n"
+                                                  "G4 S30\nX3\n"), ac)
+    np.testing.assert_allclose(turns.dwell, [100 * 60 / 8000, 30 * 60 / 8000, 0.0])
+    assert turns.counts["dwells given as G4 S (Siemens: spindle revolutions at the S programmed before)"] == 2
+    with pytest.raises(FircncError, match=r":4: S100: G4 S \(Siemens: a dwell in spindle revolutions\) needs "
+                                          r"the spindle speed"):
+        parse_program(write_program(tmp_path, "G71 G90 G94\nG1 X0 Y0 Z0 F600\nX1\nG4 S100\nX2\n"), ac)
+
+
 def test_stops_and_the_program_end_act_after_their_blocks_motion(tmp_path, ac):
     """RS274NGC executes M0/M1/M2/M30 last in a block: `G1 Y10 M30` moved nowhere (the end came
     first and dropped the move), `G1 Y10 M0` stopped before Y10 instead of at it. Blocks after
