@@ -823,8 +823,8 @@ def _check_ranges(machine: Machine, traj: Trajectory, plan: Plan, program: Progr
     raise FircncError(f"joint {joint.name} leaves its range at t = {traj.t[i]:.3f} s: {value:.4f} {joint.unit} "
                       f"beyond {bound:g} {joint.unit}" + (
                           ": the tool vectors wind it round further than its range, each move the short way "
-                          "(fircnc unwinds it only at a rapid between cuts, turning in place where the tool "
-                          "axis is clear of the singularity; a program in rotary angles follows its own "
+                          "(fircnc unwinds it only at a rapid between cuts, turning in place, tilted off the "
+                          "singularity where the rapid is on it; a program in rotary angles follows its own "
                           "unwinds)" if wound else ""),
                       program.source, int(plan.lines[move]))
 

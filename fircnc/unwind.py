@@ -17,8 +17,12 @@ whose tool axis is clear of the singularity (in a post's order, the top of the r
 a singularity, turning the free axis hardly moves the tool axis, so the planner would not see
 it): rapids with the tip held, laid out as chords along the joint path
 (:func:`~fircnc.rotary_chords.rotary_path`, as for a rapid in rotary angles), back to the same pose.
-Where a block alone spans more than the range, or no rapid between is clear of the singularity,
-the program stays as it is, and the planner names the line where the axis leaves its range.
+Where every rapid of the run is on or beside the singularity (a vertical retract on a B/C head)
+and the turn is of the axis free there, it is taken at the end of the run's first rapid tilted
+off the singularity: the other axis tilts the tool by ``UNWIND_CLEARANCE``, the free axis turns,
+the tilt goes back. Where a block alone spans more than the range, or the turn is of another
+axis with no rapid clear of the singularity, the program stays as it is, and the planner names
+the line where the axis leaves its range.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import numpy as np
 
 from fircnc.gcode import Program, with_moves
 from fircnc.kinematics import (HISTORY_JUMP, TWO_PI, UnreachableError, along_moves, forward_kinematics,
-                               inverse_kinematics, singular_distance, turns_into_range)
+                               inverse_kinematics, singular_distance, singular_tool_axis, turns_into_range)
 from fircnc.machine import Machine
 from fircnc.rotary_chords import RANGE_ROUNDING, ROTARY_RAPID_CHORD_TOLERANCE, rotary_path
 from fircnc.rows import true_runs
@@ -73,7 +77,7 @@ def unwind_at_rapids(program: Program, machine: Machine, start: np.ndarray | Non
         return program, None  # the planner names the line
     if _inside(machine, joints, limited):
         return program, joints[-1]
-    blocks, turn_at = _blocks(program, machine, continuing=start is not None)
+    blocks, turn_at, pole_at = _blocks(program, machine, continuing=start is not None)
     turns = np.zeros((len(blocks), len(joints[0])), dtype=int)
     for c in limited:
         spans = [joints[at_waypoint[first]:at_waypoint[stop] + 1, c] for first, stop in blocks]
@@ -88,10 +92,14 @@ def unwind_at_rapids(program: Program, machine: Machine, start: np.ndarray | Non
     for b, (first, stop) in enumerate(blocks):
         shift[first:] = turns[b] * TWO_PI
         if b and (turns[b] != turns[b - 1]).any():
-            if turn_at[b - 1] is None:
-                return program, joints[-1]  # no rapid there clear of the singularity
-            turning.append((turn_at[b - 1], turns[b] - turns[b - 1]))
-            shift[blocks[b - 1][1]:turn_at[b - 1]] = turns[b - 1] * TWO_PI
+            change = turns[b] - turns[b - 1]
+            at, tilted = turn_at[b - 1], False
+            if at is None:  # no rapid there clear of the singularity: a tilted turn at the retract's top
+                at, tilted = pole_at[b - 1], _free_axis_turns(machine, change)
+                if not tilted:
+                    return program, joints[-1]
+            turning.append((at, change, tilted))
+            shift[blocks[b - 1][1]:at] = turns[b - 1] * TWO_PI
     point_move = np.clip(np.searchsorted(at_waypoint, np.arange(len(joints)), side="right") - 1, 0,
                          program.move_count)
     shifted = joints + shift[point_move]
@@ -162,12 +170,13 @@ def hold_from(program: Program) -> int | None:
 
 
 def _blocks(program: Program, machine: Machine, continuing: bool
-            ) -> tuple[list[tuple[int, int]], list[int | None]]:
+            ) -> tuple[list[tuple[int, int]], list[int | None], list[int]]:
     """The program's blocks of moves [first, stop) between its runs of rapids (moves [a, b)
     between two feed moves, or from the start of a piece ``continuing`` the one before; a run
     ends the block before), and for each run the waypoint where an unwind turns in place: the
     end of its first rapid clear of the singularity by :data:`UNWIND_CLEARANCE` (in a post's
-    order, the retract), None where none is."""
+    order, the retract), None where none is; and the end of its first rapid (where a turn of the
+    free axis on the singularity is tilted off it, :func:`_turned_in_place`)."""
     rapid = program.rapid
     feed = np.flatnonzero(~rapid)
     runs = [(a, b) for a, b in true_runs(rapid)
@@ -175,21 +184,58 @@ def _blocks(program: Program, machine: Machine, continuing: bool
     clear = singular_distance(machine, program.axis) >= UNWIND_CLEARANCE
     turn_at = [next((w for w in range(a + 1, b + 1) if clear[w]), None) for a, b in runs]
     stops = [a for a, _ in runs] + [program.move_count]
-    return list(zip([0] + [b for _, b in runs], stops)), turn_at
+    return list(zip([0] + [b for _, b in runs], stops)), turn_at, [a + 1 for a, _ in runs]
+
+
+def _free_axis_turns(machine: Machine, change: np.ndarray) -> bool:
+    """Whether the whole turns ``change`` (n_joints) are of the axis that turns freely at the
+    singularity alone: a turn that a tilt off the singularity shows in the tool axis."""
+    free = [j.name for j in machine.joints].index(singular_tool_axis(machine)[0])
+    return bool(change[free] != 0 and np.count_nonzero(change) == 1)
+
+
+def _tilted_turn(machine: Machine, after: np.ndarray, turns: np.ndarray, rotary: list[int]) -> list[np.ndarray]:
+    """Joints (rad) along a turn by ``turns`` of the axis that is free at the singularity, ending
+    at the rotary angles ``after`` (of the joints ``rotary``) on or near it: the other rotary
+    axis tilts the tool by :data:`UNWIND_CLEARANCE` further off the singularity (the way that
+    stays in its range), the free axis turns there, the tilt goes back. Turning on the
+    singularity itself would not move the tool axis, so the planner, which follows the tool
+    axis, would not see it."""
+    low, high = machine.ranges()
+    free = [j.name for j in machine.joints].index(singular_tool_axis(machine)[0])
+    tilt = next(c for c in rotary if c != free)
+    k = rotary.index(tilt)
+    before = after - TWO_PI * turns[rotary]
+
+    def away(sign: float) -> float:  # how far off the singularity the tilted tool axis lies
+        q = np.zeros((1, len(machine.joints)))
+        q[0, rotary] = before
+        q[0, tilt] += sign * UNWIND_CLEARANCE
+        inside = low[tilt] - RANGE_ROUNDING <= q[0, tilt] <= high[tilt] + RANGE_ROUNDING
+        return float(singular_distance(machine, forward_kinematics(machine, q)[1])[0]) if inside else -1.0
+
+    sign = max((1.0, -1.0), key=away)
+    tilted_before, tilted_after = before.copy(), after.copy()
+    tilted_before[k] += sign * UNWIND_CLEARANCE
+    tilted_after[k] += sign * UNWIND_CLEARANCE
+    legs = [(before, tilted_before), (tilted_before, tilted_after), (tilted_after, after)]
+    return [q for a, b in legs for q in rotary_path(machine, a, b, rotary, ROTARY_RAPID_CHORD_TOLERANCE)]
 
 
 def _turned_in_place(program: Program, machine: Machine, way: np.ndarray,
-                     turning: list[tuple[int, np.ndarray]]) -> Program:
+                     turning: list[tuple[int, np.ndarray, bool]]) -> Program:
     """``program`` with a turn in place at each waypoint w of ``turning`` by the whole turns
-    given (n_joints each): the tool tip held at w while the rotary joints turn along their joint
-    path to ``way[w]`` (mm, rad; the joints after the turn) from the same pose those turns back,
+    given (n_joints each), tilted off the singularity where flagged (:func:`_tilted_turn`): the
+    tool tip held at w while the rotary joints turn along their joint path to ``way[w]`` (mm,
+    rad; the joints after the turn) from the same pose those turns back,
     as rapids of the line of the move that ends there, laid out as chords
     (:func:`~fircnc.rotary_chords.rotary_path`; ``machine`` with the turning axes' ranges wide, since
     ``way`` is on the branch followed, which need not be the planner's)."""
     rotary = list(np.flatnonzero(machine.rotary_mask))
     inserted = {}
-    for w, turns in turning:
-        ends = np.array(rotary_path(machine, way[w, rotary] - TWO_PI * turns[rotary], way[w, rotary], rotary,
+    for w, turns, tilted in turning:
+        ends = np.array(_tilted_turn(machine, way[w, rotary], turns, rotary) if tilted else
+                        rotary_path(machine, way[w, rotary] - TWO_PI * turns[rotary], way[w, rotary], rotary,
                                     ROTARY_RAPID_CHORD_TOLERANCE))
         axes = forward_kinematics(machine, ends)[1]
         axes[-1] = program.axis[w]  # the same pose, exactly

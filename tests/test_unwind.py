@@ -8,7 +8,6 @@ from click.testing import CliRunner
 from conftest import assert_within_bounds, brute_force_axis_deviation, brute_force_tip_deviation, write_program
 from fircnc.cli import main
 from fircnc.engine import plan_program, prepare_pieces, prepare_program, stream_plan
-from fircnc.errors import FircncError
 from fircnc.gcode import iter_program, parse_program
 from fircnc.machine import load_machine
 from fircnc.planner import PlanOptions
@@ -97,12 +96,33 @@ def test_report_measures_a_log_against_the_unwound_program(tmp_path, head_bc):
     assert report.exit_code == 0, report.output
 
 
-def test_no_unwind_where_the_retract_is_at_the_singularity(tmp_path, head_bc):
-    """With the tool vertical on the retracts (head-bc's pole), turning C in place would not
-    move the tool axis: no unwind, and the range error says where it may be."""
-    text = _passes(retract_axis="I0 J0 K1")
-    program = parse_program(write_program(tmp_path, text), head_bc)
-    assert UNWOUND not in prepare_program(program, head_bc, PlanOptions.for_machine(head_bc)).counts
-    with pytest.raises(FircncError) as raised:
-        plan_program(program, head_bc, PlanOptions.for_machine(head_bc))
-    assert "leaves its range" in str(raised.value) and "only at a rapid between cuts" in str(raised.value)
+def test_a_retract_on_the_singularity_unwinds_tilted_off_it(tmp_path, head_bc):
+    """With the tool vertical on the retracts (head-bc's pole), turning C there would not move
+    the tool axis, which the planner follows (a range error before): the turn tilts B off the
+    pole by UNWIND_CLEARANCE at the top of the retract, turns C there and tilts back, the tip
+    held. Once, as with tilted retracts; C stays in range; every sample within bounds of the
+    program as unwound, the tip within the tolerance of the program as written and the tool
+    axis too while cutting."""
+    from fircnc.kinematics import singular_distance
+    from fircnc.unwind import UNWIND_CLEARANCE
+
+    program = parse_program(write_program(tmp_path, _passes(retract_axis="I0 J0 K1")), head_bc)
+    options = PlanOptions.for_machine(head_bc)
+    prepared = prepare_program(program, head_bc, options)
+    assert prepared.counts[UNWOUND] == 1
+    held = np.flatnonzero(np.all(np.isclose(np.diff(prepared.tip, axis=0), 0.0), axis=1))
+    turn = held[prepared.move_lines[held] == 3 + 74 + 73]  # on the second retract's line, at its top
+    assert len(turn) > 2 and np.allclose(prepared.tip[turn + 1, 2], RETRACT_Z)
+    off_pole = singular_distance(head_bc, prepared.axis[turn + 1])
+    assert off_pole.max() == pytest.approx(UNWIND_CLEARANCE, rel=1e-9)  # tilted, as far as that
+    np.testing.assert_allclose(prepared.axis[turn[-1] + 1], [0.0, 0.0, 1.0], atol=1e-12)  # and back, vertical
+    result = plan_program(program, head_bc, options)
+    traj = result.trajectory
+    c = np.degrees(traj.joints[:, head_bc.index("C")])
+    assert c.min() >= -360.0 - 1e-6 and c.max() <= 360.0 + 1e-6 and c.max() - c.min() > 300.0
+    assert_within_bounds(traj, prepared, head_bc, options)
+    assert brute_force_tip_deviation(traj.tip, program.tip).max() <= options.position_tolerance + 1e-9
+    cutting = traj.tip[:, 2] < RETRACT_Z - 1.0
+    axis_error = brute_force_axis_deviation(traj.tip[cutting], traj.axis[cutting], program.tip, program.axis,
+                                            2.0 * options.position_tolerance)
+    assert axis_error.max() <= options.orientation_tolerance + 1e-6
