@@ -83,10 +83,12 @@ def test_the_unwinds_carry_over_from_piece_to_piece(tmp_path, head_bc):
     assert step.max() <= 1.0 + 1e-6  # no jump anywhere, seams and turns included
 
 
-def test_report_measures_a_log_against_the_unwound_program(tmp_path, head_bc):
+@pytest.mark.parametrize("retract_axis", ["", "I0 J0 K1"])
+def test_report_measures_a_log_against_the_unwound_program(tmp_path, head_bc, retract_axis):
     """``fircnc report --log`` measures the CSV against the program with the planner's unwinds:
-    the turn in place is part of the path, so the log is within bounds (exit 0)."""
-    path = write_program(tmp_path, _passes())
+    the turn in place is part of the path (tilted off the pole where the retract is on it), so
+    the log is within bounds (exit 0)."""
+    path = write_program(tmp_path, _passes(retract_axis=retract_axis))
     runner = CliRunner()
     out = tmp_path / "wind.csv"
     result = runner.invoke(main, ["interpolate", str(path), "-m", "head-bc", "-o", str(out)])
