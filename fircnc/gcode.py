@@ -886,7 +886,7 @@ def _dwell(values: dict[str, tuple[float, str]], out: _Builder, counts: Counter,
     where the motion has started. ``spindle``: the block's S word, for Siemens G4 S, a dwell of
     that many spindle revolutions at ``spindle_speed`` (rpm, the S programmed before; refused
     by name without one)."""
-    if "P" not in values and "X" in values and len(values) == 1 + ("F" in values):
+    if "P" not in values and "X" in values and len(values) == 1:  # (F is taken as the feed before)
         values["P"] = values.pop("X")  # Fanuc and Haas G04 X1.5: X is the dwell in s there
     if "P" not in values and spindle is not None:
         turns, text = spindle

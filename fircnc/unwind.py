@@ -190,7 +190,7 @@ def _blocks(program: Program, machine: Machine, continuing: bool
 def _free_axis_turns(machine: Machine, change: np.ndarray) -> bool:
     """Whether the whole turns ``change`` (n_joints) are of the axis that turns freely at the
     singularity alone: a turn that a tilt off the singularity shows in the tool axis."""
-    free = [j.name for j in machine.joints].index(singular_tool_axis(machine)[0])
+    free = machine.index(singular_tool_axis(machine)[0])
     return bool(change[free] != 0 and np.count_nonzero(change) == 1)
 
 
@@ -202,7 +202,7 @@ def _tilted_turn(machine: Machine, after: np.ndarray, turns: np.ndarray, rotary:
     singularity itself would not move the tool axis, so the planner, which follows the tool
     axis, would not see it."""
     low, high = machine.ranges()
-    free = [j.name for j in machine.joints].index(singular_tool_axis(machine)[0])
+    free = machine.index(singular_tool_axis(machine)[0])
     tilt = next(c for c in rotary if c != free)
     k = rotary.index(tilt)
     before = after - TWO_PI * turns[rotary]
