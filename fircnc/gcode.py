@@ -22,7 +22,7 @@ from fircnc.gcode_words import read_lines, siemens_mode, strip_comments, tokeniz
 from fircnc.kinematics import crosses_fold, forward_kinematics
 from fircnc.work_planes import CYCLES, about_axis, cycle_steps, euler_zxz, in_plane_rotation, rotation_about_point
 from fircnc.machine import Machine
-from fircnc.rotary_chords import ROTARY_CHORD_TOLERANCE, ROTARY_RAPID_CHORD_TOLERANCE, rotary_path
+from fircnc.rotary_chords import ROTARY_CHORD_TOLERANCE, ROTARY_RAPID_CHORD_TOLERANCE, rotary_chords
 
 INCH = 25.4
 
@@ -987,8 +987,8 @@ def _apply_line(block: _Block, state: _State, out: _Builder, machine: Machine, r
     feed, duration = (math.nan, math.nan) if rapid else _feed_of(state, values[moved[0]][1], fail)
     if before is not None and out.tip:  # (the first point has no move to it)
         rot = list(rotary_names.values())
-        joints = rotary_path(machine, before, q[rot], rot,
-                             ROTARY_RAPID_CHORD_TOLERANCE if rapid else ROTARY_CHORD_TOLERANCE)
+        shares, joints = rotary_chords(machine, before, q[rot], rot,
+                                       ROTARY_RAPID_CHORD_TOLERANCE if rapid else ROTARY_CHORD_TOLERANCE)
         if len(joints) > 1:
             counts["moves in rotary angles as chords along the joint path"] += 1
         start = np.zeros(len(machine.joints))
@@ -996,15 +996,17 @@ def _apply_line(block: _Block, state: _State, out: _Builder, machine: Machine, r
         if crosses_fold(machine, start, q):
             counts[FOLD_COUNT] += 1
     else:
-        joints = [q]
-    # the chords' axes from their joints; the block's own end point and axis, exactly, for the last
+        shares, joints = np.ones(1), [q]
+    # the chords' axes from their joints; the block's own end point and axis, exactly, for the last;
+    # each chord's tip and time its share of the move (the tip runs on its line as the joints turn)
     chord_axes = forward_kinematics(machine, np.array(joints[:-1]))[1] if len(joints) > 1 else []
+    times = duration * np.diff(np.concatenate([[0.0], shares]))
     added = False
     for k, chord_joints in enumerate(joints, start=1):
         last = k == len(joints)
-        chord_tip = tip if last else state.tip + (k / len(joints)) * (tip - state.tip)
+        chord_tip = tip if last else state.tip + shares[k - 1] * (tip - state.tip)
         chord_axis = axis if last else chord_axes[k - 1]
-        added |= out.add(chord_tip, chord_axis, line, feed, duration / len(joints), rapid, state, chord_joints)
+        added |= out.add(chord_tip, chord_axis, line, feed, float(times[k - 1]), rapid, state, chord_joints)
     if added:
         counts["blocks with motion"] += 1
         if 9.0 in g_codes:  # G9: this move ends in an exact stop

@@ -13,10 +13,10 @@ from typing import Callable
 
 import numpy as np
 
-from fircnc.kinematics import forward_kinematics, rotary_solutions, wrap_angle
+from fircnc.kinematics import forward_kinematics, rotary_solutions, singular_tool_axis, wrap_angle
 from fircnc.machine import Machine
 from fircnc.measure import angle_between
-from fircnc.rows import row_norm
+from fircnc.rows import cross_rows, row_norm
 from fircnc.search import furthest
 
 ROTARY_CHORD_TOLERANCE = 3e-4  # rad: a move in rotary angles becomes chords whose tool axes are this
@@ -30,6 +30,12 @@ ROTARY_CHORDS_MAX = 4096
 
 def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary: list[int],
                 tolerance: float = ROTARY_CHORD_TOLERANCE) -> list[np.ndarray]:
+    """:func:`rotary_chords`' chord ends alone (joints, n_joints each; rad)."""
+    return rotary_chords(machine, before, after, rotary, tolerance)[1]
+
+
+def rotary_chords(machine: Machine, before: np.ndarray, after: np.ndarray, rotary: list[int],
+                  tolerance: float = ROTARY_CHORD_TOLERANCE) -> tuple[np.ndarray, list[np.ndarray]]:
     """Joints (n_joints each; rad, linear joints 0) at the ends of the fewest equal chords (in
     the joint-space parameter) of a move from the rotary angles ``before`` to ``after`` (rad, of
     the joints ``rotary``) whose tool axes, interpolated along each chord's great circle, stay
@@ -42,7 +48,10 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
     near the great circle between its ends (CAM moves of a degree or two; a turn of the free
     axis on a singularity, which keeps the tool vector) one chord: the move as given. Where a
     limited axis runs near a range end, the chords are kept inside the range
-    (:func:`_chords_inside_range`)."""
+    (:func:`_chords_inside_range`). Where the joint path passes through a singularity, one chord
+    ends there and those beside it are halved towards it (:func:`_refined_at_pole`). Returns each
+    chord end's share of the move's joint-space parameter (n, increasing to 1) and the joints at
+    the chord ends (n, n_joints each)."""
     low, high = machine.ranges()
     endless = ~np.isfinite(low[rotary])
     turn = np.where(endless, wrap_angle(after - before), after - before)
@@ -70,14 +79,67 @@ def rotary_path(machine: Machine, before: np.ndarray, after: np.ndarray, rotary:
     if not near_great_circle and deviation(1) > tolerance:  # one past the most chords that are too few
         most = furthest(lambda k: (deviation(k) > tolerance, None), ROTARY_CHORDS_MAX, None)[0]
         n = min(most + 1, ROTARY_CHORDS_MAX)
-    ends = joints_at(np.arange(n + 1) / n)
-    ends[0, rotary], ends[-1, rotary] = before, after  # as programmed (an endless axis not wrapped)
+    share = np.arange(n + 1) / n
     limited = np.isfinite(low[rotary]) | np.isfinite(high[rotary])
     margin = RANGE_MARGIN_CHORDS * tolerance
     room = np.minimum(np.minimum(before, after) - low[rotary], high[rotary] - np.maximum(before, after))
-    if (limited & (room < margin)).any():  # an axis at the end of its range: keep the chords inside it
+    at_range_end = bool((limited & (room < margin)).any())
+    if n > 1 and not at_range_end:  # (the range's chords are moved from equal shares: kept apart)
+        share = _refined_at_pole(machine, joints_at, share, rotary, turn)
+    ends = joints_at(share)
+    ends[0, rotary], ends[-1, rotary] = before, after  # as programmed (an endless axis not wrapped)
+    if at_range_end:  # an axis at the end of its range: keep the chords inside it
         ends = _chords_inside_range(machine, joints_at, ends, rotary, tolerance)
-    return list(ends[1:])
+        share = np.arange(len(ends)) / (len(ends) - 1)
+    return share[1:], list(ends[1:])
+
+
+POLE_KINK = math.radians(2.0)  # rad: the most the free axis turns on a chord beside a singularity it
+# passes through (a B/C head's B through 0 with C turning: the chords' great circles meet the pole
+# on two meridians, so the free axis must turn between them while the tool axis is on the pole;
+# chords of 7.5 deg of C there planned a rapid in 4.24 s, refined to 2 deg 2.68 s, to 0.5 deg 3.01 s)
+POLE_CROSSING = 1e-9  # rad: a joint path whose tool axis comes this near the singular one passes through it
+POLE_POINTS = 1025  # points of the joint path searched for the crossing, before closing in on it
+POLE_END = 1e-6  # of the move: a crossing this near either end is that end's (the start turn, a pole turn)
+
+
+def _refined_at_pole(machine: Machine, joints_at: Callable[[np.ndarray], np.ndarray], share: np.ndarray,
+                     rotary: list[int], turn: np.ndarray) -> np.ndarray:
+    """Chord-end shares ``share`` (n + 1, 0 to 1) of a joint path (``joints_at``, turning the
+    rotary joints ``rotary`` by ``turn`` rad) with one end where the path's tool axis passes
+    through the singularity (within :data:`POLE_CROSSING`, strictly inside the move) and the
+    chords beside it halved towards it until the free axis turns by at most :data:`POLE_KINK`
+    on each: the planner follows great circles, which meet the pole on meridians, so the free
+    axis turns between the two meridians on the pole (the inverse kinematics bridges it), by
+    what it turns on the chords beside it. Unchanged where the path passes no singularity."""
+    free_name, pole = singular_tool_axis(machine)
+    free = rotary.index(machine.index(free_name)) if machine.index(free_name) in rotary else None
+    if free is None or abs(turn[free]) <= POLE_KINK * (share[1] - share[0]):
+        return share
+
+    def distance(s: np.ndarray) -> np.ndarray:  # the sine of the angle to the pole, either way
+        return row_norm(cross_rows(forward_kinematics(machine, joints_at(s))[1], np.broadcast_to(pole, (len(s), 3))))
+
+    grid = np.linspace(0.0, 1.0, POLE_POINTS)
+    near = distance(grid)
+    i = int(np.argmin(near[1:-1])) + 1
+    lo, hi = grid[i - 1], grid[i + 1]
+    for _ in range(100):  # ternary search on the minimum between the grid's neighbours
+        third = (hi - lo) / 3.0
+        left, right = distance(np.array([lo + third, hi - third]))
+        lo, hi = (lo, hi - third) if left < right else (lo + third, hi)
+    crossing = 0.5 * (lo + hi)
+    if float(distance(np.array([crossing]))[0]) > POLE_CROSSING or not POLE_END < crossing < 1.0 - POLE_END:
+        return share
+    step = share[1] - share[0]
+    extra = [crossing]
+    while abs(turn[free]) * step > POLE_KINK:
+        step /= 2.0
+        extra += [crossing - step, crossing + step]
+    extra = np.array(extra)
+    out = np.unique(np.concatenate([share, extra[(extra > 0.0) & (extra < 1.0)]]))
+    keep = np.concatenate([[True], np.diff(out) > 1e-9])  # (a programmed end within rounding of another)
+    return out[keep]
 
 
 RANGE_MARGIN_CHORDS = 10  # a limited axis within this many chord tolerances of a range end is checked along the chords

@@ -117,3 +117,27 @@ def test_the_posted_benchmark_programs_read_on_their_machines_as_drawn(tmp_path)
         program = parse_program(path, machine)
         assert program.move_count >= 20
         assert program.rapid.any() and (~program.rapid).any()
+
+
+def test_the_rapids_bound_is_the_time_optimal_rest_to_rest_time():
+    """benchmarks/rapids.py's bound per joint, the double-S rest-to-rest time, against Ruckig's
+    time-optimal one-joint trajectory (with and without a cruise, a ramp without reaching the
+    acceleration limit); and subadditive in the distance (what makes it a bound over a reversal)."""
+    ruckig = pytest.importorskip("ruckig")
+    spec = importlib.util.spec_from_file_location("rapids", ROOT / "benchmarks" / "rapids.py")
+    rapids = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rapids)
+    for distance, v, a, j in [(360.0, 180.0, 1500.0, 30000.0), (5.0, 180.0, 1500.0, 30000.0),
+                              (0.01, 180.0, 1500.0, 30000.0), (100.0, 30.0, 500.0, 10000.0), (2.0, 200.0, 3000.0, 1000.0)]:
+        otg = ruckig.Ruckig(1)
+        inp = ruckig.InputParameter(1)
+        inp.current_position, inp.target_position = [0.0], [distance]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [j]
+        out = ruckig.Trajectory(1)
+        assert otg.calculate(inp, out) == ruckig.Result.Working
+        assert rapids.double_s_time(distance, v, a, j) == pytest.approx(out.duration, rel=1e-6)
+    d = np.linspace(0.0, 100.0, 201)
+    t = np.array([rapids.double_s_time(x, 180.0, 1500.0, 30000.0) for x in d])
+    pieces = t[:, None] + t[None, :]  # f(a) + f(b) against f(a + b), for every a + b on the grid
+    whole = np.array([[t[i + k] if i + k < len(d) else np.inf for k in range(len(d))] for i in range(len(d))])
+    assert (pieces >= np.where(np.isfinite(whole), whole, -np.inf) - 1e-12).all() and (np.diff(t) > 0).all()

@@ -665,6 +665,42 @@ def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
     assert np.isclose((azimuth[1] - azimuth[0]) % 360, 2.0) or np.isclose((azimuth[0] - azimuth[1]) % 360, 2.0)
 
 
+@pytest.mark.parametrize("end", ["G0 B-30 C-90", "G0 B-25 C-90", "G1 X50 B-30 C-90 F3000"])
+def test_a_move_in_rotary_angles_through_the_pole_ends_a_chord_on_it(tmp_path, end):
+    """A B/C head's move from B30 to B-30 (or -25) with C turning passes the tool axis through the
+    pole: one chord ends on it (the planner's great circles meet the pole on meridians) and the
+    chords beside it turn C by at most POLE_KINK, so the turn of C between the meridians, taken
+    while the tool axis stands on the pole, is small; the tips run on their line at each chord's
+    share of the joint path (the joints turning together linearly); the plan keeps every bound
+    (brute force). Fails where the equal chords are kept (C turns 7.5 deg on each, 2.4 on a G1's)."""
+    from conftest import assert_within_bounds
+    from fircnc.kinematics import forward_kinematics
+    from fircnc.pipeline import interpolate
+    from fircnc.rotary_chords import POLE_KINK
+
+    bc = load_machine("head-bc")
+    path = write_program(tmp_path, f"G21 G90\nG0 X0 Y0 Z50 B30 C0\n{end}\nM30\n")
+    prog = parse_program(path, bc)
+    way_b = np.degrees(np.arcsin(np.clip(np.hypot(prog.axis[:, 0], prog.axis[:, 1]), 0, 1)))  # |B| of each waypoint
+    on_pole = np.flatnonzero(way_b < 1e-6)
+    assert len(on_pole) == 1 and 0 < on_pole[0] < prog.move_count
+    # the joint path: B and C linear in its parameter; each waypoint's share from its B
+    b_end = -25.0 if "B-25" in end else -30.0
+    share = np.where(np.arange(len(way_b)) < on_pole[0], 30.0 - way_b, 30.0 + way_b) / (30.0 - b_end)
+    share[on_pole[0]] = 30.0 / (30.0 - b_end)
+    q = np.zeros((len(share), 5))
+    q[:, 3] = np.radians(-90.0 * share)
+    q[:, 4] = np.radians(30.0 + (b_end - 30.0) * share)
+    np.testing.assert_allclose(forward_kinematics(bc, q)[1], prog.axis, atol=1e-9)  # on the joint path
+    k = on_pole[0]
+    assert abs(q[k + 1, 3] - q[k, 3]) <= POLE_KINK + 1e-12 and abs(q[k, 3] - q[k - 1, 3]) <= POLE_KINK + 1e-12
+    tip_end = np.array([50.0, 0.0, 50.0]) if "X50" in end else np.array([0.0, 0.0, 50.0])
+    np.testing.assert_allclose(prog.tip, np.array([0.0, 0.0, 50.0]) + share[:, None] * (tip_end - [0.0, 0.0, 50.0]),
+                               atol=1e-9)
+    run = interpolate(path, bc)
+    assert_within_bounds(run.trajectory, prog, bc, run.options)
+
+
 def test_a_joint_out_of_range_is_named_at_its_farthest(tmp_path):
     """The range error gives the joint's farthest value beyond its range (not the first sample
     out, a hair over: "110.0000 deg beyond 110 deg"): here B on head-bc, whose tool vectors
