@@ -403,6 +403,8 @@ def describe_machine(machine: Machine) -> list[str]:
     out += ["  (velocity in mm/s or deg/s, acceleration per s^2, jerk per s^3)",
             f"  controller: {c.servo_rate:g} Hz, FIR " +
             ("auto" if c.fir_auto else " + ".join(f"{d * 1e3:g}" for d in c.fir_delays) + " ms") +
+            ("" if c.rapid_fir is None else ", rapids (G0 that blend) " + " + ".join(f"{d * 1e3:.3g}" for d in c.rapid_fir)
+             + " ms") +
             f", tolerance {c.position_tolerance:g} mm / {c.orientation_tolerance:g} rad, H {c.tool_offset:g} mm",
             f"  singularity: tool axis {list(pole)} or its opposite (workpiece frame), where {free} turns freely"
             + ("; a fold where the two solutions meet clear of it (see README, Kinematics)"

@@ -75,6 +75,9 @@ class Controller:
 
     ``fir_auto``: the delays are chosen per program from its feed and the joint limits
     (``fir: auto``), never shorter than ``fir_min_delay`` s (the machine's smoothing need).
+    ``rapid_fir``: the delays (s) of rapids that blend (``rapid_fir``; a rapid between exact
+    stops takes its own filters), as a controller's rapid traverse time constants are its own;
+    None: the rapids run on ``fir_delays``. ``rapid_fir: auto`` is :func:`matched_rapid_fir`.
     """
 
     servo_rate: float = 1000.0
@@ -84,6 +87,18 @@ class Controller:
     tool_offset: float = 1.0
     fir_auto: bool = False
     fir_min_delay: float = 0.0
+    rapid_fir: tuple[float, ...] | None = None
+
+
+def matched_rapid_fir(limits: tuple[JointLimits, ...] | list[JointLimits], floor: float = 0.0) -> tuple[float, float]:
+    """FIR delays (s) for rapids matched to the joint limits (``rapid_fir: auto``): T1 = V / A
+    and T2 = A / J, each the largest over the joints (any unit: the ratios are seconds), at least
+    ``floor`` s. A rapid of one joint at its velocity V through these boxes then just reaches its
+    acceleration V / T1 = A and jerk V / (T1 T2) = J: the double-S profile of its limits; the
+    joints whose ratios are smaller stay within theirs."""
+    t1 = max(lim.velocity / lim.acceleration for lim in limits)
+    t2 = max(lim.acceleration / lim.jerk for lim in limits)
+    return max(t1, floor), max(t2, floor)
 
 
 @dataclass(frozen=True)
@@ -281,7 +296,8 @@ def machine_from_dict(data: Any, where: str = "<machine>") -> Machine:
 
     controller = Controller()
     if top.get("controller") is not None:
-        c = r.mapping(top["controller"], "controller", {"servo_rate", "fir", "fir_min_delay", "tolerance", "tool_offset"})
+        c = r.mapping(top["controller"], "controller",
+                      {"servo_rate", "fir", "fir_min_delay", "rapid_fir", "tolerance", "tool_offset"})
         rate = r.number(c.get("servo_rate", controller.servo_rate), "controller.servo_rate", positive=True)
         if rate > MAX_SERVO_RATE:
             raise r.fail("controller.servo_rate", f"must be at most {MAX_SERVO_RATE:,.0f} Hz, got {rate:g}")
@@ -296,11 +312,22 @@ def machine_from_dict(data: Any, where: str = "<machine>") -> Machine:
         else:
             delays = tuple(r.number(d, f"controller.fir[{i}]", positive=True) for i, d in enumerate(fir))
         min_delay = r.number(c.get("fir_min_delay", 0.0), "controller.fir_min_delay", minimum=0)
+        rapid = c.get("rapid_fir")
+        if rapid == "auto":
+            rapid = matched_rapid_fir(limits, max(min_delay, 2.0 / rate))
+        elif rapid is not None:
+            if not isinstance(rapid, list) or len(rapid) < 2:
+                raise r.fail("controller.rapid_fir", f"must be 'auto' or a list of two or more filter delays in s, "
+                                                     f"got {rapid!r}")
+            rapid = tuple(r.number(d, f"controller.rapid_fir[{i}]", positive=True) for i, d in enumerate(rapid))
+        if rapid is not None and len(rapid) != len(delays):  # (auto gives two)
+            raise r.fail("controller.rapid_fir", f"must have as many delays as controller.fir ({len(delays)}), "
+                                                 f"got {len(rapid)}")
         tol = r.mapping(c.get("tolerance", {}), "controller.tolerance", {"position", "orientation"})
         pos = r.number(tol.get("position", controller.position_tolerance), "controller.tolerance.position", minimum=0)
         ori = r.number(tol.get("orientation", controller.orientation_tolerance), "controller.tolerance.orientation", minimum=0)
         offset = r.number(c.get("tool_offset", controller.tool_offset), "controller.tool_offset", positive=True)
-        controller = Controller(rate, delays, pos, ori, offset, auto, min_delay)
+        controller = Controller(rate, delays, pos, ori, offset, auto, min_delay, rapid)
 
     name = top["name"]
     if not isinstance(name, str):

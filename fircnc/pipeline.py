@@ -123,6 +123,9 @@ class StreamSummary:
         quantity = QUANTITIES[q]
         unit = {"velocity": "/s", "acceleration": "/s^2", "jerk": "/s^3"}[quantity]
         delays = " + ".join(f"{d * 1e3:g}" for d in o.fir_delays)
+        rapid = o.rapid_filters()
+        if rapid is not None:
+            delays += " (rapids " + " + ".join(f"{d * 1e3:.3g}" for d in rapid) + ")"
         out = [
             f"program   {self.source}: {count(self.moves, 'move')}, {count(self.blended, 'corner')} blended, "
             f"{count(self.corners - self.blended, 'exact stop')}"

@@ -69,6 +69,8 @@ class PlanOptions:
     direction, stop there and turn the free axis at rest when that beats slowing both moves
     (:mod:`fircnc.pole_turns`); ``merge_collinear``: runs of moves on one straight line become
     one move (:mod:`fircnc.collinear`). The default is contour: what a machinist measures and what LinuxCNC's G64 P bounds.
+    ``rapid_fir_delays`` (s): the filters of rapids that blend (the machine's
+    ``controller.rapid_fir``), see :meth:`rapid_filters`.
     """
 
     position_tolerance: float = 0.3
@@ -86,6 +88,15 @@ class PlanOptions:
     refine: bool = True
     pole_turns: bool = True
     merge_collinear: bool = True
+    rapid_fir_delays: tuple[float, ...] | None = None
+
+    def rapid_filters(self) -> tuple[float, ...] | None:
+        """The FIR delays (s) of rapids that blend, or None where they run on ``fir_delays``: with
+        fixed filters (``own_filters`` off, the paper's scheme) or a chain of another length."""
+        delays = self.rapid_fir_delays
+        if delays is None or not self.own_filters or len(delays) != len(self.fir_delays):
+            return None
+        return tuple(delays)
 
     def __post_init__(self) -> None:
         """Refuse what no plan can honour (a library caller passing nan or a negative tolerance
@@ -117,7 +128,8 @@ class PlanOptions:
     def for_machine(cls, machine: Machine, **overrides) -> "PlanOptions":
         c = machine.controller
         base = dict(position_tolerance=c.position_tolerance, orientation_tolerance=c.orientation_tolerance,
-                    fir_delays=c.fir_delays, servo_rate=c.servo_rate, tool_offset=c.tool_offset)
+                    fir_delays=c.fir_delays, servo_rate=c.servo_rate, tool_offset=c.tool_offset,
+                    rapid_fir_delays=c.rapid_fir)
         base.update({k: v for k, v in overrides.items() if v is not None})
         return cls(**base)
 
@@ -591,6 +603,13 @@ class _Blending:
         out = timed.copy()
         out[redo] = corner_overlaps(win.way, pulse, win.program.axis, self.corner_pos, self.corner_ori, win.options,
                                     win.fir, redo)
+        rapid_fir = win.rapid_fir()
+        if rapid_fir is not None:  # a corner between two rapids that blend: on their filters
+            rapids = win.rapid_moves()
+            between = redo[rapids[redo] & rapids[redo + 1]]
+            if len(between):
+                out[between] = corner_overlaps(win.way, pulse, win.program.axis, self.corner_pos, self.corner_ori,
+                                               win.options, rapid_fir, between)
         return out
 
     def overlap(self, timed: np.ndarray, shrink: np.ndarray) -> np.ndarray:

@@ -82,12 +82,29 @@ class Window:
     crawl_moves: np.ndarray | None = None
     lookahead: tuple[np.ndarray, np.ndarray] | None = None
 
+    def rapid_fir(self) -> FirChain | None:
+        """The filters of the window's rapids that blend (:meth:`~fircnc.planner.PlanOptions.rapid_filters`),
+        None where it has none or they run on the chain."""
+        delays = self.options.rapid_filters()
+        return None if delays is None or not self.rapid_moves().any() else FirChain(delays)
+
+    def rapid_moves(self) -> np.ndarray:
+        """(K) mask of the window's new rapids (committed ones keep their filters)."""
+        rapid = np.asarray(self.program.rapid, dtype=bool).copy()
+        if self.fixed is not None:
+            rapid[:len(self.fixed.pulse)] = False
+        return rapid
+
     def delays(self, pulse: np.ndarray) -> np.ndarray | None:
-        """(K, n) filter delays (s) of each move at pulses ``pulse`` (s); None: the chain's for all."""
+        """(K, n) filter delays (s) of each move at pulses ``pulse`` (s); None: the chain's for all.
+        Rapids run on the rapids' filters (:meth:`rapid_fir`) unless they take their own."""
         committed = None if self.fixed is None else self.fixed.delays
-        if self.filter_share is None and committed is None:
+        rapid_fir = self.rapid_fir()
+        if self.filter_share is None and committed is None and rapid_fir is None:
             return None
         out = np.tile(np.array(self.fir.delays), (len(pulse), 1))
+        if rapid_fir is not None:
+            out[self.rapid_moves()] = rapid_fir.delays
         if self.filter_share is not None:
             own = ~np.isnan(self.filter_share[:, 0])
             out[own] = np.maximum(self.filter_share[own] * pulse[own, None], self.min_delay)

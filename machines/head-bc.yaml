@@ -20,5 +20,6 @@ joints:
 controller:
   servo_rate: 1000
   fir: [0.060, 0.030]
+  rapid_fir: auto  # rapids that blend (reorienting the head) on filters matched to the joint limits
   tolerance: {position: 0.05, orientation: 0.01}
   tool_offset: 10.0

@@ -223,6 +223,38 @@ def test_the_fir_width_model_brings_a_straight_move_to_its_limit_in_one_step(tmp
         assert 0.98 * 0.99 <= after <= 0.98 * 1.01, (length, before, alpha, after)
 
 
+@pytest.mark.parametrize("window", [10, 400])
+def test_rapids_that_blend_run_on_the_machine_s_rapid_filters(tmp_path, window):
+    """head-bc's ``rapid_fir: auto``: T1 = V / A and T2 = A / J, the largest over its joints, are
+    C's 180 deg/s over 1500 deg/s^2 and every joint's 1 / 20 s in its file (0.12 s, 0.05 s). The
+    chords of a 360 deg unwind at B30 after a cut run on them, the cut on the machine's 60 + 30
+    ms; the unwind takes at most 90 % of its time on the machine's filters (its chords' ramps
+    through 90 ms of filters need the feed cut), and both plans keep every bound (brute force),
+    also in windows of 10 moves (rapids committed on their filters at each seam; in windows of
+    3 or 5 moves the unwind is slower on them, 6.52 against 5.92 s)."""
+    from conftest import machine_dict
+    from fircnc.machine import machine_from_dict
+    from fircnc.pipeline import interpolate
+
+    machine = load_machine("head-bc")
+    assert machine.controller.rapid_fir == pytest.approx((180.0 / 1500.0, 1.0 / 20.0))
+    data = machine_dict("head-bc")
+    del data["controller"]["rapid_fir"]
+    plain = machine_from_dict(data, where="head-bc without rapid_fir")
+    assert plain.controller.rapid_fir is None
+    path = write_program(tmp_path, "G21 G90\nG0 X0 Y0 Z50 B30 C0\nG1 X5 F1000\nG0 C360\nM30\n")
+    fast, slow = interpolate(path, machine, window=window), interpolate(path, plain, window=window)
+    plan = fast.result.plan
+    unwind = plan.lines == 4
+    assert unwind.sum() > 10 and plan.move_delays is not None
+    np.testing.assert_allclose(plan.move_delays[unwind], np.tile([0.12, 0.05], (int(unwind.sum()), 1)))
+    np.testing.assert_allclose(plan.move_delays[plan.lines == 3], [[0.06, 0.03]])
+    unwind_time = [p.end[p.lines == 4].max() - p.start[p.lines == 4].min() for p in (plan, slow.result.plan)]
+    assert unwind_time[0] <= 0.9 * unwind_time[1], unwind_time
+    for interp in (fast, slow):
+        assert_within_bounds(interp.trajectory, interp.program, interp.machine, interp.options)
+
+
 @pytest.mark.parametrize("window", [2, 400])
 def test_rest_to_rest_moves_take_their_own_filters(tmp_path, window):
     """Moves with exact stops on both sides (here G61, and a G0 rapid between stops) run on their

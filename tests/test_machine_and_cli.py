@@ -31,6 +31,12 @@ MACHINE_CASES = [
     ("min above max", lambda d: d["joints"]["A"].update({"min": 10, "max": -10}), "joints.A.min: must be below max"),
     ("servo rate too high", lambda d: d["controller"].__setitem__("servo_rate", 2e6),
      "controller.servo_rate: must be at most 100,000 Hz"),
+    ("bad rapid fir", lambda d: d["controller"].__setitem__("rapid_fir", "fast"),
+     "controller.rapid_fir: must be 'auto' or a list of two or more filter delays in s, got 'fast'"),
+    ("negative rapid fir", lambda d: d["controller"].__setitem__("rapid_fir", [0.1, -0.05]),
+     "controller.rapid_fir[1]: must be positive"),
+    ("rapid fir of another length", lambda d: d["controller"].__setitem__("rapid_fir", [0.1, 0.05, 0.01]),
+     "controller.rapid_fir: must have as many delays as controller.fir (2), got 3"),
 ]
 
 
