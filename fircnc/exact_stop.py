@@ -232,7 +232,10 @@ def exact_stop_scale(win: Window, scale: np.ndarray, start_joints: np.ndarray | 
         redo = np.where(changed)[0]
         full = bool(in_sequence[redo].any())
     else:
-        raise FircncError("feed scaling to the joint limits did not converge", program.source)
+        slowest = int(np.argmax(np.where(free_move, worst, -np.inf)))
+        raise FircncError(f"feed scaling to the joint limits did not converge in {FEED_STEPS} steps (this move "
+                          f"last at {worst[slowest]:.3g} of its limits; a larger --window may help)", program.source,
+                          int(program.move_lines[slowest]))
     return ExactStop(scale, win, ratio, move_start_joints, poly)
 
 

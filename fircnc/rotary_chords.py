@@ -111,10 +111,17 @@ def _refined_at_pole(machine: Machine, joints_at: Callable[[np.ndarray], np.ndar
     chords beside it halved towards it until the free axis turns by at most :data:`POLE_KINK`
     on each: the planner follows great circles, which meet the pole on meridians, so the free
     axis turns between the two meridians on the pole (the inverse kinematics bridges it), by
-    what it turns on the chords beside it. Unchanged where the path passes no singularity."""
+    what it turns on the chords beside it. Unchanged where the path passes no singularity, and
+    where the free axis carries the workpiece (a table's C): there its turn on the pole moves the
+    linear joints round it by the tip's distance from its axis, and the short chords cost more
+    than the smaller turn saves (random programs in rotary angles through the pole: head-bc 8 %
+    and nutating-45 10 % shorter, trunnion-bc-offset 6 % longer, mixed-bc 4.5 % shorter but up
+    to 10 % longer on one; see docs/details.md)."""
     free_name, pole = singular_tool_axis(machine)
     free = rotary.index(machine.index(free_name)) if machine.index(free_name) in rotary else None
     if free is None or abs(turn[free]) <= POLE_KINK * (share[1] - share[0]):
+        return share
+    if machine.joints[machine.index(free_name)].chain != "tool":
         return share
 
     def distance(s: np.ndarray) -> np.ndarray:  # the sine of the angle to the pole, either way

@@ -1,5 +1,6 @@
 """The streaming engine: lazy reading, bounded read-ahead, and seams that match up."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -867,3 +868,23 @@ def test_a_window_whose_repair_does_not_converge_stops_at_its_corners_instead():
     result = plan_program(program, machine, options)
     assert_within_bounds(result.trajectory, program, machine, options)
     assert result.trajectory.tip[:, 2].min() == pytest.approx(18.108, abs=1e-6)  # the hole's depth
+
+
+def test_a_feed_scaling_that_does_not_converge_names_the_line_of_its_slowest_move(tmp_path, monkeypatch):
+    """The exact-stop feed scaling's give-up (after FEED_STEPS steps; here 1, so the paper's
+    example gives up with both moves over their limits) is a one-line error naming the line of
+    the move furthest over its limits, exit code 2, no traceback."""
+    from click.testing import CliRunner
+
+    import fircnc.exact_stop as exact_stop
+    from fircnc.cli import main
+
+    monkeypatch.setattr(exact_stop, "FEED_STEPS", 1)
+    program = write_program(tmp_path, "G21 G90 G94\nG1 X0 Y0 Z0 I0 J0 K1 F1800\nX10 I0.2 J0 K0.98\n"
+                                      "X10 Y10 I0 J0.3 K0.954\nM30\n")
+    result = CliRunner().invoke(main, ["interpolate", str(program), "-o", str(tmp_path / "o.csv")])
+    assert result.exit_code == 2 and not (tmp_path / "o.csv").exists()
+    message = result.output.strip()
+    assert len(message.splitlines()) == 1 and "Traceback" not in result.output
+    assert re.match(rf"{re.escape(str(program))}:[34]: feed scaling to the joint limits did not converge in 1 steps "
+                    r"\(this move last at [0-9.e+]+ of its limits", message), message

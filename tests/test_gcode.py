@@ -672,7 +672,8 @@ def test_a_move_in_rotary_angles_through_the_pole_ends_a_chord_on_it(tmp_path, e
     chords beside it turn C by at most POLE_KINK, so the turn of C between the meridians, taken
     while the tool axis stands on the pole, is small; the tips run on their line at each chord's
     share of the joint path (the joints turning together linearly); the plan keeps every bound
-    (brute force). Fails where the equal chords are kept (C turns 7.5 deg on each, 2.4 on a G1's)."""
+    (brute force). Fails where the equal chords are kept (C turns 7.5 deg on each, 2.4 on a G1's).
+    On a table whose C carries the workpiece (trunnion-bc-offset) the chords stay equal."""
     from conftest import assert_within_bounds
     from fircnc.kinematics import forward_kinematics
     from fircnc.pipeline import interpolate
@@ -699,6 +700,10 @@ def test_a_move_in_rotary_angles_through_the_pole_ends_a_chord_on_it(tmp_path, e
                                atol=1e-9)
     run = interpolate(path, bc)
     assert_within_bounds(run.trajectory, prog, bc, run.options)
+    if "B-25" in end:  # a table's free axis (trunnion-bc-offset's C) keeps the equal chords, none on the pole
+        table = load_machine("trunnion-bc-offset")
+        on_table = parse_program(path, table)
+        assert np.hypot(on_table.axis[:, 0], on_table.axis[:, 1]).min() > 1e-3
 
 
 def test_a_joint_out_of_range_is_named_at_its_farthest(tmp_path):
