@@ -77,7 +77,8 @@ class Controller:
     (``fir: auto``), never shorter than ``fir_min_delay`` s (the machine's smoothing need).
     ``rapid_fir``: the delays (s) of rapids that blend (``rapid_fir``; a rapid between exact
     stops takes its own filters), as a controller's rapid traverse time constants are its own;
-    None: the rapids run on ``fir_delays``. ``rapid_fir: auto`` is :func:`matched_rapid_fir`.
+    None: the rapids run on ``fir_delays``. ``rapid_fir: auto`` is :func:`matched_rapid_fir`,
+    each delay at least the machine's own (``fir`` where it is fixed).
     """
 
     servo_rate: float = 1000.0
@@ -313,8 +314,10 @@ def machine_from_dict(data: Any, where: str = "<machine>") -> Machine:
             delays = tuple(r.number(d, f"controller.fir[{i}]", positive=True) for i, d in enumerate(fir))
         min_delay = r.number(c.get("fir_min_delay", 0.0), "controller.fir_min_delay", minimum=0)
         rapid = c.get("rapid_fir")
-        if rapid == "auto":
+        if rapid == "auto":  # never shorter than the machine's own smoothing (its fir, where fixed)
             rapid = matched_rapid_fir(limits, max(min_delay, 2.0 / rate))
+            if not auto and len(delays) == len(rapid):
+                rapid = tuple(max(a, b) for a, b in zip(rapid, delays))
         elif rapid is not None:
             if not isinstance(rapid, list) or len(rapid) < 2:
                 raise r.fail("controller.rapid_fir", f"must be 'auto' or a list of two or more filter delays in s, "

@@ -243,6 +243,9 @@ def test_rapids_that_blend_run_on_the_machine_s_rapid_filters(tmp_path, window):
     del data["controller"]["rapid_fir"]
     plain = machine_from_dict(data, where="head-bc without rapid_fir")
     assert plain.controller.rapid_fir is None
+    table = machine_dict("trunnion-ac")  # V / A 0.1 s (A, C), A / J 0.05 s: under its fir's 60 ms, kept
+    table["controller"]["rapid_fir"] = "auto"
+    assert machine_from_dict(table, where="trunnion-ac").controller.rapid_fir == pytest.approx((0.1, 0.06))
     path = write_program(tmp_path, "G21 G90\nG0 X0 Y0 Z50 B30 C0\nG1 X5 F1000\nG0 C360\nM30\n")
     fast, slow = interpolate(path, machine, window=window), interpolate(path, plain, window=window)
     plan = fast.result.plan
