@@ -129,6 +129,8 @@ def _refined_at_pole(machine: Machine, joints_at: Callable[[np.ndarray], np.ndar
 
     grid = np.linspace(0.0, 1.0, POLE_POINTS)
     near = distance(grid)
+    if near[1:-1].min() > float(np.abs(turn).sum()) / (POLE_POINTS - 1):
+        return share  # (the tool axis turns at most sum |turn| over the move: no grid step reaches the pole)
     i = int(np.argmin(near[1:-1])) + 1
     lo, hi = grid[i - 1], grid[i + 1]
     for _ in range(100):  # ternary search on the minimum between the grid's neighbours
