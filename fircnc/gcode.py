@@ -22,7 +22,7 @@ from fircnc.gcode_words import read_lines, siemens_mode, strip_comments, tokeniz
 from fircnc.kinematics import crosses_fold, forward_kinematics
 from fircnc.work_planes import CYCLES, about_axis, cycle_steps, euler_zxz, in_plane_rotation, rotation_about_point
 from fircnc.machine import Machine
-from fircnc.rotary_chords import ROTARY_CHORD_TOLERANCE, ROTARY_RAPID_CHORD_TOLERANCE, rotary_chords
+from fircnc.rotary_chords import ROTARY_CHORD_TOLERANCE, ROTARY_RAPID_CHORD_TOLERANCE, rotary_chords, turned_on_pole
 
 INCH = 25.4
 
@@ -945,6 +945,19 @@ def _block_tool_axis(block: _Block, state: _State, machine: Machine, rotary_name
     return forward_kinematics(machine, q[None, :])[1][0], q
 
 
+def _programmed_time(state: _State, tip: np.ndarray, axis: np.ndarray, feed: float, duration: float,
+                     tool_offset: float) -> float:
+    """A feed move's programmed time (s) as the planner starts it (:func:`~fircnc.planner.programmed_pulses`):
+    the tool tip's length at the feed (mm/s), or, where the tip stands, the Q path's (H =
+    ``tool_offset`` mm times the tool axis's turn), G93's its own."""
+    if math.isfinite(duration):
+        return duration
+    length = float(np.linalg.norm(tip - state.tip))
+    if length <= 1e-9 and state.axis is not None:
+        length = tool_offset * float(np.linalg.norm(axis - state.axis))
+    return length / feed
+
+
 def _apply_line(block: _Block, state: _State, out: _Builder, machine: Machine, rotary_names: dict[str, int],
                 counts: Counter, fail: Callable[[str], FircncError], line: int) -> None:
     """A G0/G1 block: its end point and tool axis; held back while X Y Z are not all known
@@ -989,6 +1002,12 @@ def _apply_line(block: _Block, state: _State, out: _Builder, machine: Machine, r
         rot = list(rotary_names.values())
         shares, joints = rotary_chords(machine, before, q[rot], rot,
                                        ROTARY_RAPID_CHORD_TOLERANCE if rapid else ROTARY_CHORD_TOLERANCE)
+        if len(joints) > 1 and not rapid:  # a move onto or off the pole whose free axis turns there
+            move_time = _programmed_time(state, tip, axis, feed, duration, machine.controller.tool_offset)
+            tolerance = state.ori_tol if math.isfinite(state.ori_tol) else machine.controller.orientation_tolerance
+            if turned_on_pole(machine, before, q[rot], rot, move_time, tolerance):
+                shares, joints = np.ones(1), joints[-1:]
+                counts["moves in rotary angles from or onto the pole turned there"] += 1
         if len(joints) > 1:
             counts["moves in rotary angles as chords along the joint path"] += 1
         start = np.zeros(len(machine.joints))

@@ -23,27 +23,12 @@ from fircnc.kinematics import (UnreachableError, bridge_reach, forward_kinematic
 from fircnc.measure import angle_between
 from fircnc.machine import Machine
 from fircnc.rows import true_runs
+from fircnc.time_laws import QUINTIC_ACCELERATION, QUINTIC_JERK, QUINTIC_VELOCITY, quintic_turn_time  # noqa: F401
 
 TURN_POINTS = 65  # points of the free axis's turn on which the following joints' derivatives are taken
 ALONG_POINTS = 64  # points per move on which the share of the move inside the cone is found
 TURN_MARGIN = 1.1  # the dwell over the quintic turn's own time (the bridge also spans the cone's path)
 TURN_GAIN = 4.0  # the estimated slow-down a turn at rest must beat, over its cost (the estimate is rough)
-# peaks of the quintic smoothstep 10 u^3 - 15 u^4 + 6 u^5 over u in [0, 1] and its derivatives
-QUINTIC_VELOCITY, QUINTIC_ACCELERATION, QUINTIC_JERK = 15.0 / 8.0, 10.0 / np.sqrt(3.0), 60.0
-
-
-def quintic_turn_time(first: np.ndarray, second: np.ndarray, third: np.ndarray, limits: np.ndarray) -> float:
-    """Shortest time (s) of a quintic smoothstep s(t) along a joint path q(s), s from 0 to 1,
-    within each joint's limits ``limits`` (n, 3: V, A, J). ``first``, ``second``, ``third`` (n)
-    are the largest |dq/ds|, |d2q/ds2|, |d3q/ds3| per joint. By the chain rule,
-    |q'| <= |dq/ds| 1.875 / T, |q''| <= (|d2q/ds2| 1.875^2 + |dq/ds| 5.774) / T^2 and
-    |q'''| <= (|d3q/ds3| 1.875^3 + 3 |d2q/ds2| 1.875 * 5.774 + |dq/ds| 60) / T^3."""
-    v, a, j = QUINTIC_VELOCITY, QUINTIC_ACCELERATION, QUINTIC_JERK
-    need_v = v * first / limits[:, 0]
-    need_a = np.sqrt((v * v * second + a * first) / limits[:, 1])
-    need_j = np.cbrt((v ** 3 * third + 3 * v * a * second + j * first) / limits[:, 2])
-    return float(np.max([need_v, need_a, need_j]))
-
 
 def _turn_time(path: np.ndarray, limits: np.ndarray) -> float:
     """Time (s) of a turn at rest along the joint path ``path`` (TURN_POINTS, n; mm, rad, evenly

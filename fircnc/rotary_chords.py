@@ -18,6 +18,7 @@ from fircnc.machine import Machine
 from fircnc.measure import angle_between
 from fircnc.rows import cross_rows, row_norm
 from fircnc.search import furthest
+from fircnc.time_laws import quintic_turn_time
 
 ROTARY_CHORD_TOLERANCE = 3e-4  # rad: a move in rotary angles becomes chords whose tool axes are this
 # close to its joint-space path (3 um at a 10 mm tool offset; at 1e-4 an impeller post's steps of
@@ -150,6 +151,36 @@ def _refined_at_pole(machine: Machine, joints_at: Callable[[np.ndarray], np.ndar
     keep = np.concatenate([[True], np.diff(out) > 1e-9])  # (a programmed end within rounding of another)
     return out[keep]
 
+
+POLE_TURN_GAIN = 4.0  # a move on the pole turned at rest where its free axis's turn takes this many times its programmed time
+
+
+def turned_on_pole(machine: Machine, before: np.ndarray, after: np.ndarray, rotary: list[int], move_time: float,
+                   tolerance: float) -> bool:
+    """Whether a move in rotary angles that starts or ends on the singularity is better one great
+    circle (its free axis turned on the pole, at rest or by the bridge, as for tool vectors) than
+    chords along its joint path: where the free axis's programmed turn takes over
+    :data:`POLE_TURN_GAIN` times the move's programmed time ``move_time`` (s) on a quintic at its
+    limits (the chords would slow the move that much: a post's flip of C by 180 deg while B leaves
+    0 by 0.7 deg in a 0.5 mm move), and the great circle stays within ``tolerance`` (rad) of the
+    tool axes the joint path gives (the flip's are within 0.0125 rad of the pole)."""
+    free_name, pole = singular_tool_axis(machine)
+    column = machine.index(free_name)
+    if column not in rotary:
+        return False
+    turn = float(abs(after[rotary.index(column)] - before[rotary.index(column)]))
+    limits = machine.limit_table()[column:column + 1]
+    if quintic_turn_time(np.array([turn]), np.zeros(1), np.zeros(1), limits) <= POLE_TURN_GAIN * move_time:
+        return False
+    q = np.zeros((POLE_POINTS, len(machine.joints)))
+    q[:, rotary] = before + np.linspace(0.0, 1.0, POLE_POINTS)[:, None] * (after - before)
+    axes = forward_kinematics(machine, q)[1]
+    ends = row_norm(cross_rows(axes[[0, -1]], np.broadcast_to(pole, (2, 3))))
+    normal = np.cross(axes[0], axes[-1])
+    if ends.min() > POLE_CROSSING or np.linalg.norm(normal) < 1e-12:
+        return False
+    off_circle = np.arcsin(np.clip(np.abs(axes @ (normal / np.linalg.norm(normal))), 0.0, 1.0))
+    return float(off_circle.max()) <= tolerance
 
 RANGE_MARGIN_CHORDS = 10  # a limited axis within this many chord tolerances of a range end is checked along the chords
 RANGE_SAMPLES = 16  # points checked on each chord's great circle

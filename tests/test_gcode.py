@@ -665,6 +665,52 @@ def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
     assert np.isclose((azimuth[1] - azimuth[0]) % 360, 2.0) or np.isclose((azimuth[0] - azimuth[1]) % 360, 2.0)
 
 
+def _dome_pass(feed: float) -> str:
+    """A pass over the top of a 40 mm dome in 0.5 mm steps, the tool on the surface normal,
+    posted as a post posts a B/C head: B the tilt (never negative), C the azimuth kept
+    continuous, so C flips by 180 deg in the step that leaves the top."""
+    lines = ["G21 G90 G94"]
+    c_prev = None
+    for k, x in enumerate(np.arange(-5.0, 5.0 + 1e-9, 0.5)):
+        z = math.sqrt(40.0 ** 2 - x * x)
+        b = math.degrees(math.acos(z / 40.0))
+        c = (0.0 if x > 0 else 180.0) if b > 1e-9 else c_prev
+        c = c if c_prev is None else c_prev + ((c - c_prev + 180.0) % 360.0 - 180.0)
+        c_prev = c
+        head = f"G0 X{x:.4f} Y0 Z{z - 30:.4f} B{b:.4f} C{c:.4f}\nG1 F{feed:g} " if k == 0 else ""
+        lines.append(f"{head}X{x:.4f} Y0 Z{z - 30:.4f} B{b:.4f} C{c:.4f}")
+    return "\n".join(lines + ["M30"]) + "\n"
+
+
+def test_a_post_s_flip_of_c_off_the_pole_turns_c_on_the_pole(tmp_path, monkeypatch):
+    """The step that leaves the dome's top (B0 C180 -> B0.716 C0 in 0.5 mm at F2000, 15 ms) would
+    turn C 180 deg along its joint path, which the chords follow by slowing the step hundreds of
+    times; its free axis's turn takes over POLE_TURN_GAIN times the step (1.9 s on a quintic at
+    C's limits), and one great circle stays within the orientation tolerance of the joint path's
+    axes, so the step is one move and C turns on the pole: the pass at most half as long as with
+    the chords, every sample within bounds (brute force). At F20 the step lasts 1.5 s, C's turn
+    fits it, and the chords stay."""
+    from conftest import assert_within_bounds
+    from fircnc.pipeline import interpolate
+    import fircnc.rotary_chords as rotary_chords
+
+    bc = load_machine("head-bc")
+    fast = write_program(tmp_path, _dome_pass(2000), "fast.nc")
+    prog = parse_program(fast, bc)
+    flip = int(np.flatnonzero(np.hypot(prog.axis[:, 0], prog.axis[:, 1]) < 1e-12)[0]) + 1  # the step off the top
+    assert prog.move_count == 20 and prog.counts["moves in rotary angles from or onto the pole turned there"] == 1
+    assert np.count_nonzero(prog.move_lines == prog.move_lines[flip - 1]) == 1
+    turned = interpolate(fast, bc)
+    assert_within_bounds(turned.trajectory, turned.program, bc, turned.options)
+    with monkeypatch.context() as patched:
+        patched.setattr(rotary_chords, "POLE_TURN_GAIN", math.inf)
+        chorded = interpolate(fast, bc)
+    assert chorded.program.move_count > 20
+    assert turned.trajectory.t[-1] <= 0.5 * chorded.trajectory.t[-1], (turned.trajectory.t[-1], chorded.trajectory.t[-1])
+    slow = parse_program(write_program(tmp_path, _dome_pass(20), "slow.nc"), bc)
+    assert slow.move_count > 20 and "moves in rotary angles from or onto the pole turned there" not in slow.counts
+
+
 @pytest.mark.parametrize("end", ["G0 B-30 C-90", "G0 B-25 C-90", "G1 X50 B-30 C-90 F3000"])
 def test_a_move_in_rotary_angles_through_the_pole_ends_a_chord_on_it(tmp_path, end):
     """A B/C head's move from B30 to B-30 (or -25) with C turning passes the tool axis through the
