@@ -76,6 +76,9 @@ _POSE_LETTERS = _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS  # the words o
 ARC_CHORD_TOLERANCE = 0.001  # mm: an arc becomes chords whose midpoints are this close to it
 FOLD_COUNT = ("moves in rotary angles across the head's fold, where its two solutions meet (WARNING: the "
               "joints follow the tool axis back onto the other solution, not the programmed angles)")
+POLE_FLIP_COUNT = ("moves in rotary angles onto or off the pole taken as tool vectors, their free axis's turn "
+                   "far slower than the move (WARNING: the joints may go on on the other solution, the tilt through "
+                   "0 instead of the free axis turned, not the programmed angles)")
 ARC_RADIUS_TOLERANCE = 0.00127  # mm: how far half an R arc's chord may exceed R (LinuxCNC's 0.00005 in)
 # a centre-format arc whose end point is off the start's circle is accepted as LinuxCNC accepts it
 # (interp_arc.cc, arc_data_ijk, with its compiled defaults): radii up to T apart, or up to 0.1 % of
@@ -1007,7 +1010,7 @@ def _apply_line(block: _Block, state: _State, out: _Builder, machine: Machine, r
             tolerance = state.ori_tol if math.isfinite(state.ori_tol) else machine.controller.orientation_tolerance
             if turned_on_pole(machine, before, q[rot], rot, move_time, tolerance):
                 shares, joints = np.ones(1), joints[-1:]
-                counts["moves in rotary angles from or onto the pole turned there"] += 1
+                counts[POLE_FLIP_COUNT] += 1
         if len(joints) > 1:
             counts["moves in rotary angles as chords along the joint path"] += 1
         start = np.zeros(len(machine.joints))

@@ -682,15 +682,17 @@ def _dome_pass(feed: float) -> str:
     return "\n".join(lines + ["M30"]) + "\n"
 
 
-def test_a_post_s_flip_of_c_off_the_pole_turns_c_on_the_pole(tmp_path, monkeypatch):
+def test_a_post_s_flip_of_c_off_the_pole_is_taken_as_a_tool_vector(tmp_path, monkeypatch):
     """The step that leaves the dome's top (B0 C180 -> B0.716 C0 in 0.5 mm at F2000, 15 ms) would
     turn C 180 deg along its joint path, which the chords follow by slowing the step hundreds of
     times; its free axis's turn takes over POLE_TURN_GAIN times the step (1.9 s on a quintic at
     C's limits), and one great circle stays within the orientation tolerance of the joint path's
-    axes, so the step is one move and C turns on the pole: the pass at most half as long as with
-    the chords, every sample within bounds (brute force). At F20 the step lasts 1.5 s, C's turn
-    fits it, and the chords stay."""
+    axes, so the step is one move, a tool vector, counted with its warning: the pass at most half
+    as long as with the chords (the joints go on through the pole on the other solution, B
+    through 0 with C held, not turned), every sample within bounds (brute force). At F20 the step
+    lasts 1.5 s, C's turn fits it, and the chords stay."""
     from conftest import assert_within_bounds
+    from fircnc.gcode import POLE_FLIP_COUNT
     from fircnc.pipeline import interpolate
     import fircnc.rotary_chords as rotary_chords
 
@@ -698,17 +700,20 @@ def test_a_post_s_flip_of_c_off_the_pole_turns_c_on_the_pole(tmp_path, monkeypat
     fast = write_program(tmp_path, _dome_pass(2000), "fast.nc")
     prog = parse_program(fast, bc)
     flip = int(np.flatnonzero(np.hypot(prog.axis[:, 0], prog.axis[:, 1]) < 1e-12)[0]) + 1  # the step off the top
-    assert prog.move_count == 20 and prog.counts["moves in rotary angles from or onto the pole turned there"] == 1
+    assert prog.move_count == 20 and prog.counts[POLE_FLIP_COUNT] == 1
     assert np.count_nonzero(prog.move_lines == prog.move_lines[flip - 1]) == 1
     turned = interpolate(fast, bc)
     assert_within_bounds(turned.trajectory, turned.program, bc, turned.options)
+    c_turn = np.ptp(np.degrees(turned.trajectory.joints[:, bc.index("C")]))
+    b_end = np.degrees(turned.trajectory.joints[-1, bc.index("B")])
+    assert c_turn < 1.0 and b_end == pytest.approx(-math.degrees(math.acos(math.sqrt(40.0 ** 2 - 25.0) / 40.0)), abs=1e-3)  # (4 decimals)
     with monkeypatch.context() as patched:
         patched.setattr(rotary_chords, "POLE_TURN_GAIN", math.inf)
         chorded = interpolate(fast, bc)
     assert chorded.program.move_count > 20
     assert turned.trajectory.t[-1] <= 0.5 * chorded.trajectory.t[-1], (turned.trajectory.t[-1], chorded.trajectory.t[-1])
     slow = parse_program(write_program(tmp_path, _dome_pass(20), "slow.nc"), bc)
-    assert slow.move_count > 20 and "moves in rotary angles from or onto the pole turned there" not in slow.counts
+    assert slow.move_count > 20 and POLE_FLIP_COUNT not in slow.counts
 
 
 @pytest.mark.parametrize("end", ["G0 B-30 C-90", "G0 B-25 C-90", "G1 X50 B-30 C-90 F3000"])
