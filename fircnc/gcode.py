@@ -76,7 +76,7 @@ _POSE_LETTERS = _AXIS_LETTERS + _VECTOR_LETTERS + _ROTARY_LETTERS  # the words o
 ARC_CHORD_TOLERANCE = 0.001  # mm: an arc becomes chords whose midpoints are this close to it
 FOLD_COUNT = ("moves in rotary angles across the head's fold, where its two solutions meet (WARNING: the "
               "joints follow the tool axis back onto the other solution, not the programmed angles)")
-POLE_FLIP_COUNT = ("moves in rotary angles onto or off the pole taken as tool vectors, their free axis's turn "
+POLE_FLIP_COUNT = ("moves in rotary angles at the pole taken as tool vectors, their free axis's turn "
                    "far slower than the move (WARNING: the joints may go on on the other solution, the tilt through "
                    "0 instead of the free axis turned, not the programmed angles)")
 ARC_RADIUS_TOLERANCE = 0.00127  # mm: how far half an R arc's chord may exceed R (LinuxCNC's 0.00005 in)
@@ -1005,7 +1005,7 @@ def _apply_line(block: _Block, state: _State, out: _Builder, machine: Machine, r
         rot = list(rotary_names.values())
         shares, joints = rotary_chords(machine, before, q[rot], rot,
                                        ROTARY_RAPID_CHORD_TOLERANCE if rapid else ROTARY_CHORD_TOLERANCE)
-        if len(joints) > 1 and not rapid:  # a move onto or off the pole whose free axis turns there
+        if len(joints) > 1 and not rapid:  # a move at the pole whose free axis turns far slower than it
             move_time = _programmed_time(state, tip, axis, feed, duration, machine.controller.tool_offset)
             tolerance = state.ori_tol if math.isfinite(state.ori_tol) else machine.controller.orientation_tolerance
             if turned_on_pole(machine, before, q[rot], rot, move_time, tolerance):

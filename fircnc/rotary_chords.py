@@ -157,13 +157,13 @@ POLE_TURN_GAIN = 4.0  # a move on the pole turned at rest where its free axis's 
 
 def turned_on_pole(machine: Machine, before: np.ndarray, after: np.ndarray, rotary: list[int], move_time: float,
                    tolerance: float) -> bool:
-    """Whether a move in rotary angles that starts or ends on the singularity is better one great
-    circle (its free axis turned on the pole, at rest or by the bridge, as for tool vectors) than
-    chords along its joint path: where the free axis's programmed turn takes over
-    :data:`POLE_TURN_GAIN` times the move's programmed time ``move_time`` (s) on a quintic at its
-    limits (the chords would slow the move that much: a post's flip of C by 180 deg while B leaves
-    0 by 0.7 deg in a 0.5 mm move), and the great circle stays within ``tolerance`` (rad) of the
-    tool axes the joint path gives (the flip's are within 0.0125 rad of the pole)."""
+    """Whether a move in rotary angles whose joint path comes within ``tolerance`` (rad) of the
+    singularity is better one great circle, a tool vector (which the inverse kinematics takes past
+    the pole, on the other solution where in range), than chords along its joint path: where the
+    free axis's programmed turn takes over :data:`POLE_TURN_GAIN` times the move's programmed time
+    ``move_time`` (s) on a quintic at its limits (the chords would slow the move that much: a
+    post's flip of C by 180 deg as B leaves 0 by 0.7 deg in a 0.5 mm move), and the great circle
+    stays within ``tolerance`` of the tool axes the joint path gives."""
     free_name, pole = singular_tool_axis(machine)
     column = machine.index(free_name)
     if column not in rotary:
@@ -175,9 +175,9 @@ def turned_on_pole(machine: Machine, before: np.ndarray, after: np.ndarray, rota
     q = np.zeros((POLE_POINTS, len(machine.joints)))
     q[:, rotary] = before + np.linspace(0.0, 1.0, POLE_POINTS)[:, None] * (after - before)
     axes = forward_kinematics(machine, q)[1]
-    ends = row_norm(cross_rows(axes[[0, -1]], np.broadcast_to(pole, (2, 3))))
+    near = row_norm(cross_rows(axes, np.broadcast_to(pole, axes.shape)))
     normal = np.cross(axes[0], axes[-1])
-    if ends.min() > POLE_CROSSING or np.linalg.norm(normal) < 1e-12:
+    if near.min() > tolerance or np.linalg.norm(normal) < 1e-12:
         return False
     off_circle = np.arcsin(np.clip(np.abs(axes @ (normal / np.linalg.norm(normal))), 0.0, 1.0))
     return float(off_circle.max()) <= tolerance

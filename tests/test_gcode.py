@@ -665,13 +665,14 @@ def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
     assert np.isclose((azimuth[1] - azimuth[0]) % 360, 2.0) or np.isclose((azimuth[0] - azimuth[1]) % 360, 2.0)
 
 
-def _dome_pass(feed: float) -> str:
+def _dome_pass(feed: float, shift: float = 0.0) -> str:
     """A pass over the top of a 40 mm dome in 0.5 mm steps, the tool on the surface normal,
     posted as a post posts a B/C head: B the tilt (never negative), C the azimuth kept
-    continuous, so C flips by 180 deg in the step that leaves the top."""
+    continuous, so C flips by 180 deg in the step that leaves the top (or passes beside it, the
+    steps ``shift`` mm off a grid through it)."""
     lines = ["G21 G90 G94"]
     c_prev = None
-    for k, x in enumerate(np.arange(-5.0, 5.0 + 1e-9, 0.5)):
+    for k, x in enumerate(np.arange(-5.0 + shift, 5.0 + 1e-9, 0.5)):
         z = math.sqrt(40.0 ** 2 - x * x)
         b = math.degrees(math.acos(z / 40.0))
         c = (0.0 if x > 0 else 180.0) if b > 1e-9 else c_prev
@@ -682,7 +683,8 @@ def _dome_pass(feed: float) -> str:
     return "\n".join(lines + ["M30"]) + "\n"
 
 
-def test_a_post_s_flip_of_c_off_the_pole_is_taken_as_a_tool_vector(tmp_path, monkeypatch):
+@pytest.mark.parametrize("shift", [0.0, 0.1])
+def test_a_post_s_flip_of_c_off_the_pole_is_taken_as_a_tool_vector(tmp_path, monkeypatch, shift):
     """The step that leaves the dome's top (B0 C180 -> B0.716 C0 in 0.5 mm at F2000, 15 ms) would
     turn C 180 deg along its joint path, which the chords follow by slowing the step hundreds of
     times; its free axis's turn takes over POLE_TURN_GAIN times the step (1.9 s on a quintic at
@@ -690,30 +692,33 @@ def test_a_post_s_flip_of_c_off_the_pole_is_taken_as_a_tool_vector(tmp_path, mon
     axes, so the step is one move, a tool vector, counted with its warning: the pass at most half
     as long as with the chords (the joints go on through the pole on the other solution, B
     through 0 with C held, not turned), every sample within bounds (brute force). At F20 the step
-    lasts 1.5 s, C's turn fits it, and the chords stay."""
+    lasts 1.5 s, C's turn fits it, and the chords stay. So too where the steps pass 0.1 mm beside
+    the top (C flips between axes 0.0025 and 0.01 rad from the pole)."""
     from conftest import assert_within_bounds
     from fircnc.gcode import POLE_FLIP_COUNT
     from fircnc.pipeline import interpolate
     import fircnc.rotary_chords as rotary_chords
 
     bc = load_machine("head-bc")
-    fast = write_program(tmp_path, _dome_pass(2000), "fast.nc")
+    fast = write_program(tmp_path, _dome_pass(2000, shift), "fast.nc")
     prog = parse_program(fast, bc)
-    flip = int(np.flatnonzero(np.hypot(prog.axis[:, 0], prog.axis[:, 1]) < 1e-12)[0]) + 1  # the step off the top
-    assert prog.move_count == 20 and prog.counts[POLE_FLIP_COUNT] == 1
-    assert np.count_nonzero(prog.move_lines == prog.move_lines[flip - 1]) == 1
+    flip = int(np.flatnonzero((prog.tip[:-1, 0] < 1e-9) & (prog.tip[1:, 0] > 1e-9))[0])  # the step off the top
+    steps = len(np.arange(-5.0 + shift, 5.0 + 1e-9, 0.5)) - 1
+    assert prog.move_count == steps and prog.counts[POLE_FLIP_COUNT] == 1
+    assert np.count_nonzero(prog.move_lines == prog.move_lines[flip]) == 1
     turned = interpolate(fast, bc)
     assert_within_bounds(turned.trajectory, turned.program, bc, turned.options)
     c_turn = np.ptp(np.degrees(turned.trajectory.joints[:, bc.index("C")]))
     b_end = np.degrees(turned.trajectory.joints[-1, bc.index("B")])
-    assert c_turn < 1.0 and b_end == pytest.approx(-math.degrees(math.acos(math.sqrt(40.0 ** 2 - 25.0) / 40.0)), abs=1e-3)  # (4 decimals)
+    x_end = prog.tip[-1, 0]
+    assert c_turn < 1.0 and b_end == pytest.approx(-math.degrees(math.asin(x_end / 40.0)), abs=1e-3)  # (4 decimals)
     with monkeypatch.context() as patched:
         patched.setattr(rotary_chords, "POLE_TURN_GAIN", math.inf)
         chorded = interpolate(fast, bc)
-    assert chorded.program.move_count > 20
+    assert chorded.program.move_count > steps
     assert turned.trajectory.t[-1] <= 0.5 * chorded.trajectory.t[-1], (turned.trajectory.t[-1], chorded.trajectory.t[-1])
-    slow = parse_program(write_program(tmp_path, _dome_pass(20), "slow.nc"), bc)
-    assert slow.move_count > 20 and POLE_FLIP_COUNT not in slow.counts
+    slow = parse_program(write_program(tmp_path, _dome_pass(20, shift), "slow.nc"), bc)
+    assert slow.move_count > steps and POLE_FLIP_COUNT not in slow.counts
 
 
 @pytest.mark.parametrize("end", ["G0 B-30 C-90", "G0 B-25 C-90", "G1 X50 B-30 C-90 F3000"])
