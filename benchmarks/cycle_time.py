@@ -36,6 +36,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from fircnc.errors import FircncError  # noqa: E402
+from fircnc.gcode_words import written_for  # noqa: E402
 from fircnc.kinematics import inverse_kinematics  # noqa: E402
 from fircnc.machine import load_machine  # noqa: E402
 from fircnc.pipeline import interpolate  # noqa: E402
@@ -239,6 +240,8 @@ def main() -> None:
     for path in sorted((ROOT / "samples").glob("*.nc")):
         if path.stem.endswith("_fails"):
             continue
+        if machine.name not in (written_for(path) or [machine.name]):
+            continue  # a sample for other machines (its header names them)
         try:
             exact = run(path, machine, "corner", tolerance=0.0)
             corner = run(path, machine, "corner")

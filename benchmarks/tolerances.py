@@ -34,7 +34,9 @@ def main() -> None:
     from fircnc.pipeline import interpolate
 
     machine = load_machine(args.machine)
-    programs = sorted(p for p in SAMPLES.glob("*.nc") if not p.stem.endswith("_fails"))
+    from fircnc.gcode_words import written_for
+    programs = sorted(p for p in SAMPLES.glob("*.nc") if not p.stem.endswith("_fails")
+                      and machine.name in (written_for(p) or [machine.name]))
     modes = ("contour", "corner")
     print(f"fircnc of {args.code.resolve()}; machine {machine.name}; {platform.machine()} {platform.processor()}, "
           f"Python {platform.python_version()}")

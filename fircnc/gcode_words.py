@@ -187,3 +187,13 @@ def read_lines(path: Path) -> Iterator[tuple[int, str]]:
                 except UnicodeDecodeError:  # pragma: no cover - latin-1 decodes any byte
                     raise FircncError("not a text file", where, number) from None
             yield number, text.rstrip("\r\n")
+
+
+_WRITTEN_FOR = re.compile(r"fircnc: machines ([\w\- ]+)\)")
+
+
+def written_for(path: Path) -> list[str] | None:
+    """The machines a program says it is written for, in a comment ``( fircnc: machines a b )``
+    (the bundled samples' header), or None where it names none: for every machine."""
+    found = _WRITTEN_FOR.search(Path(path).read_text(errors="replace"))
+    return None if found is None else found.group(1).split()

@@ -9,6 +9,7 @@ from click.testing import CliRunner
 from conftest import GOOD_SAMPLES, MACHINE_FILES, SAMPLES, brute_force_axis_deviation, brute_force_tip_deviation, fd_ratios
 from fircnc.cli import main
 from fircnc.gcode import parse_program
+from fircnc.gcode_words import written_for
 from fircnc.kinematics import forward_kinematics
 from fircnc.machine import load_machine
 from fircnc.writers.csv import read_csv
@@ -16,8 +17,7 @@ from fircnc.writers.csv import read_csv
 
 def sample_machines(path):
     """Machines a sample is written for (``( fircnc: machines a b )``), or None for all."""
-    found = re.search(r"fircnc: machines ([\w\- ]+)\)", path.read_text())
-    return None if found is None else found.group(1).split()
+    return written_for(path)
 
 
 @pytest.mark.parametrize("machine_path", MACHINE_FILES, ids=lambda p: p.stem)
