@@ -265,6 +265,19 @@ def _report_one(args: tuple) -> tuple[str, object, str | None]:
         return str(path), None, str(exc)
 
 
+def _written_for_others(paths: list[Path], machine: str) -> list[Path]:
+    """The programs whose ``( fircnc: machines ... )`` header names machines other than ``machine``
+    (a name or a machine file; none where it does not load: each program then reports that)."""
+    from fircnc.gcode_words import written_for
+    from fircnc.machine import load_machine
+
+    try:
+        name = load_machine(machine).name
+    except FircncError:
+        return []
+    return [p for p in paths if p.is_file() and name not in (written_for(p) or [name])]
+
+
 @main.command()
 @click.argument("programs", nargs=-1, required=True)
 @click.option("-m", "--machine", default=DEFAULT_MACHINE, show_default=True,
@@ -301,6 +314,11 @@ def report(programs: tuple[str, ...], machine: str, log: Path | None, as_json: b
     import fnmatch
 
     paths = [p for p in expand_programs(programs) if not any(fnmatch.fnmatch(p.name, g) for g in exclude)]
+    others = _written_for_others(paths, machine)
+    if others:  # (the bundled samples name their machines in a header comment)
+        click.echo(f"left out {count(len(others), 'program')} written for other machines "
+                   f"('( fircnc: machines ... )'): {', '.join(p.name for p in others)}", err=True)
+        paths = [p for p in paths if p not in others]
     if not paths:
         click.echo(f"{' '.join(programs)}: no G-code files ({', '.join(PROGRAM_SUFFIXES)})", err=True)
         sys.exit(2)

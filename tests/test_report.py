@@ -9,6 +9,7 @@ from click.testing import CliRunner
 
 from conftest import SAMPLES, brute_force_tip_deviation, fd_ratios
 from fircnc.cli import main
+from fircnc.gcode_words import written_for
 from fircnc.pipeline import interpolate, report_for, report_log
 from fircnc.writers.csv import read_csv, write_csv
 
@@ -71,7 +72,10 @@ def test_batch_over_samples_json_and_junit(tmp_path):
     assert result.exit_code == 2  # the *_fails samples are bad input; the batch goes on
     doc = json.loads(result.stdout)
     names = [p["program"] for p in doc["programs"]]
-    assert names == sorted(names) and len(names) == len(list(SAMPLES.glob("*.nc")))
+    # the samples written for other machines (their header names them) are left out, and said so
+    others = [p for p in SAMPLES.glob("*.nc") if "trunnion-ac" not in (written_for(p) or ["trunnion-ac"])]
+    assert others and all(p.name in result.stderr for p in others) and "left out" in result.stderr
+    assert names == sorted(names) and len(names) == len(list(SAMPLES.glob("*.nc"))) - len(others)
     for p in doc["programs"]:
         if p["program"].endswith("_fails.nc"):
             assert p["error"].startswith(p["program"] + ":")
