@@ -601,15 +601,13 @@ class _Blending:
             return timed
         win = self.win
         out = timed.copy()
-        out[redo] = corner_overlaps(win.way, pulse, win.program.axis, self.corner_pos, self.corner_ori, win.options,
-                                    win.fir, redo)
         rapid_fir = win.rapid_fir()
-        if rapid_fir is not None:  # a corner between two rapids that blend: on their filters
-            rapids = win.rapid_moves()
-            between = redo[rapids[redo] & rapids[redo + 1]]
-            if len(between):
-                out[between] = corner_overlaps(win.way, pulse, win.program.axis, self.corner_pos, self.corner_ori,
-                                               win.options, rapid_fir, between)
+        rapids = win.rapid_moves() if rapid_fir is not None else np.zeros(len(pulse), dtype=bool)
+        between = rapids[redo] & rapids[redo + 1]  # a corner between two rapids that blend: on their filters
+        for corners, fir in ((redo[~between], win.fir), (redo[between], rapid_fir)):
+            if len(corners):
+                out[corners] = corner_overlaps(win.way, pulse, win.program.axis, self.corner_pos, self.corner_ori,
+                                               win.options, fir, corners)
         return out
 
     def overlap(self, timed: np.ndarray, shrink: np.ndarray) -> np.ndarray:
