@@ -12,7 +12,10 @@ largest over the joints. It bounds any motion along that path: a joint that reve
 there, so its motion is rest-to-rest pieces, and the optimal times of pieces add up to at least
 the optimal time of their whole travel (the optimal motions of the pieces, one after the other,
 are one motion over it); and the joints must also move together along the path, which the bound
-ignores. Prints a Markdown table.
+ignores. Prints a Markdown table; then a second one, of a post's flip of C over a dome's top
+(``fircnc.programs.dome_flip_pass``: 0.5 mm steps at F2000, B never negative, through the top and
+0.1 mm beside it) on the B/C machines: fircnc's cycle, and with the flip's step left as chords
+along its joint path (``POLE_TURN_GAIN`` infinite, as before that rule).
 """
 
 from __future__ import annotations
@@ -49,7 +52,10 @@ def double_s_time(distance: float, velocity: float, acceleration: float, jerk: f
     """Time-optimal rest-to-rest time (s) over ``distance`` within the limits (one unit each).
 
     With peak velocity u the ramp up lasts u / A + A / J where u >= A^2 / J (else 2 sqrt(u / J))
-    and covers, with the ramp down, u times that; a cruise at V covers the rest."""
+    and covers, with the ramp down, u times that; a cruise at V covers the rest. (Not
+    ``fircnc.fir.rest_to_rest_widths``: its box-chain model takes the jerk peak as L / (w1 w2 w3),
+    which holds while the boxes' phases stay apart, so for moves too short to reach the
+    acceleration it is up to 6 % under this time, which Ruckig confirms.)"""
     distance = abs(distance)
     if distance == 0.0:
         return 0.0
@@ -101,6 +107,32 @@ def main() -> None:
             r = one(machine_name, start, end, Path(tmp))
             print(f"| {r['machine']} | {r['block']} | {r['chords']} | {r['cycle']:.3f} | {r['bound']:.3f} "
                   f"({r['joint']}) | {r['cycle'] / r['bound']:.2f} | {r['wall']:.2f} |", flush=True)
+        dome_flips(Path(tmp))
+
+
+def dome_flips(folder: Path) -> None:
+    import math
+
+    import fircnc.rotary_chords as rotary_chords
+    from fircnc.pipeline import interpolate
+    from fircnc.programs import dome_flip_pass
+
+    print()
+    print("| machine | dome pass | fircnc s | chords along the joint path s | plan s |")
+    print("|---|---|---|---|---|")
+    for machine_name in ("head-bc", "nutating-45", "mixed-bc", "trunnion-bc-offset"):
+        for shift, where in ((0.0, "through the top"), (0.1, "0.1 mm beside it")):
+            path = folder / "dome.nc"
+            path.write_text("\n".join(dome_flip_pass(2000.0, shift)) + "\n")
+            t0 = time.perf_counter()
+            cycle = interpolate(path, machine_name).trajectory.t[-1]
+            wall = time.perf_counter() - t0
+            gain, rotary_chords.POLE_TURN_GAIN = rotary_chords.POLE_TURN_GAIN, math.inf
+            try:
+                chorded = interpolate(path, machine_name).trajectory.t[-1]
+            finally:
+                rotary_chords.POLE_TURN_GAIN = gain
+            print(f"| {machine_name} | {where} | {cycle:.3f} | {chorded:.3f} | {wall:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

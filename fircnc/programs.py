@@ -96,3 +96,23 @@ def zigzag_3p2(step: float, levels: int = 3, rows: int = 20, width: float = 30.0
     tip = np.vstack(tip)
     axis = np.tile([0.0, np.sin(tilt), np.cos(tilt)], (len(tip), 1))
     return tip, axis
+
+
+def dome_flip_pass(feed_mm_min: float, shift: float = 0.0, radius: float = 40.0, half_width: float = 5.0,
+                   step: float = 0.5) -> list[str]:
+    """G-code lines of a pass over the top of a dome (``radius`` mm) in ``step`` mm steps along X,
+    the tool on the surface normal, posted as a post posts a B/C machine: B the tilt (never
+    negative), C the azimuth kept continuous, so C flips by 180 deg in the step that leaves the
+    top (or passes beside it, the steps ``shift`` mm off a grid through it)."""
+    lines = ["G21 G90 G94"]
+    c_prev = None
+    for k, x in enumerate(np.arange(-half_width + shift, half_width + 1e-9, step)):
+        z = float(np.sqrt(radius ** 2 - x * x))
+        b = float(np.degrees(np.arccos(z / radius)))
+        c = (0.0 if x > 0 else 180.0) if b > 1e-9 else c_prev
+        c = c if c_prev is None else c_prev + ((c - c_prev + 180.0) % 360.0 - 180.0)
+        c_prev = c
+        head = f"G0 X{x:.4f} Y0 Z{z - radius + 10:.4f} B{b:.4f} C{c:.4f}\nG1 F{feed_mm_min:g} " if k == 0 else ""
+        lines.append(f"{head}X{x:.4f} Y0 Z{z - radius + 10:.4f} B{b:.4f} C{c:.4f}")
+    return lines + ["M30"]
+

@@ -99,12 +99,15 @@ class Window:
         """(K, n) filter delays (s) of each move at pulses ``pulse`` (s); None: the chain's for all.
         Rapids run on the rapids' filters (:meth:`rapid_fir`) unless they take their own."""
         committed = None if self.fixed is None else self.fixed.delays
-        rapid_fir = self.rapid_fir()
-        if self.filter_share is None and committed is None and rapid_fir is None:
+        rapid_delays = self.options.rapid_filters()
+        rapid = None if rapid_delays is None else self.rapid_moves()
+        if rapid is not None and not rapid.any():
+            rapid = None
+        if self.filter_share is None and committed is None and rapid is None:
             return None
         out = np.tile(np.array(self.fir.delays), (len(pulse), 1))
-        if rapid_fir is not None:
-            out[self.rapid_moves()] = rapid_fir.delays
+        if rapid is not None:
+            out[rapid] = rapid_delays
         if self.filter_share is not None:
             own = ~np.isnan(self.filter_share[:, 0])
             out[own] = np.maximum(self.filter_share[own] * pulse[own, None], self.min_delay)

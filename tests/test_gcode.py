@@ -666,21 +666,10 @@ def test_moves_in_rotary_angles_follow_the_joint_path(tmp_path):
 
 
 def _dome_pass(feed: float, shift: float = 0.0) -> str:
-    """A pass over the top of a 40 mm dome in 0.5 mm steps, the tool on the surface normal,
-    posted as a post posts a B/C head: B the tilt (never negative), C the azimuth kept
-    continuous, so C flips by 180 deg in the step that leaves the top (or passes beside it, the
-    steps ``shift`` mm off a grid through it)."""
-    lines = ["G21 G90 G94"]
-    c_prev = None
-    for k, x in enumerate(np.arange(-5.0 + shift, 5.0 + 1e-9, 0.5)):
-        z = math.sqrt(40.0 ** 2 - x * x)
-        b = math.degrees(math.acos(z / 40.0))
-        c = (0.0 if x > 0 else 180.0) if b > 1e-9 else c_prev
-        c = c if c_prev is None else c_prev + ((c - c_prev + 180.0) % 360.0 - 180.0)
-        c_prev = c
-        head = f"G0 X{x:.4f} Y0 Z{z - 30:.4f} B{b:.4f} C{c:.4f}\nG1 F{feed:g} " if k == 0 else ""
-        lines.append(f"{head}X{x:.4f} Y0 Z{z - 30:.4f} B{b:.4f} C{c:.4f}")
-    return "\n".join(lines + ["M30"]) + "\n"
+    """:func:`fircnc.programs.dome_flip_pass` as a program's text."""
+    from fircnc.programs import dome_flip_pass
+
+    return "\n".join(dome_flip_pass(feed, shift)) + "\n"
 
 
 @pytest.mark.parametrize("shift", [0.0, 0.1])
